@@ -1,0 +1,43 @@
+# pfcgen: regenerate, build, test, simulate.  `make demo` and `make test` work on a fresh machine
+# (Python 3.11, gcc, make): they create the virtual environment .venv themselves.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PFCGEN := $(VENV)/bin/pfcgen
+OUT    ?= out
+
+.PHONY: all venv generate build test demo clean distclean
+
+all: build
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+generated/pfcgen_functions.c: $(VENV)/.installed $(wildcard codegen/*.py)
+	$(PFCGEN) generate
+
+generate: $(VENV)/.installed
+	$(PFCGEN) generate
+
+generated/libpfcgen.so: generated/pfcgen_functions.c
+	$(PFCGEN) build
+
+build: generated/libpfcgen.so
+
+test: build
+	$(PY) -m pytest -q
+
+demo: build
+	$(PFCGEN) simulate free-space --out $(OUT)/free_space.npz --plot $(OUT)/free_space
+
+clean:
+	rm -f generated/*.c generated/*.h generated/*.so generated/*.json
+	rm -rf $(OUT) .pytest_cache
+
+distclean: clean
+	rm -rf $(VENV) *.egg-info

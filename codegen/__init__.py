@@ -1,0 +1,1 @@
+"""pfcgen.codegen: symbolic model, path, frame and control law; every result a casadi.Function."""

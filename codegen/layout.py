@@ -1,0 +1,185 @@
+"""Vector layouts shared by the generated C, its header and the Python runtime.
+
+Every input and output of the generated functions that carries more than one
+quantity is a flat vector of doubles; this module names its entries once.
+The generator writes these tables into `generated/pfcgen_meta.json` and into
+the C header, so the runtime never hard-codes an offset. Pure Python: no
+CasADi import, so it can be read anywhere.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+NSEG_MAX = 256  # compile-time maximum number of spline segments (47)
+NEWTON_ITERS = 4  # fixed Newton iterations (37) per control step
+INIT_NEWTON_ITERS = 30  # Newton iterations after the global search in pfc_init
+INIT_SAMPLES_PER_SEGMENT = 16  # evenly spread samples per segment for the global search
+ARC_GAUSS_POINTS = 8  # Gauss-Legendre points for partial-segment arc length
+CASADI_INT = "long long int"  # one place for the integer type of the generated C
+PLANT_SUBSTEPS = 10  # RK4 sub-steps of the plant per control period
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    size: int = 1
+    nominal: tuple[float, ...] | float = 0.0
+    unit: str = "-"
+    doc: str = ""
+
+
+@dataclass
+class Layout:
+    """An ordered list of named blocks inside one flat vector."""
+
+    name: str
+    entries: list[Entry]
+    offsets: dict[str, int] = field(init=False)
+
+    def __post_init__(self):
+        self.offsets = {}
+        off = 0
+        for e in self.entries:
+            self.offsets[e.name] = off
+            off += e.size
+        self.size = off
+
+    def slice(self, name: str) -> slice:
+        o = self.offsets[name]
+        return slice(o, o + self.entry(name).size)
+
+    def index(self, name: str) -> int:
+        return self.offsets[name]
+
+    def entry(self, name: str) -> Entry:
+        for e in self.entries:
+            if e.name == name:
+                return e
+        raise KeyError(f"{self.name} has no entry {name!r}")
+
+    def names(self) -> list[str]:
+        return [e.name for e in self.entries]
+
+    def nominal(self) -> list[float]:
+        out: list[float] = []
+        for e in self.entries:
+            if isinstance(e.nominal, tuple):
+                out.extend(float(v) for v in e.nominal)
+            else:
+                out.extend([float(e.nominal)] * e.size)
+        return out
+
+    def to_json(self) -> dict:
+        return {
+            "size": self.size,
+            "entries": [
+                {"name": e.name, "offset": self.offsets[e.name], "size": e.size,
+                 "nominal": list(e.nominal) if isinstance(e.nominal, tuple) else e.nominal,
+                 "unit": e.unit, "doc": e.doc}
+                for e in self.entries
+            ],
+        }
+
+
+# The one explicit controller-state vector, carried from step k-1 to step k.
+STATE = Layout("x", [
+    Entry("theta_star", 1, 0.0, "path parameter", "previous optimal path parameter theta*_{k-1} (9), (37)"),
+    Entry("e_perp", 3, 0.0, "-", "previous first normal e_perp,{k-1} of the parallel transport frame (46)"),
+    Entry("eta1", 1, 0.0, "m", "arc length eta1_{k-1} (38)"),
+    Entry("z", 3, 0.0, "m s", "integrators of e_eta^p, e_xi1^p, e_xi3^p for the integral action of (49)"),
+    Entry("w", 3, 0.0, "m", "impedance deviations (eta1^p - eta1^d, xi1^p - xi1^d, xi3^p - xi3^d) (35)"),
+    Entry("dw", 3, 0.0, "m/s", "time derivatives of w (35)"),
+])
+
+# Tangential and transversal references. Position mode: eta1^p, xi1^p, xi3^p of (49).
+# Compliance mode: the desired motion eta1^d (and xi^d, normally zero) of (35).
+REFERENCE = Layout("ref", [
+    Entry("eta1", 1, 0.0, "m", "tangential reference eta1^p (position) or eta1^d (compliance)"),
+    Entry("deta1", 1, 0.0, "m/s", "its first time derivative"),
+    Entry("ddeta1", 1, 0.0, "m/s^2", "its second time derivative"),
+    Entry("xi1", 1, 0.0, "m", "transversal reference along e_perp"),
+    Entry("dxi1", 1, 0.0, "m/s", ""),
+    Entry("ddxi1", 1, 0.0, "m/s^2", ""),
+    Entry("xi3", 1, 0.0, "m", "transversal reference along e_perp2"),
+    Entry("dxi3", 1, 0.0, "m/s", ""),
+    Entry("ddxi3", 1, 0.0, "m/s^2", ""),
+])
+
+MODE_POSITION = 0.0
+MODE_COMPLIANCE = 1.0
+
+# Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults.
+CONTROL = Layout("p_ctrl", [
+    Entry("Ts", 1, 1e-3, "s", "sampling time"),
+    Entry("mode", 1, MODE_POSITION, "-", "0: position control (49); 1: compliance control (35), (36)"),
+    Entry("a_eta", 3, (42875.0, 3675.0, 105.0), "1/s^3, 1/s^2, 1/s", "a_eta,0..2 of (49), Table I"),
+    Entry("a_xi", 3, (125000.0, 7500.0, 150.0), "1/s^3, 1/s^2, 1/s", "a_xi,0..2 of (49), Table I"),
+    Entry("m_d", 3, (0.3, 0.3, 0.3), "kg", "m_par^d, m_perp^d, m_perp2^d, Table II"),
+    Entry("d_d", 3, (300.0, 122.47448713915891, 122.47448713915891), "N s/m",
+          "d^d = 2 zeta sqrt(m k) with zeta = 5, Table II"),
+    Entry("k_d", 3, (3000.0, 500.0, 500.0), "N/m", "k_par^d, k_perp^d, k_perp2^d, Table II"),
+    Entry("tau_max", 1, 400.0, "N", "drive force limit; the output is saturated to +-tau_max"),
+    Entry("alpha_max", 1, 0.9, "-", "feasible neighbourhood alpha < alpha_max < 1 (12)"),
+    Entry("newton_tol", 1, 1e-10, "path parameter", "Newton (37) converged when |step| < newton_tol"),
+    Entry("theta_step_max", 1, 0.02, "path parameter", "largest Newton step per iteration"),
+    Entry("hadamard_min", 1, 1e-3, "-", "J, J_hat singular when |det| / prod(row norms) < hadamard_min"),
+    Entry("d_safe", 1, 50.0, "N s/m", "drive damping of the safe output"),
+    Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
+])
+
+PATH_INFO = Layout("path_info", [
+    Entry("n_seg", 1, 0.0, "-", "number of used segments l <= NSEG_MAX"),
+    Entry("closed", 1, 0.0, "-", "1 for a closed (periodic) path"),
+    Entry("theta_0", 1, 0.0, "path parameter", "first knot"),
+    Entry("theta_end", 1, 0.0, "path parameter", "last knot theta_l"),
+    Entry("length", 1, 0.0, "m", "arc length of the whole path"),
+])
+
+DIAG = Layout("diag", [
+    Entry("theta_star", 1, unit="path parameter", doc="optimal path parameter theta*_k (9)"),
+    Entry("eta1", 1, unit="m", doc="arc length (38)"),
+    Entry("eta2", 1, unit="m/s", doc="tangential velocity (16)"),
+    Entry("xi1", 1, unit="m", doc="(17)"),
+    Entry("xi2", 1, unit="m/s", doc="(19)"),
+    Entry("xi3", 1, unit="m", doc="(18), along e_perp2"),
+    Entry("xi4", 1, unit="m/s", doc="(20)"),
+    Entry("alpha", 1, doc="(12)"),
+    Entry("beta", 1, doc="(15)"),
+    Entry("v", 3, unit="m/s^2", doc="new input v of (31), from (49) or (36)"),
+    Entry("f_proj", 3, unit="N", doc="projected forces tau_par, tau_perp, tau_perp2 (34)"),
+    Entry("eta1_p", 1, unit="m", doc="tangential reference of the inner loop"),
+    Entry("xi1_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp"),
+    Entry("xi3_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp2"),
+    Entry("y", 3, unit="m", doc="end-effector position h(q)"),
+    Entry("e_par", 3, doc="unit tangent (4)"),
+    Entry("e_perp2", 3, doc="second normal (8)"),
+    Entry("hadamard", 1, doc="|det J_hat| / prod(row norms), 1 for orthogonal rows"),
+    Entry("newton_step", 1, unit="path parameter", doc="last Newton step |theta_i - theta_{i-1}|"),
+    Entry("status", 1, doc="status bitmask, see STATUS_BITS"),
+])
+
+# Status bitmask of pfc_step (stored as a double holding an integer < 2^16).
+# FAULT bits select the safe output; the others are informational.
+STATUS_BITS = {
+    "NONFINITE_INPUT": (0, True, "NaN or Inf in q, dq, f_meas, the state, the reference or a parameter"),
+    "FK_NO_SOLUTION": (1, True, "forward kinematics has no real solution for q"),
+    "SINGULAR": (2, True, "J or J_hat singular (Hadamard ratio below hadamard_min)"),
+    "OUTSIDE_NEIGHBOURHOOD": (3, True, "alpha >= alpha_max: outside the feasible neighbourhood (12)"),
+    "NEWTON_NOT_CONVERGED": (4, False, "Newton (37) not converged within its fixed iteration budget"),
+    "PATH_END": (5, False, "theta* at an end of an open path"),
+    "TAU_SATURATED": (6, False, "a drive force was saturated to tau_max"),
+    "FRAME_REINIT": (7, False, "e_perp was re-initialised from e_ref (previous normal parallel to e_par)"),
+    "STATE_RESET": (8, True, "non-finite controller state replaced; the step output is the safe output"),
+}
+
+
+def status_bit(name: str) -> int:
+    return 1 << STATUS_BITS[name][0]
+
+
+def fault_mask() -> int:
+    return sum(1 << b for b, fault, _ in STATUS_BITS.values() if fault)
+
+
+def decode_status(word: int) -> list[str]:
+    return [n for n, (b, _, _) in STATUS_BITS.items() if int(word) >> b & 1]

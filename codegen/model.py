@@ -1,0 +1,81 @@
+"""A fully actuated rigid body system (1) as CasADi expressions.
+
+The feedback law takes any such model: the DELTA robot is one instance.
+y = h(q) has m = m_t + m_r entries, the first m_t = 3 the position y_t, the
+rest a minimal orientation y_r (m_r = 0 for the DELTA robot).
+
+Expressions may use auxiliary symbols `aux` besides q (for a parallel robot the
+end-effector position y = h(q), which keeps the expressions small): each aux
+symbol has a value `aux_value(q)` and a rate `aux_dot = aux_rate @ dq`. Time
+derivatives along the motion and gradients with respect to q then follow the
+chain rule through aux, every partial derivative taken by CasADi.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+
+@dataclass
+class Model:
+    name: str
+    q: ca.SX  # generalized coordinates, m x 1
+    dq: ca.SX  # their velocities, m x 1
+    params: ca.SX  # physical parameters (runtime input of the generated code)
+    h: ca.SX  # output y = h(q) (1b)
+    J: ca.SX  # dh/dq (2)
+    D: ca.SX  # mass matrix D(q) (1a)
+    n: ca.SX  # n(q, dq) = C dq + g + tau_f (1a)
+    aux: ca.SX  # auxiliary symbols (may be empty)
+    aux_value: ca.SX  # their values as functions of q
+    aux_rate: ca.SX  # d(aux)/dq, so that d(aux)/dt = aux_rate dq
+    valid: ca.SX  # >= 0 where h(q) is defined (e.g. a discriminant)
+    m_t: int = 3
+
+    @property
+    def m(self) -> int:
+        return self.q.shape[0]
+
+    @property
+    def m_r(self) -> int:
+        return self.m - self.m_t
+
+    def time_derivative(self, expr, extra=()):
+        """d/dt expr along the motion with ddq = 0: through q (dq), aux (aux_rate dq) and
+        any further (symbol, rate) pairs in `extra`."""
+        out = ca.jtimes(expr, self.q, self.dq)
+        if self.aux.numel() > 0:
+            out = out + ca.jtimes(expr, self.aux, self.aux_rate @ self.dq)
+        for sym, rate in extra:
+            out = out + ca.jtimes(expr, sym, rate)
+        return out
+
+    def total_gradient(self, scalar):
+        """d(scalar)/dq with aux = aux_value(q): partial in q plus aux_rate^T partial in aux."""
+        g = ca.gradient(scalar, self.q)
+        if self.aux.numel() > 0:
+            g = g + self.aux_rate.T @ ca.gradient(scalar, self.aux)
+        return g
+
+    def resolve(self, expr):
+        """Replace the auxiliary symbols by their values: an expression of q, dq, params only."""
+        if self.aux.numel() == 0:
+            return expr
+        return ca.substitute(expr, self.aux, self.aux_value)
+
+    def Jdot_dq(self) -> ca.SX:
+        """J-dot q-dot = d(J dq)/dq dq (footnote 1), by CasADi."""
+        return self.time_derivative(self.J @ self.dq)
+
+    def ddq(self, tau, tau_ext) -> ca.SX:
+        """Forward dynamics ddq = D^-1 (tau + tau_ext - n) (1a)."""
+        return ca.solve(self.D, tau + tau_ext - self.n)
+
+
+def lagrange_dynamics(model_q, model_dq, T, V, tau_f, time_derivative, total_gradient):
+    """D and n of (1a) from Lagrange's equations d/dt dT/ddq - dT/dq + dV/dq = tau - tau_f."""
+    dT_ddq = ca.gradient(T, model_dq)
+    D = ca.jacobian(dT_ddq, model_dq)
+    n = time_derivative(dT_ddq) - total_gradient(T) + total_gradient(V) + tau_f
+    return D, n

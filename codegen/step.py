@@ -1,0 +1,308 @@
+"""Assembly of the one control step pfc_step and of its initialisation pfc_init.
+
+pfc_step (MX, around SX building blocks):
+  sanitize inputs -> y = h(q) -> NEWTON_ITERS x (segment lookup, Newton (37))
+  -> segment lookup at theta* -> pfc_law: frame (46), coordinates (13)-(20),
+  controller (49) or impedance (35) + inner loop (36), feedback law (30),
+  guards and safe output, next state.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .functions import function
+
+from . import frame, impedance
+from .controller import inner_loop, position_control
+from .feedback_law import feedback_law, hadamard_ratio
+from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
+                     MODE_COMPLIANCE, NEWTON_ITERS, NSEG_MAX, REFERENCE, STATE, status_bit)
+from .model import Model
+from .projection import newton_update
+from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_derivatives,
+                          table_symbols, wrap_delta, wrap_theta)
+
+BIG = 1e150  # |x| <= BIG counts as finite; anything beyond is treated like Inf
+
+
+def is_finite(x):
+    """1 where every entry of x is finite (NaN fails every comparison)."""
+    ok = 1
+    for i in range(x.numel()):
+        ok = ca.logic_and(ok, ca.fabs(x[i]) <= BIG)
+    return ok
+
+
+def blk(vec, layout, name):
+    sl = layout.slice(name)
+    return vec[sl.start:sl.stop]
+
+
+def _bit(cond, name):
+    return ca.if_else(cond, float(status_bit(name)), 0.0)
+
+
+def sanitize_function(model: Model):
+    """Replace non-finite inputs by safe values and report which ones were bad."""
+    q, dq = ca.SX.sym("q", model.m), ca.SX.sym("dq", model.m)
+    f = ca.SX.sym("f_meas", model.m_t)
+    x = ca.SX.sym("x", STATE.size)
+    ref = ca.SX.sym("ref", REFERENCE.size)
+    p_ctrl = ca.SX.sym("p_ctrl", CONTROL.size)
+    p_robot = ca.SX.sym("p_robot", model.params.numel())
+    q_nom, p_ctrl_nom, p_robot_nom = ca.SX.sym("q_nom", model.m), ca.DM(CONTROL.nominal()), ca.SX.sym("p_robot_nom", model.params.numel())
+    ok_meas = ca.logic_and(ca.logic_and(is_finite(q), is_finite(dq)), is_finite(f))
+    ok_in = ca.logic_and(ca.logic_and(ok_meas, is_finite(ref)), ca.logic_and(is_finite(p_ctrl), is_finite(p_robot)))
+    ok_x = is_finite(x)
+    clean = lambda v, nominal: ca.vertcat(*[ca.if_else(ca.fabs(v[i]) <= BIG, v[i], nominal[i]) for i in range(v.numel())])
+    x_nom = ca.vertcat(0, ca.DM([0, 0, 1]), ca.DM.zeros(STATE.size - 4))
+    flags = _bit(1 - ok_in, "NONFINITE_INPUT") + _bit(1 - ok_x, "STATE_RESET")
+    outs = [clean(q, q_nom), clean(dq, ca.DM.zeros(model.m)), clean(f, ca.DM.zeros(model.m_t)),
+            clean(x, x_nom), clean(ref, ca.DM.zeros(REFERENCE.size)),
+            clean(p_ctrl, p_ctrl_nom), clean(p_robot, p_robot_nom), flags]
+    return function(f"{model.name}_sanitize", [q, dq, f, x, ref, p_ctrl, p_robot, q_nom, p_robot_nom], outs,
+                       ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "q_nom", "p_robot_nom"],
+                       ["q_s", "dq_s", "f_meas_s", "x_s", "ref_s", "p_ctrl_s", "p_robot_s", "flags"])
+
+
+def output_function(model: Model):
+    q = model.q
+    return function(f"{model.name}_output", [q], [model.resolve(model.h[: model.m_t]), model.valid], ["q"], ["y_t", "valid"])
+
+
+def newton_function():
+    y = ca.SX.sym("y_t", 3)
+    c = ca.SX.sym("c", N_COEF)
+    ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
+    _, _, _, p_info = table_symbols(ca.SX)
+    step_max = ca.SX.sym("step_max")
+    th_new, step = newton_update(y, c, ths, th, p_info, step_max)
+    return function("pfc_newton", [y, c, ths, th, p_info, step_max], [th_new, step],
+                       ["y_t", "c", "theta_s", "theta", "path_info", "step_max"], ["theta_next", "step"])
+
+
+def law_function(model: Model):
+    """pfc_law: everything after theta* is known, as one SX function."""
+    q, dq, p_robot = model.q, model.dq, model.params
+    m, mt = model.m, model.m_t
+    f_meas = ca.SX.sym("f_meas", mt)
+    x = ca.SX.sym("x", STATE.size)
+    ref = ca.SX.sym("ref", REFERENCE.size)
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    theta = ca.SX.sym("theta_star")
+    c = ca.SX.sym("c", N_COEF)
+    ths = ca.SX.sym("theta_s")
+    _, _, _, p_info = table_symbols(ca.SX)
+    newton_step = ca.SX.sym("newton_step")
+    flags_in = ca.SX.sym("flags_in")
+    P = lambda name: blk(p, CONTROL, name)
+    Ts = P("Ts")
+    compliant = P("mode") > MODE_COMPLIANCE - 0.5
+
+    # (46) frame update at theta*_k
+    e_par = frame.e_par_of(c, ths, theta)
+    e_perp, reinit = frame.transport(blk(x, STATE, "e_perp"), e_par, P("e_ref"))
+
+    # feedback law (30) with e_perp and v as symbols (differentiation needs e_perp free)
+    e_perp_sym = ca.SX.sym("e_perp", 3)
+    v_sym = ca.SX.sym("v", m)
+    tau_ext = model.J[:mt, :].T @ f_meas  # tau_ext = J^T tau_y
+    law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext)
+
+    # (38) arc length; for a closed path the parameter difference is wrapped
+    _, s1, _, _ = sigma_derivatives(c, ths, theta)
+    eta1 = blk(x, STATE, "eta1") + wrap_delta(theta - blk(x, STATE, "theta_star"), p_info) * ca.norm_2(s1)
+
+    y_hat = ca.vertcat(eta1, law["xi1"], law["xi3"])
+    dy_hat = law["Jhat_dq"][:3]  # eta2 (16), xi2 (19), xi4 (20)
+    f_proj = ca.vertcat(ca.dot(law["e_par"], f_meas) / law["beta"],  # (34) E^-T tau_y
+                        ca.dot(e_perp_sym, f_meas), ca.dot(law["e_perp2"], f_meas))
+
+    # impedance (35): w = inner-loop reference minus desired motion, per channel
+    m_d, d_d, k_d = P("m_d"), P("d_d"), P("k_d")
+    w, dw = blk(x, STATE, "w"), blk(x, STATE, "dw")
+    w = ca.if_else(compliant, w, ca.DM.zeros(3))
+    dw = ca.if_else(compliant, dw, ca.DM.zeros(3))
+    ddw = ca.if_else(compliant, impedance.impedance_accel(w, dw, f_proj, m_d, d_d, k_d), ca.DM.zeros(3))
+    r_pos = ca.vertcat(*[ref[REFERENCE.index(n)] for n in ("eta1", "xi1", "xi3")])
+    r_vel = ca.vertcat(*[ref[REFERENCE.index(n)] for n in ("deta1", "dxi1", "dxi3")])
+    r_acc = ca.vertcat(*[ref[REFERENCE.index(n)] for n in ("ddeta1", "ddxi1", "ddxi3")])
+    y_p, dy_p, ddy_p = r_pos + w, r_vel + dw, r_acc + ddw
+    e, de = y_hat - y_p, dy_hat - dy_p
+
+    a_eta, a_xi = P("a_eta"), P("a_xi")
+    a0 = ca.vertcat(a_eta[0], a_xi[0], a_xi[0])
+    a1 = ca.vertcat(a_eta[1], a_xi[1], a_xi[1])
+    a2 = ca.vertcat(a_eta[2], a_xi[2], a_xi[2])
+    z_prev = blk(x, STATE, "z")
+    z = z_prev + Ts * e  # integral of e^p for (49)
+    v_pos = position_control(e, de, ddy_p, z, a0, a1, a2)  # (49)
+    v_comp = inner_loop(e, de, ddy_p, a1, a2)  # (36)
+    v = ca.if_else(compliant, v_comp, v_pos)
+    if m > mt:  # orientation part: hold y_r (ready for m_r > 0, not used by the DELTA robot)
+        v = ca.vertcat(v, -law["Jhat_dq"][mt:] * a2[1] - a1[1] * model.h[mt:])
+
+    tau_raw, J_hat, alpha, e_perp2 = law["tau"], law["J_hat"], law["alpha"], law["e_perp2"]
+
+    # guards (status bits, fault -> safe output)
+    had = hadamard_ratio(J_hat)
+    fk_ok = model.valid >= 0
+    singular = had < P("hadamard_min")
+    outside = alpha >= P("alpha_max")
+    fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
+    fault = ca.logic_or(ca.logic_or(fault_in, ca.logic_not(fk_ok)), ca.logic_or(singular, outside))
+    fault = ca.logic_or(fault, ca.logic_not(is_finite(tau_raw)))
+    g_q = ca.substitute(model.n, dq, ca.DM.zeros(m))  # n(q, 0) = g(q)
+    tau_safe = ca.if_else(fk_ok, g_q, ca.DM.zeros(m)) - P("d_safe") * dq
+    tau_cmd = ca.if_else(fault, tau_safe, tau_raw)
+    tau_cmd = ca.if_else(is_finite(tau_cmd), tau_cmd, ca.DM.zeros(m))
+    tmax = P("tau_max")
+    tau = ca.fmin(ca.fmax(tau_cmd, -tmax), tmax)
+    saturated = ca.mmax(ca.fabs(tau_cmd)) > tmax
+
+    th0, th1 = info(p_info, "theta_0"), info(p_info, "theta_end")
+    at_end = ca.logic_and(info(p_info, "closed") < 0.5,
+                          ca.logic_or(theta <= th0, theta >= th1))
+    not_conv = newton_step > P("newton_tol")
+
+    # next state: integrators frozen while saturated or in fault (anti-windup), reset in compliance mode
+    w_next, dw_next = [], []
+    for i in range(3):
+        Ph, Ga = impedance.impedance_zoh(m_d[i], d_d[i], k_d[i], Ts)
+        xi_next = Ph @ ca.vertcat(w[i], dw[i]) + Ga * f_proj[i]
+        w_next.append(xi_next[0])
+        dw_next.append(xi_next[1])
+    w_next = ca.if_else(compliant, ca.vertcat(*w_next), ca.DM.zeros(3))
+    dw_next = ca.if_else(compliant, ca.vertcat(*dw_next), ca.DM.zeros(3))
+    hold = ca.logic_or(fault, saturated)
+    z_next = ca.if_else(compliant, ca.DM.zeros(3), ca.if_else(hold, z_prev, z))
+    w_next = ca.if_else(fault, w, w_next)
+    dw_next = ca.if_else(fault, dw, dw_next)
+    x_next = ca.vertcat(theta, e_perp, eta1, z_next, w_next, dw_next)
+    x_next = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
+
+    status = (flags_in + _bit(ca.logic_not(fk_ok), "FK_NO_SOLUTION") + _bit(singular, "SINGULAR")
+              + _bit(outside, "OUTSIDE_NEIGHBOURHOOD") + _bit(not_conv, "NEWTON_NOT_CONVERGED")
+              + _bit(at_end, "PATH_END") + _bit(saturated, "TAU_SATURATED") + _bit(reinit, "FRAME_REINIT"))
+    diag = {
+        "theta_star": theta, "eta1": eta1, "eta2": dy_hat[0], "xi1": y_hat[1], "xi2": dy_hat[1],
+        "xi3": y_hat[2], "xi4": dy_hat[2], "alpha": alpha, "beta": law["beta"], "v": v[:3], "f_proj": f_proj,
+        "eta1_p": y_p[0], "xi1_p": y_p[1], "xi3_p": y_p[2], "y": model.h[:mt], "e_par": e_par,
+        "e_perp2": e_perp2, "hadamard": had, "newton_step": newton_step, "status": status,
+    }
+    diag_vec = ca.vertcat(*[diag[n] for n in DIAG.names()])
+    diag_vec = ca.vertcat(*[ca.if_else(ca.fabs(diag_vec[i]) <= BIG, diag_vec[i], 0.0) for i in range(DIAG.size)])
+    assert diag_vec.numel() == DIAG.size
+    # e_perp and v were symbols for the differentiation; now they take their values
+    syms, vals = ca.vertcat(e_perp_sym, v_sym), ca.vertcat(e_perp, v)
+    v_val = ca.substitute(v, e_perp_sym, e_perp)
+    vals = ca.vertcat(e_perp, v_val)
+    tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, p_info, newton_step, flags_in]
+    names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
+             "path_info", "newton_step", "flags_in"]
+    return function("pfc_law", ins, [tau, x_next, diag_vec], names, ["tau", "x_next", "diag"])
+
+
+def step_function(model: Model, q_nominal, p_robot_nominal):
+    """pfc_step: one whole 1 ms control step."""
+    sanitize = sanitize_function(model)
+    output = output_function(model)
+    newton = newton_function()
+    law = law_function(model)
+    q, dq = ca.MX.sym("q", model.m), ca.MX.sym("dq", model.m)
+    f = ca.MX.sym("f_meas", model.m_t)
+    x = ca.MX.sym("x", STATE.size)
+    ref = ca.MX.sym("ref", REFERENCE.size)
+    p_ctrl = ca.MX.sym("p_ctrl", CONTROL.size)
+    p_robot = ca.MX.sym("p_robot", model.params.numel())
+    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
+                                                       ca.DM(q_nominal), ca.DM(p_robot_nominal))
+    y_t, _ = output(qs)
+    theta = wrap_theta(xs[STATE.index("theta_star")], p_info)
+    step_max = pcs[CONTROL.index("theta_step_max")]
+    step = ca.MX(0)
+    for _ in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
+        _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+        theta, step = newton(y_t, c, ths, theta, p_info, step_max)
+    _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, p_info, step, flags)
+    return function("pfc_step", [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
+                       [tau, x_next, diag],
+                       ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen",
+                        "path_coeffs", "path_info"],
+                       ["tau", "x_next", "diag"])
+
+
+def _gauss_legendre(n):
+    import numpy as np
+    return np.polynomial.legendre.leggauss(n)
+
+
+def arc_length_in_segment(c, ths, theta):
+    """Arc length from the segment's first knot to theta (Gauss-Legendre, ARC_GAUSS_POINTS)."""
+    xg, wg = _gauss_legendre(ARC_GAUSS_POINTS)
+    h = theta - ths
+    total = 0
+    for xi, wi in zip(xg, wg):
+        th = ths + 0.5 * h * (xi + 1)
+        _, s1, _, _ = sigma_derivatives(c, ths, th)
+        total = total + 0.5 * h * wi * ca.norm_2(s1)
+    return total
+
+
+def init_function(model: Model):
+    """pfc_init: global projection by evenly spread samples (V-B 1), Newton refinement,
+    initial e_perp from e_ref (39), eta1 from the arc-length table; returns x_0."""
+    # global search: a serial loop over the segments (mapaccum), samples inside each
+    acc = ca.SX.sym("acc", 2)  # (best squared distance, best theta)
+    y = ca.SX.sym("y_t", 3)
+    c = ca.SX.sym("c", N_COEF)
+    th_a, th_b, s_idx, n_seg = ca.SX.sym("th_a"), ca.SX.sym("th_b"), ca.SX.sym("s"), ca.SX.sym("n_seg")
+    best = acc
+    K = INIT_SAMPLES_PER_SEGMENT
+    for j in range(K + 1):
+        th = th_a + (th_b - th_a) * j / K
+        d2 = ca.sumsqr(y - segment_sigma(c, th_a, th))
+        better = ca.logic_and(s_idx < n_seg, d2 < best[0])
+        best = ca.if_else(better, ca.vertcat(d2, th), best)
+    body = function("pfc_init_search", [acc, y, c, th_a, th_b, s_idx, n_seg], [best])
+    search = body.mapaccum("pfc_init_scan", NSEG_MAX)
+
+    output = output_function(model)
+    newton = newton_function()
+    q = ca.MX.sym("q", model.m)
+    p_ctrl = ca.MX.sym("p_ctrl", CONTROL.size)
+    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    y_t, valid = output(q)
+    C = ca.reshape(coeffs, N_COEF, NSEG_MAX)
+    res = search(ca.DM([1e300, 0.0]), y_t, C, knots[:NSEG_MAX].T, knots[1:].T,
+                 ca.DM(list(range(NSEG_MAX))).T, p_info[0])
+    theta = res[1, -1]
+    step = ca.MX(0)
+    step_max = p_ctrl[CONTROL.index("theta_step_max")]
+    for _ in range(INIT_NEWTON_ITERS):
+        _, c_i, ths_i = lookup_segment(theta, knots, coeffs, p_info)
+        theta, step = newton(y_t, c_i, ths_i, theta, p_info, step_max)
+    idx, c_i, ths_i = lookup_segment(theta, knots, coeffs, p_info)
+    e_ref = p_ctrl[CONTROL.slice("e_ref")]
+    seg_fun = _init_tail_function()
+    x0, eta_local = seg_fun(c_i, ths_i, theta, e_ref)
+    eta1 = arclen[idx] + eta_local
+    x0 = ca.vertcat(x0[0], x0[1:4], eta1, ca.MX.zeros(STATE.size - 5))
+    status = ca.if_else(valid >= 0, 0.0, float(status_bit("FK_NO_SOLUTION"))) + \
+        ca.if_else(step > p_ctrl[CONTROL.index("newton_tol")], float(status_bit("NEWTON_NOT_CONVERGED")), 0.0)
+    return function("pfc_init", [q, p_ctrl, knots, arclen, coeffs, p_info], [x0, status],
+                       ["q", "p_ctrl", "path_knots", "path_arclen", "path_coeffs", "path_info"],
+                       ["x0", "status"])
+
+
+def _init_tail_function():
+    c = ca.SX.sym("c", N_COEF)
+    ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
+    e_ref = ca.SX.sym("e_ref", 3)
+    e_par = frame.e_par_of(c, ths, th)
+    e_perp = frame.initial_e_perp(e_par, e_ref)  # (39)
+    return function("pfc_init_frame", [c, ths, th, e_ref],
+                       [ca.vertcat(th, e_perp), arc_length_in_segment(c, ths, th)])

@@ -1,0 +1,1 @@
+"""pfcgen.runtime: load the generated library, hold the controller state, simulate, plot, CLI."""

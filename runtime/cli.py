@@ -1,0 +1,133 @@
+"""pfcgen command line: generate, build, info, simulate.
+
+Exit codes: 0 success, 1 a pfcgen error (bad path, config, missing library; one
+line on stderr, no traceback), 2 bad command-line usage.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from .library import PfcgenError
+
+
+def _cmd_generate(args):
+    from pfcgen.codegen.generate import generate
+
+    generate(FsPath(args.out) if args.out else FsPath(__file__).resolve().parents[1] / "generated")
+    return 0
+
+
+def _cmd_build(args):
+    from .build import build
+
+    secs = build(cc=args.cc, opt=args.opt)
+    print(f"built in {secs:.2f} s")
+    return 0
+
+
+def _cmd_info(args):
+    from .library import meta
+    from .robot import DeltaRobot
+
+    robot = DeltaRobot()
+    m = meta()
+    info = {
+        "robot": "DELTA robot with three linear drives (Sec. V-A)",
+        "geometry": {k: v["value"] for k, v in m["geometry"].items()},
+        "parameters": robot.layout.as_dict(robot.p),
+        "parameter_units": {e: robot.layout.entries[e]["unit"] for e in robot.layout.names()},
+        "workspace": robot.workspace(),
+        "nseg_max": m["nseg_max"],
+        "newton_iters": m["newton_iters"],
+        "casadi_version": m["casadi_version"],
+        "functions": sorted(m["functions"]),
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(info["robot"])
+        for k, v in info["geometry"].items():
+            print(f"  {k:10s} {v}")
+        for k, v in info["parameters"].items():
+            print(f"  {k:10s} {v} {info['parameter_units'][k]}")
+        ws = info["workspace"]
+        print(f"workspace: vertical cylinder, centre {ws['centre']} m, radius {ws['radius']} m, "
+              f"height {ws['height']} m (reachable in the stroke, cond(J) < {ws['cond_max']})")
+        print(f"path table: at most {info['nseg_max']} segments; Newton iterations per step: {info['newton_iters']}")
+    return 0
+
+
+def _cmd_simulate(args):
+    from . import config as cfgmod
+    from .simulate import EXPERIMENTS, Simulation, summary
+
+    cfg = cfgmod.load(args.config) if args.config else {}
+    sim = Simulation(cfg, args.experiment, progress=not args.quiet)
+    log = sim.run()
+    if args.out:
+        out = FsPath(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out, **log)
+    files = []
+    if args.plot:
+        from . import plots
+
+        files = plots.figures(args.experiment, log, args.plot)
+    s = summary(log)
+    s.update({"experiment": args.experiment, "log": args.out, "plots": [str(f) for f in files]})
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        for k, v in s.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pfcgen", description="CasADi-generated path following and compliance "
+                                 "control (Bischof, Glueck, Kugi) for a DELTA robot with linear drives")
+    sub = ap.add_subparsers(dest="command", required=True)
+    g = sub.add_parser("generate", help="derive everything with CasADi and write C into generated/")
+    g.add_argument("--out", help="output folder (default: generated/)")
+    g.set_defaults(func=_cmd_generate)
+    b = sub.add_parser("build", help="compile generated/ into generated/libpfcgen.so")
+    b.add_argument("--cc", help="C compiler (default: $CC or gcc)")
+    b.add_argument("--opt", help="optimisation flag, e.g. -O3 (default -O2)")
+    b.set_defaults(func=_cmd_build)
+    i = sub.add_parser("info", help="robot parameters and workspace")
+    i.add_argument("--json", action="store_true", help="print JSON")
+    i.set_defaults(func=_cmd_info)
+    s = sub.add_parser("simulate", help="run one of the paper's experiments in closed loop")
+    s.add_argument("experiment", choices=["free-space", "compliance"])
+    s.add_argument("--config", help="TOML file overriding the experiment's defaults")
+    s.add_argument("--out", help="write the log (.npz)")
+    s.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_simulate)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except PfcgenError as exc:
+        print(f"pfcgen: error: {exc}", file=sys.stderr)
+        return 1
+    except subprocess.CalledProcessError as exc:
+        print(f"pfcgen: error: command failed ({exc.returncode}): {' '.join(map(str, exc.cmd))}", file=sys.stderr)
+        return 1
+    except FileNotFoundError as exc:
+        print(f"pfcgen: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""TOML configuration of a simulation run, checked against a schema (unknown keys are errors)."""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path as FsPath
+
+from .library import PfcgenError
+
+
+class ConfigError(PfcgenError):
+    pass
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _vec(n):
+    def check(v):
+        return isinstance(v, list) and len(v) == n and all(_num(x) for x in v)
+    check.__doc__ = f"a list of {n} finite numbers"
+    return check
+
+
+def _points(v):
+    return isinstance(v, list) and all(_vec(3)(p) for p in v)
+
+
+_points.__doc__ = "a list of [x, y, z] points (metres)"
+
+
+def _number(v):
+    return _num(v)
+
+
+_number.__doc__ = "a finite number"
+
+
+def _positive(v):
+    return _num(v) and v > 0
+
+
+_positive.__doc__ = "a positive number"
+
+
+def _bool(v):
+    return isinstance(v, bool)
+
+
+_bool.__doc__ = "true or false"
+
+
+def _mode(v):
+    return v in ("position", "compliance")
+
+
+_mode.__doc__ = '"position" or "compliance"'
+
+
+def _nonneg(v):
+    return _num(v) and v >= 0
+
+
+_nonneg.__doc__ = "a non-negative number"
+
+SCHEMA = {
+    "path": {"points": _points, "closed": _bool},
+    "reference": {"start": _number, "end": _number, "v_max": _positive, "t_acc": _positive, "t_start": _nonneg},
+    "initial": {"offset": _vec(3), "velocity": _nonneg},
+    "gains": {"a_eta": _vec(3), "a_xi": _vec(3)},
+    "plant": {"mass_error": _number, "stiction": _bool},
+    "simulation": {"duration": _positive, "Ts": _positive},
+    "control": {"mode": _mode, "tau_max": _positive, "alpha_max": _positive},
+    "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3)},
+    "workpiece": {"displacement": _vec(3), "groove_radius": _positive, "stiffness": _positive,
+                  "damping": _nonneg, "friction": _nonneg},
+    "sensor": {"noise": _nonneg, "cutoff": _positive, "seed": _nonneg},
+}
+
+
+def validate(cfg: dict, where: str = "config") -> dict:
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{where}: expected a table")
+    for section, body in cfg.items():
+        if section not in SCHEMA:
+            raise ConfigError(f"{where}: unknown section [{section}]; known: {', '.join(SCHEMA)}")
+        if not isinstance(body, dict):
+            raise ConfigError(f"{where}: [{section}] must be a table")
+        for key, value in body.items():
+            check = SCHEMA[section].get(key)
+            if check is None:
+                raise ConfigError(f"{where}: unknown key {key!r} in [{section}]; known: {', '.join(SCHEMA[section])}")
+            if not check(value):
+                raise ConfigError(f"{where}: [{section}] {key} = {value!r} must be {check.__doc__}")
+    return cfg
+
+
+def load(path) -> dict:
+    p = FsPath(path)
+    if not p.exists():
+        raise ConfigError(f"config file {p} not found")
+    try:
+        cfg = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return validate(cfg, str(p))
+
+
+def merge(base: dict, override: dict) -> dict:
+    out = {k: dict(v) for k, v in base.items()}
+    for section, body in override.items():
+        out.setdefault(section, {}).update(body)
+    return out

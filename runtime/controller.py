@@ -1,0 +1,140 @@
+"""The thin runtime around the generated control step pfc_step.
+
+The controller state x (the one explicit state vector of the generated step) lives
+in a numpy buffer; `step` writes the measurements into the preallocated input
+buffers, calls the C function once and swaps x_next into x. No allocation per step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .library import CFunction, Layout, PfcgenError, fault_mask, status_names
+from .path import Path
+from .robot import DeltaRobot
+
+MODES = {"position": 0.0, "compliance": 1.0}
+
+
+class ControllerError(PfcgenError):
+    pass
+
+
+def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
+    """Reject gains for which (49) or (36) is not exponentially stable, and bad impedances."""
+    for name in ("a_eta", "a_xi"):
+        a0, a1, a2 = p_ctrl[layout.slice(name)]
+        # s^3 + a2 s^2 + a1 s + a0 is Hurwitz iff all a > 0 and a2 a1 > a0 (Routh)
+        if not (a0 > 0 and a1 > 0 and a2 > 0 and a2 * a1 > a0):
+            raise ControllerError(f"gains {name} = ({a0:g}, {a1:g}, {a2:g}) make (49) unstable: need all "
+                                  f"{name}_j > 0 and {name}_2 * {name}_1 > {name}_0")
+    for name in ("m_d", "d_d", "k_d"):
+        vals = p_ctrl[layout.slice(name)]
+        if not np.all(vals > 0):
+            raise ControllerError(f"impedance parameters {name} = {vals.tolist()} must all be positive (35)")
+    Ts = p_ctrl[layout.index("Ts")]
+    if not (0 < Ts <= 0.1):
+        raise ControllerError(f"sampling time Ts = {Ts} s must be in (0, 0.1]")
+    amax = p_ctrl[layout.index("alpha_max")]
+    if not (0 < amax < 1):
+        raise ControllerError(f"alpha_max = {amax} must be in (0, 1) (feasible neighbourhood (12))")
+
+
+class Controller:
+    """Path following (49) or compliance (35)/(36) control on `path` for `robot`.
+
+    Keyword arguments override entries of the p_ctrl layout by name (e.g. Ts=1e-3,
+    a_eta=(...), k_d=(...), mode="compliance").
+    """
+
+    def __init__(self, robot: DeltaRobot, path: Path, **params):
+        self.robot, self.path = robot, path
+        self._step = CFunction("pfc_step")
+        self._init = CFunction("pfc_init")
+        self.layout = Layout("p_ctrl")
+        self.state_layout = Layout("x")
+        self.diag_layout = Layout("diag")
+        self.ref_layout = Layout("ref")
+        p = self.layout.nominal()
+        for k, v in params.items():
+            if k == "mode":
+                if v not in MODES:
+                    raise ControllerError(f"mode must be one of {sorted(MODES)}, got {v!r}")
+                v = MODES[v]
+            if k not in self.layout.entries:
+                raise ControllerError(f"unknown controller parameter {k!r}; known: {', '.join(self.layout.names())}")
+            try:
+                p[self.layout.slice(k)] = v
+            except ValueError:
+                raise ControllerError(f"controller parameter {k!r} needs {self.layout.entries[k]['size']} values, got {v!r}") from None
+        check_gains(p, self.layout)
+        self.p_ctrl = p
+        s = self._step
+        s.input("p_ctrl")[:] = p
+        s.input("p_robot")[:] = robot.p
+        for name, arr in path.table().items():
+            s.input(name)[:] = arr
+            if name in self._init.input_names:
+                self._init.input(name)[:] = arr
+        self._init.input("p_ctrl")[:] = p
+        self._q, self._dq, self._f = s.input("q"), s.input("dq"), s.input("f_meas")
+        self._x, self._ref = s.input("x"), s.input("ref")
+        self._tau, self._x_next, self._diag = s.output("tau"), s.output("x_next"), s.output("diag")
+        self._status_i = self.diag_layout.index("status")
+        self._fault = fault_mask()
+
+    @property
+    def Ts(self) -> float:
+        return float(self.p_ctrl[self.layout.index("Ts")])
+
+    @property
+    def mode(self) -> str:
+        return "compliance" if self.p_ctrl[self.layout.index("mode")] > 0.5 else "position"
+
+    def reset(self, q) -> np.ndarray:
+        """Global initialisation (V-B 1) at configuration q: theta*_0, e_perp_0, eta1_0."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise ControllerError(f"reset needs a finite configuration q of 3 values, got {q.tolist()}")
+        self._init.input("q")[:] = q
+        self._init()
+        status = int(self._init.output("status")[0])
+        if status:
+            raise ControllerError(f"initialisation failed at q = {q.tolist()}: {', '.join(status_names(status))}")
+        self._x[:] = self._init.output("x0")
+        self._diag[:] = 0.0
+        return self._x
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._x
+
+    def step(self, q, dq, f_meas=None, ref=None) -> np.ndarray:
+        """One control step. `ref` is the REFERENCE layout (eta1, deta1, ddeta1, xi1, ...);
+        returns the drive forces (a buffer overwritten by the next step: copy to keep)."""
+        self._q[:] = q
+        self._dq[:] = dq
+        if f_meas is not None:
+            self._f[:] = f_meas
+        if ref is not None:
+            self._ref[:] = ref
+        self._step()
+        self._x[:] = self._x_next
+        return self._tau
+
+    @property
+    def diag(self) -> np.ndarray:
+        """The diagnostics vector of the last step (DIAG layout)."""
+        return self._diag
+
+    def diagnostics(self) -> dict:
+        d = self.diag_layout.as_dict(self._diag)
+        d["status_names"] = status_names(d["status"])
+        return d
+
+    @property
+    def status(self) -> int:
+        return int(self._diag[self._status_i])
+
+    @property
+    def faulted(self) -> bool:
+        return bool(self.status & self._fault)

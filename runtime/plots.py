@@ -1,0 +1,81 @@
+"""Figures like the paper's: Fig. 4/6 (path and output in 3-D), Fig. 5/7 (signals)."""
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _path3d(log, title, ax=None, extra=None):
+    fig = None
+    if ax is None:
+        fig = plt.figure(figsize=(6.5, 5.5))
+        ax = fig.add_subplot(projection="3d")
+    P = log["path_samples"]
+    ax.plot(P[:, 0], P[:, 1], P[:, 2], "k--", lw=1.2, label=r"path $\gamma$")
+    pts = log["path_points"]
+    ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=10, c="k", label="taught points")
+    if extra is not None:
+        extra(ax)
+    y = log["y"]
+    ax.plot(y[:, 0], y[:, 1], y[:, 2], "C0", lw=1.6, label="output $y$")
+    ax.scatter(*y[0], c="C3", s=25, label="start")
+    ax.set_xlabel("x / m")
+    ax.set_ylabel("y / m")
+    ax.set_zlabel("z / m")
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def free_space_figures(log: dict, outdir) -> list[FsPath]:
+    out = FsPath(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    fig = _path3d(log, "Path following in free space (cf. Fig. 4)")
+    files.append(out / "fig4_path_3d.png")
+    fig.savefig(files[-1], dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+    t = log["t"]
+    fig, ax = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    ax[0, 0].plot(t, log["eta1"], label=r"$\eta_1$")
+    ax[0, 0].plot(t, log["eta1_ref"], "--", label=r"$\eta_1^p$")
+    ax[0, 0].set_ylabel("m")
+    ax[1, 0].plot(t, 1e3 * log["xi1"], label=r"$\xi_1$")
+    ax[1, 0].plot(t, 1e3 * log["xi3"], label=r"$\xi_3$")
+    ax[1, 0].set_ylabel("mm")
+    for i, lab in enumerate((r"$v_\parallel$", r"$v_\perp$", r"$v_{\perp 2}$")):
+        ax[2, 0].plot(t, log["v"][:, i], label=lab)
+    ax[2, 0].set_ylabel(r"m/s$^2$")
+    for i in range(3):
+        ax[0, 1].plot(t, log["q"][:, i], label=f"$q_{i + 1}$")
+        ax[1, 1].plot(t, log["dq"][:, i], label=rf"$\dot q_{i + 1}$")
+        ax[2, 1].plot(t, log["tau"][:, i], label=rf"$\tau_{{q,{i + 1}}}$")
+    ax[0, 1].set_ylabel("m")
+    ax[1, 1].set_ylabel("m/s")
+    ax[2, 1].set_ylabel("N")
+    for a in ax.ravel():
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, loc="best")
+    for a in ax[-1]:
+        a.set_xlabel("t / s")
+    # inset-free zoom: limit the transversal plot to the interesting range after convergence
+    fig.suptitle("Path following in free space (cf. Fig. 5)")
+    fig.tight_layout()
+    files.append(out / "fig5_signals.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    return files
+
+
+def figures(experiment: str, log: dict, outdir) -> list[FsPath]:
+    if experiment == "free-space":
+        return free_space_figures(log, outdir)
+    from .plots_compliance import compliance_figures
+
+    return compliance_figures(log, outdir)

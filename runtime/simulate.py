@@ -1,0 +1,223 @@
+"""Closed-loop simulation of the paper's experiments: controller step and plant, both generated.
+
+Per control period Ts: reference (pfc_reference), controller (pfc_step) with the
+measured force, then the plant (plant_step: RK4 sub-steps, zero-order hold on tau).
+Every buffer is allocated before the loop.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from . import config as cfgmod
+from .controller import Controller
+from .library import CFunction, Layout, PfcgenError
+from .path import Path
+from .robot import DeltaRobot
+
+# Built-in "complex" taught path of experiment 1: a rising arc, a straight part along +y,
+# and a second, tighter curve (inside the workspace cylinder of `pfcgen info`).
+_arc1 = [(0.1 * np.cos(a), 0.1 * np.sin(a), 0.10 + 0.03 * (a + 2.2) / 2.2) for a in np.linspace(-2.2, 0.0, 7)]
+_straight = [(0.1, y, 0.13) for y in (0.025, 0.05, 0.075)]
+_arc2 = [(0.1 - 0.05 + 0.05 * np.cos(a), 0.075 + 0.05 * np.sin(a), 0.13 + 0.04 * a / np.pi)
+         for a in np.linspace(np.pi / 5, np.pi, 5)]
+COMPLEX_PATH = [list(map(float, p)) for p in _arc1 + _straight + _arc2]
+
+FREE_SPACE = {
+    "path": {"points": COMPLEX_PATH, "closed": False},
+    "reference": {"start": 0.022, "end": 0.31, "v_max": 0.1, "t_acc": 0.5, "t_start": 0.5},
+    "initial": {"offset": [0.0, 0.012, -0.008], "velocity": 0.0},
+    "gains": {},
+    "plant": {"mass_error": 0.0, "stiction": False},
+    "simulation": {"duration": 4.5, "Ts": 1e-3},
+    "control": {"mode": "position"},
+}
+
+EXPERIMENTS = {"free-space": FREE_SPACE}
+
+
+class Progress:
+    """A one-line progress bar on stderr for runs longer than a few seconds."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, min_seconds: float = 2.0):
+        self.total, self.label, self.enabled = total, label, enabled
+        self.t0 = time.perf_counter()
+        self.min_seconds = min_seconds
+        self.last = -1
+        self.tty = sys.stderr.isatty()
+
+    def update(self, k: int) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * (k + 1) / self.total)
+        if pct == self.last or time.perf_counter() - self.t0 < self.min_seconds and pct < 100:
+            return
+        if not self.tty and pct % 10 and pct < 100:
+            return
+        self.last = pct
+        bar = "#" * (pct // 4) + "-" * (25 - pct // 4)
+        if self.tty:
+            end = "\n" if pct >= 100 else ""
+            sys.stderr.write(f"\r{self.label} [{bar}] {pct:3d}%{end}")
+        else:
+            sys.stderr.write(f"{self.label} {pct:3d}%\n")
+        sys.stderr.flush()
+
+
+def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
+    """The plant's p_robot: masses scaled by 1 + mass_error, Stribeck friction if stiction."""
+    from .library import meta
+
+    p = robot.p.copy()
+    lay = robot.layout
+    e = float(plant_cfg.get("mass_error", 0.0))
+    if not e > -1:
+        raise PfcgenError(f"[plant] mass_error = {e} must be greater than -1")
+    for name in ("m_slide", "m_plate"):
+        p[lay.index(name)] *= 1 + e
+    if plant_cfg.get("stiction", False):
+        for name, value in meta()["stiction"].items():
+            p[lay.index(name)] = value
+    return p
+
+
+class Simulation:
+    """One closed-loop run; `run()` returns the log as a dict of arrays (one row per step)."""
+
+    def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True):
+        self.cfg = cfgmod.merge(EXPERIMENTS[experiment], cfg)
+        cfgmod.validate(self.cfg)
+        self.experiment = experiment
+        self.progress = progress
+        c = self.cfg
+        self.robot = DeltaRobot()
+        self.path = Path.from_points(c["path"]["points"], c["path"].get("closed", False))
+        self._check_path_in_workspace()
+        ctrl_params = {"Ts": c["simulation"].get("Ts", 1e-3), **{k: tuple(v) for k, v in c.get("gains", {}).items()}}
+        for key in ("mode", "tau_max", "alpha_max"):
+            if key in c.get("control", {}):
+                ctrl_params[key] = c["control"][key]
+        ctrl_params.update(self._impedance_params())
+        self.ctrl = Controller(self.robot, self.path, **ctrl_params)
+        self.Ts = self.ctrl.Ts
+        self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
+        self.plant = CFunction("plant_step")
+        self.reference = CFunction("pfc_reference")
+        pref = Layout("p_ref")
+        p = pref.nominal()
+        for k, v in c["reference"].items():
+            p[pref.index(k)] = v
+        self.reference.input("p_ref")[:] = p
+        self.reference.input("t")[:] = 0.0
+        self.reference()
+        self.t_end_motion = float(self.reference.output("t_end")[0])
+
+    def _impedance_params(self) -> dict:
+        imp = self.cfg.get("impedance", {})
+        out = {}
+        if "m" in imp:
+            out["m_d"] = tuple(imp["m"])
+        if "k" in imp:
+            out["k_d"] = tuple(imp["k"])
+        if "d" in imp:
+            out["d_d"] = tuple(imp["d"])
+        elif "zeta" in imp or "m" in imp or "k" in imp:
+            lay = Layout("p_ctrl")
+            nom = lay.nominal()
+            m = np.array(out.get("m_d", nom[lay.slice("m_d")]))
+            k = np.array(out.get("k_d", nom[lay.slice("k_d")]))
+            zeta = imp.get("zeta", 5.0)
+            out["d_d"] = tuple(2 * zeta * np.sqrt(np.abs(m * k)))  # d = 2 zeta sqrt(m k), Table II
+        return out
+
+    def _check_path_in_workspace(self):
+        ws = self.robot.workspace()
+        th, pts = self.path.sample(200)
+        for i, p in enumerate(self.path.points):
+            if not self.robot.in_workspace(p, ws):
+                raise PfcgenError(f"path point {i} = {np.round(p, 4).tolist()} is outside the workspace "
+                                  f"(cylinder centre {ws['centre']}, radius {ws['radius']} m, height {ws['height']} m)")
+        for t, p in zip(th, pts):
+            ok, why = self.robot.reachable(p)
+            if not ok:
+                raise PfcgenError(f"the path at theta = {t:.4f} ({np.round(p, 4).tolist()}) is not reachable: {why}")
+
+    def initial_state(self):
+        c = self.cfg
+        eta_start = c["reference"]["start"]
+        # parameter of the reference start point: invert the arc length on the knot table
+        th = np.linspace(self.path.theta_0, self.path.theta_end, 4001)
+        s = self.path.arc_length_at(th)
+        theta0 = float(np.interp(eta_start, s, th))
+        y0 = self.path.evaluate(theta0) + np.asarray(c["initial"]["offset"], dtype=float)
+        q0 = self.robot.ik(y0)
+        v0 = float(c["initial"].get("velocity", 0.0))
+        dq0 = np.linalg.solve(self.robot.jacobian(q0), v0 * self.path.evaluate(theta0, 1) /
+                              np.linalg.norm(self.path.evaluate(theta0, 1))) if v0 else np.zeros(3)
+        return q0, dq0
+
+    def run(self) -> dict:
+        c = self.cfg
+        Ts = self.Ts
+        n = int(round(c["simulation"]["duration"] / Ts))
+        q0, dq0 = self.initial_state()
+        ctrl, plant, ref = self.ctrl, self.plant, self.reference
+        ctrl.reset(q0)
+        q, dq = plant.input("q"), plant.input("dq")
+        q[:], dq[:] = q0, dq0
+        plant.input("p_robot")[:] = self.p_plant
+        plant.input("dt")[:] = Ts
+        plant.input("f_ext")[:] = 0.0
+        tau_in = plant.input("tau")
+        q_next, dq_next = plant.output("q_next"), plant.output("dq_next")
+        t_in, eta_ref = ref.input("t"), ref.output("eta1_ref")
+        ref_vec = np.zeros(Layout("ref").size)
+        f_meas = np.zeros(3)
+        dl = ctrl.diag_layout
+        log = {
+            "t": np.arange(n) * Ts, "q": np.zeros((n, 3)), "dq": np.zeros((n, 3)), "tau": np.zeros((n, 3)),
+            "y": np.zeros((n, 3)), "theta": np.zeros(n), "eta1": np.zeros(n), "eta1_ref": np.zeros(n),
+            "xi1": np.zeros(n), "xi3": np.zeros(n), "alpha": np.zeros(n), "status": np.zeros(n, dtype=np.int64),
+            "v": np.zeros((n, 3)), "eta2": np.zeros(n), "diag": np.zeros((n, dl.size)),
+        }
+        diag = ctrl.diag
+        bar = Progress(n, f"simulate {self.experiment}", self.progress)
+        for k in range(n):
+            t_in[0] = k * Ts
+            ref()
+            ref_vec[:3] = eta_ref
+            tau = ctrl.step(q, dq, f_meas, ref_vec)
+            log["q"][k], log["dq"][k], log["tau"][k] = q, dq, tau
+            log["diag"][k] = diag
+            tau_in[:] = tau
+            plant()
+            q[:], dq[:] = q_next, dq_next
+            log["eta1_ref"][k] = eta_ref[0]
+            bar.update(k)
+        D = log.pop("diag")
+        for name, key in (("theta_star", "theta"), ("eta1", "eta1"), ("xi1", "xi1"), ("xi3", "xi3"),
+                          ("alpha", "alpha"), ("eta2", "eta2")):
+            log[key] = D[:, dl.index(name)]
+        log["status"] = D[:, dl.index("status")].astype(np.int64)
+        log["v"] = D[:, dl.slice("v")]
+        log["y"] = D[:, dl.slice("y")]
+        log["xi2"] = D[:, dl.index("xi2")]
+        log["xi4"] = D[:, dl.index("xi4")]
+        log["path_samples"] = self.path.sample(400)[1]
+        log["path_points"] = self.path.points
+        return log
+
+
+def summary(log: dict, t_settle: float = 0.5) -> dict:
+    late = log["t"] >= t_settle
+    return {
+        "steps": int(len(log["t"])),
+        "eta1_final": float(log["eta1"][-1]),
+        "eta1_ref_final": float(log["eta1_ref"][-1]),
+        "max_abs_xi1_after_settle": float(np.max(np.abs(log["xi1"][late]))),
+        "max_abs_xi3_after_settle": float(np.max(np.abs(log["xi3"][late]))),
+        "max_abs_tau": float(np.max(np.abs(log["tau"]))),
+        "status_any": int(np.bitwise_or.reduce(log["status"])),
+    }
