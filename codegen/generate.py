@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -197,6 +198,23 @@ def header(functions):
     ])
 
 
+_DEF = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )?[A-Za-z_][\w \*]*?\b(\w+)\(([^()]*)\) \{$")
+
+
+def silence_unused_parameters(src: str) -> str:
+    """CasADi's C passes every function the same arguments whether it uses them or not;
+    mark each parameter used so the sources compile with -Wall -Wextra -Werror."""
+    out = []
+    for line in src.splitlines():
+        out.append(line)
+        m = _DEF.match(line)
+        if not m or m.group(2).strip() in ("", "void"):
+            continue
+        names = [re.findall(r"\w+", a)[-1] for a in m.group(2).split(",")]
+        out.append("  " + " ".join(f"(void){n};" for n in names))
+    return "\n".join(out) + "\n"
+
+
 def generate(outdir: Path, verbose: bool = True) -> list[str]:
     outdir.mkdir(parents=True, exist_ok=True)
     functions = all_functions()
@@ -209,6 +227,8 @@ def generate(outdir: Path, verbose: bool = True) -> list[str]:
         gen.generate()
     finally:
         os.chdir(cwd)
+    c_file = outdir / f"{BASENAME}.c"
+    c_file.write_text(silence_unused_parameters(c_file.read_text()))
     (outdir / "pfcgen.h").write_text(header(functions))
     (outdir / "pfcgen_meta.json").write_text(json.dumps(meta(functions), indent=1, sort_keys=True) + "\n")
     names = [f.name() for f in functions]

@@ -36,8 +36,9 @@ def eta1_reference(t, p):
     t_cruise = (dist - v * ta) / v
     t_total = 2 * ta + t_cruise
     tau = t - t0
-    u_acc = ca.fmin(ca.fmax(tau / ta, 0.0), 1.0)
-    u_dec = ca.fmin(ca.fmax((t_total - tau) / ta, 0.0), 1.0)
+    # no clamping of u: a clamp at a phase boundary would zero the derivatives there
+    u_acc = tau / ta
+    u_dec = (t_total - tau) / ta
     s = ca.if_else(tau <= 0, 0.0,
         ca.if_else(tau < ta, _ramp_distance(u_acc, v, ta),
         ca.if_else(tau < ta + t_cruise, v * ta / 2 + v * (tau - ta),

@@ -46,7 +46,13 @@ def library() -> ctypes.CDLL:
     path = generated_dir() / LIBRARY_NAME
     if not path.exists():
         raise LibraryMissing(f"{path} not found: run `make build` (or `pfcgen build`) first")
-    return ctypes.CDLL(str(path))
+    lib = ctypes.CDLL(str(path))
+    size = lib.pfcgen_functions_casadi_int_size()
+    expected = ctypes.sizeof(_INT_TYPES[meta()["casadi_int"]])
+    if size != expected:  # a casadi_int mismatch corrupts every iw buffer (CasADi issue #2616)
+        raise LibraryMissing(f"{path} was built with sizeof(casadi_int) = {size}, the runtime expects {expected}: "
+                             "regenerate and rebuild (`make clean build`)")
+    return lib
 
 
 def casadi_int():
