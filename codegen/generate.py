@@ -18,7 +18,7 @@ import casadi as ca
 
 from .functions import function
 
-from . import delta_robot, plant, reference, step
+from . import contact, delta_robot, plant, reference, step
 from .frame import e_perp_prime
 from .layout import (CASADI_INT, CONTROL, DIAG, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS,
                      REFERENCE, STATE, STATUS_BITS, fault_mask)
@@ -93,7 +93,8 @@ def meta(functions):
         "newton_iters": NEWTON_ITERS,
         "plant_substeps": PLANT_SUBSTEPS,
         "layouts": {lay.name: lay.to_json() for lay in
-                    (STATE, REFERENCE, CONTROL, PATH_INFO, DIAG, delta_robot.ROBOT, reference.REF_PARAMS)},
+                    (STATE, REFERENCE, CONTROL, PATH_INFO, DIAG, delta_robot.ROBOT, reference.REF_PARAMS,
+                     contact.CONTACT)},
         "status_bits": {n: {"bit": b, "fault": f, "doc": d} for n, (b, f, d) in STATUS_BITS.items()},
         "fault_mask": fault_mask(),
         "geometry": geometry,
@@ -137,7 +138,8 @@ def _layout_doc(lay, prefix):
 def header(functions):
     doc, defs = [], []
     for lay, pre in ((STATE, "PFC_X"), (REFERENCE, "PFC_REF"), (CONTROL, "PFC_P"), (PATH_INFO, "PFC_PATH_INFO"),
-                     (DIAG, "PFC_DIAG"), (delta_robot.ROBOT, "PFC_ROBOT"), (reference.REF_PARAMS, "PFC_PREF")):
+                     (DIAG, "PFC_DIAG"), (delta_robot.ROBOT, "PFC_ROBOT"), (reference.REF_PARAMS, "PFC_PREF"),
+                     (contact.CONTACT, "PFC_CONTACT")):
         d, f = _layout_doc(lay, pre)
         doc += d + [" *"]
         defs += f + [""]

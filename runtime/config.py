@@ -73,8 +73,8 @@ SCHEMA = {
     "simulation": {"duration": _positive, "Ts": _positive},
     "control": {"mode": _mode, "tau_max": _positive, "alpha_max": _positive},
     "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3)},
-    "workpiece": {"displacement": _vec(3), "groove_radius": _positive, "stiffness": _positive,
-                  "damping": _nonneg, "friction": _nonneg},
+    "workpiece": {"displacement": _vec(3), "r_ball": _positive, "r_groove": _positive, "k_shell": _positive,
+                  "d_shell": _nonneg, "mu": _nonneg},
     "sensor": {"noise": _nonneg, "cutoff": _positive, "seed": _nonneg},
 }
 

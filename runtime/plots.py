@@ -73,9 +73,59 @@ def free_space_figures(log: dict, outdir) -> list[FsPath]:
     return files
 
 
+def compliance_figures(log: dict, outdir) -> list[FsPath]:
+    out = FsPath(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    d = np.asarray(log["displacement"])
+
+    def notch(ax):
+        P = log["path_samples"] + d
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], color="C2", lw=3, alpha=0.5, label="notch (displaced)")
+
+    fig = _path3d(log, "Compliant path following in a displaced notch (cf. Fig. 6)", extra=notch)
+    files.append(out / "fig6_path_3d.png")
+    fig.savefig(files[-1], dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+    t = log["t"]
+    fig, ax = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    ax[0, 0].plot(t, log["eta1_d"], "--", label=r"$\eta_1^d$")
+    ax[0, 0].plot(t, log["eta1_p"], label=r"$\eta_1^p$")
+    ax[0, 0].plot(t, log["eta1"], ":", label=r"$\eta_1$")
+    ax[0, 0].set_ylabel("m")
+    ax[1, 0].plot(t, 1e3 * log["xi1"], label=r"$\xi_1$")
+    ax[1, 0].plot(t, 1e3 * log["xi1_p"], "--", label=r"$\xi_1^p$")
+    ax[1, 0].plot(t, 1e3 * log["xi3"], label=r"$\xi_3$")
+    ax[1, 0].plot(t, 1e3 * log["xi3_p"], "--", label=r"$\xi_3^p$")
+    ax[1, 0].set_ylabel("mm")
+    ax[2, 0].plot(t, 1e3 * (log["xi1"] - log["xi1_p"]), label=r"$\xi_1 - \xi_1^p$")
+    ax[2, 0].plot(t, 1e3 * (log["xi3"] - log["xi3_p"]), label=r"$\xi_3 - \xi_3^p$")
+    ax[2, 0].plot(t, 1e3 * (log["eta1"] - log["eta1_p"]), label=r"$\eta_1 - \eta_1^p$")
+    ax[2, 0].set_ylabel("inner-loop error / mm")
+    for i, lab in enumerate((r"$\tau_\parallel$", r"$\tau_\perp$", r"$\tau_{\perp 2}$")):
+        ax[0, 1].plot(t, log["f_proj"][:, i], label=lab)
+    ax[0, 1].set_ylabel("projected force / N")
+    ax[1, 1].plot(t, np.linalg.norm(log["f_contact"], axis=1), label=r"$|f_{contact}|$")
+    ax[1, 1].plot(t, np.linalg.norm(log["f_meas"], axis=1), "--", label=r"$|f_{meas}|$ (sensor)")
+    ax[1, 1].set_ylabel("N")
+    for i in range(3):
+        ax[2, 1].plot(t, log["tau"][:, i], label=rf"$\tau_{{q,{i + 1}}}$")
+    ax[2, 1].set_ylabel("drive force / N")
+    for a in ax.ravel():
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, loc="best")
+    for a in ax[-1]:
+        a.set_xlabel("t / s")
+    fig.suptitle("Compliant path following (cf. Fig. 7)")
+    fig.tight_layout()
+    files.append(out / "fig7_signals.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    return files
+
+
 def figures(experiment: str, log: dict, outdir) -> list[FsPath]:
     if experiment == "free-space":
         return free_space_figures(log, outdir)
-    from .plots_compliance import compliance_figures
-
     return compliance_figures(log, outdir)

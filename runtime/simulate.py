@@ -35,7 +35,24 @@ FREE_SPACE = {
     "control": {"mode": "position"},
 }
 
-EXPERIMENTS = {"free-space": FREE_SPACE}
+# Taught notch path of experiment 2: a horizontal arc of 280 degrees (0.54 m) at z = 0.10 m.
+NOTCH_PATH = [[float(0.11 * np.cos(a)), float(0.11 * np.sin(a)), 0.10]
+              for a in np.radians(np.arange(-140.0, 141.0, 20.0))]
+
+COMPLIANCE = {
+    "path": {"points": NOTCH_PATH, "closed": False},
+    "reference": {"start": 0.02, "end": 0.49, "v_max": 0.5, "t_acc": 0.3, "t_start": 0.3},
+    "initial": {"velocity": 0.0},
+    "gains": {},
+    "plant": {"mass_error": 0.0, "stiction": False},
+    "simulation": {"duration": 2.0, "Ts": 1e-3},
+    "control": {"mode": "compliance"},
+    "impedance": {"zeta": 5.0},
+    "workpiece": {"displacement": [-0.0025, 0.0055, 0.0]},
+    "sensor": {"noise": 0.0, "cutoff": 200.0, "seed": 0},
+}
+
+EXPERIMENTS = {"free-space": FREE_SPACE, "compliance": COMPLIANCE}
 
 
 class Progress:
@@ -103,6 +120,7 @@ class Simulation:
         self.ctrl = Controller(self.robot, self.path, **ctrl_params)
         self.Ts = self.ctrl.Ts
         self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
+        self.p_contact = self.contact_parameters()
         self.plant = CFunction("plant_step")
         self.reference = CFunction("pfc_reference")
         pref = Layout("p_ref")
@@ -113,6 +131,21 @@ class Simulation:
         self.reference.input("t")[:] = 0.0
         self.reference()
         self.t_end_motion = float(self.reference.output("t_end")[0])
+
+    def contact_parameters(self) -> np.ndarray:
+        lay = Layout("p_contact")
+        p = lay.nominal()
+        wp = self.cfg.get("workpiece")
+        p[lay.index("enabled")] = 1.0 if wp is not None else 0.0
+        for k, v in (wp or {}).items():
+            p[lay.slice(k)] = v
+        sensor = self.cfg.get("sensor", {})
+        if "cutoff" in sensor:
+            p[lay.index("cutoff")] = sensor["cutoff"]
+        if p[lay.index("r_groove")] <= p[lay.index("r_ball")]:
+            raise PfcgenError(f"[workpiece] r_groove = {p[lay.index('r_groove')]} must be larger than "
+                              f"r_ball = {p[lay.index('r_ball')]}")
+        return p
 
     def _impedance_params(self) -> dict:
         imp = self.cfg.get("impedance", {})
@@ -151,7 +184,10 @@ class Simulation:
         th = np.linspace(self.path.theta_0, self.path.theta_end, 4001)
         s = self.path.arc_length_at(th)
         theta0 = float(np.interp(eta_start, s, th))
-        y0 = self.path.evaluate(theta0) + np.asarray(c["initial"]["offset"], dtype=float)
+        offset = c["initial"].get("offset")
+        if offset is None:  # with a workpiece: the ball starts seated in the (displaced) notch
+            offset = c.get("workpiece", {}).get("displacement", [0.0, 0.0, 0.0])
+        y0 = self.path.evaluate(theta0) + np.asarray(offset, dtype=float)
         q0 = self.robot.ik(y0)
         v0 = float(c["initial"].get("velocity", 0.0))
         dq0 = np.linalg.solve(self.robot.jacobian(q0), v0 * self.path.evaluate(theta0, 1) /
@@ -168,19 +204,27 @@ class Simulation:
         q, dq = plant.input("q"), plant.input("dq")
         q[:], dq[:] = q0, dq0
         plant.input("p_robot")[:] = self.p_plant
+        plant.input("p_contact")[:] = self.p_contact
+        for name, arr in self.path.table().items():
+            if name in plant.input_names:
+                plant.input(name)[:] = arr
+        plant.input("theta_c")[:] = ctrl.state[ctrl.state_layout.index("theta_star")]
         plant.input("dt")[:] = Ts
         plant.input("f_ext")[:] = 0.0
-        tau_in = plant.input("tau")
-        q_next, dq_next = plant.output("q_next"), plant.output("dq_next")
+        plant.input("f_sensor")[:] = 0.0
+        tau_in, theta_c, f_sensor, f_noise = (plant.input(k) for k in ("tau", "theta_c", "f_sensor", "f_noise"))
+        q_next, dq_next, th_next, f_meas, f_contact = plant.outputs
+        sensor = c.get("sensor", {})
+        noise_std = float(sensor.get("noise", 0.0))
+        noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 3))
+                 if noise_std > 0 else None)
         t_in, eta_ref = ref.input("t"), ref.output("eta1_ref")
         ref_vec = np.zeros(Layout("ref").size)
-        f_meas = np.zeros(3)
         dl = ctrl.diag_layout
         log = {
             "t": np.arange(n) * Ts, "q": np.zeros((n, 3)), "dq": np.zeros((n, 3)), "tau": np.zeros((n, 3)),
-            "y": np.zeros((n, 3)), "theta": np.zeros(n), "eta1": np.zeros(n), "eta1_ref": np.zeros(n),
-            "xi1": np.zeros(n), "xi3": np.zeros(n), "alpha": np.zeros(n), "status": np.zeros(n, dtype=np.int64),
-            "v": np.zeros((n, 3)), "eta2": np.zeros(n), "diag": np.zeros((n, dl.size)),
+            "eta1_ref": np.zeros(n), "f_meas": np.zeros((n, 3)), "f_contact": np.zeros((n, 3)),
+            "diag": np.zeros((n, dl.size)),
         }
         diag = ctrl.diag
         bar = Progress(n, f"simulate {self.experiment}", self.progress)
@@ -188,25 +232,30 @@ class Simulation:
             t_in[0] = k * Ts
             ref()
             ref_vec[:3] = eta_ref
-            tau = ctrl.step(q, dq, f_meas, ref_vec)
+            tau = ctrl.step(q, dq, f_sensor, ref_vec)  # the sensor's value at sample k
             log["q"][k], log["dq"][k], log["tau"][k] = q, dq, tau
+            log["f_meas"][k], log["f_contact"][k] = f_sensor, f_contact
             log["diag"][k] = diag
-            tau_in[:] = tau
-            plant()
-            q[:], dq[:] = q_next, dq_next
             log["eta1_ref"][k] = eta_ref[0]
+            tau_in[:] = tau
+            if noise is not None:
+                f_noise[:] = noise[k]
+            plant()
+            q[:], dq[:], theta_c[:], f_sensor[:] = q_next, dq_next, th_next, f_meas
             bar.update(k)
         D = log.pop("diag")
-        for name, key in (("theta_star", "theta"), ("eta1", "eta1"), ("xi1", "xi1"), ("xi3", "xi3"),
-                          ("alpha", "alpha"), ("eta2", "eta2")):
+        for name, key in (("theta_star", "theta"), ("eta1", "eta1"), ("eta2", "eta2"), ("xi1", "xi1"),
+                          ("xi2", "xi2"), ("xi3", "xi3"), ("xi4", "xi4"), ("alpha", "alpha"),
+                          ("eta1_p", "eta1_p"), ("xi1_p", "xi1_p"), ("xi3_p", "xi3_p")):
             log[key] = D[:, dl.index(name)]
         log["status"] = D[:, dl.index("status")].astype(np.int64)
-        log["v"] = D[:, dl.slice("v")]
-        log["y"] = D[:, dl.slice("y")]
-        log["xi2"] = D[:, dl.index("xi2")]
-        log["xi4"] = D[:, dl.index("xi4")]
+        for name in ("v", "y", "f_proj", "e_par", "e_perp2"):
+            log[name] = D[:, dl.slice(name)]
+        log["eta1_d"] = log["eta1_ref"]
         log["path_samples"] = self.path.sample(400)[1]
         log["path_points"] = self.path.points
+        log["displacement"] = self.p_contact[Layout("p_contact").slice("displacement")]
+        log["contact_enabled"] = np.array(self.p_contact[Layout("p_contact").index("enabled")])
         return log
 
 
