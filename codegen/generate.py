@@ -241,8 +241,8 @@ def generate(outdir: Path, verbose: bool = True) -> list[str]:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="pfcgen generate", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "generated"),
-                    help="output folder (default: generated/)")
+    ap.add_argument("--out", default=os.environ.get("PFCGEN_GENERATED", str(Path(__file__).resolve().parents[1] / "generated")),
+                    help="output folder (default: $PFCGEN_GENERATED or generated/)")
     args = ap.parse_args(argv)
     generate(Path(args.out))
     return 0

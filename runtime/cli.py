@@ -19,7 +19,9 @@ from .library import PfcgenError
 def _cmd_generate(args):
     from pfcgen.codegen.generate import generate
 
-    generate(FsPath(args.out) if args.out else FsPath(__file__).resolve().parents[1] / "generated")
+    from .library import generated_dir
+
+    generate(FsPath(args.out) if args.out else generated_dir())
     return 0
 
 
@@ -94,7 +96,7 @@ def parser() -> argparse.ArgumentParser:
                                  "control (Bischof, Glueck, Kugi) for a DELTA robot with linear drives")
     sub = ap.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="derive everything with CasADi and write C into generated/")
-    g.add_argument("--out", help="output folder (default: generated/)")
+    g.add_argument("--out", help="output folder (default: $PFCGEN_GENERATED or generated/)")
     g.set_defaults(func=_cmd_generate)
     b = sub.add_parser("build", help="compile generated/ into generated/libpfcgen.so")
     b.add_argument("--cc", help="C compiler (default: $CC or gcc)")
