@@ -6,6 +6,7 @@ line on stderr, no traceback), 2 bad command-line usage.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import subprocess
 import sys
@@ -14,6 +15,8 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from .library import PfcgenError
+
+PLUGIN_COMMANDS = ("embed", "bench")  # runtime/embed.py, runtime/bench.py
 
 
 def _cmd_generate(args):
@@ -113,6 +116,14 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_simulate)
+    for module in PLUGIN_COMMANDS:  # further subcommands, each module defines add_parser(sub)
+        try:
+            mod = importlib.import_module(f"pfcgen.runtime.{module}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"pfcgen.runtime.{module}":
+                raise
+            continue
+        mod.add_parser(sub)
     return ap
 
 
