@@ -15,6 +15,7 @@ from .library import PfcgenError, meta
 
 NEARLY_REPEATED = 1e-4  # consecutive points closer than this times the median chord are rejected
 REGULARITY_MIN = 1e-3  # min ||sigma'|| (chord-length parametrisation gives about 1)
+MIN_RADIUS = 1e-3  # m: a smaller radius of curvature is a cusp or kink (feasible neighbourhood alpha < 1 below 1 mm)
 _FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
 
 
@@ -167,22 +168,36 @@ class Path:
             edges = np.linspace(a, b, sub + 1)
             mids, halves = (edges[1:] + edges[:-1]) / 2, (edges[1:] - edges[:-1]) / 2
             th = (mids[:, None] + halves[:, None] * xg[None, :]).ravel()
-            t = th - a
-            d = sum((j * t ** (j - 1))[:, None] * self.coeffs[s, :, j] for j in range(1, 5))
+            d = self._segment_eval(s, th - a, 1)
             seg_len[s] = np.sum(np.linalg.norm(d, axis=1).reshape(sub, order) * wg[None, :] * halves[:, None])
         return np.concatenate([[0.0], np.cumsum(seg_len)])
 
+    def _segment_eval(self, s, t, der):
+        """der-th derivative of segment s's own polynomial at local coordinates t (no lookup)."""
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(t.shape + (3,))
+        for j in range(der, 5):
+            out += (_falling(j, der) * t ** (j - der))[..., None] * self.coeffs[s, :, j]
+        return out
+
     def _check_regular(self, samples=64):
         for s in range(self.n_seg):
-            th = np.linspace(self.knots[s], self.knots[s + 1], samples)
-            speed = np.linalg.norm(self.evaluate(th, 1), axis=1)
+            t = np.linspace(0.0, self.knots[s + 1] - self.knots[s], samples)
+            th = self.knots[s] + t
+            d1, d2 = self._segment_eval(s, t, 1), self._segment_eval(s, t, 2)
+            speed = np.linalg.norm(d1, axis=1)
             if not np.all(np.isfinite(speed)):
                 raise PathError(f"segment {s} of the path has non-finite coefficients")
             i = int(np.argmin(speed))
+            between = f"in segment {s} (between points {s} and {(s + 1) % len(self.points)})"
             if speed[i] < REGULARITY_MIN:
                 raise PathError(f"the path is not regular: |sigma'| = {speed[i]:.3g} at theta = {th[i]:.4g} "
-                                f"in segment {s} (between points {s} and {(s + 1) % len(self.points)}); "
-                                "a cusp or a reversal of direction")
+                                f"{between}; a cusp or a reversal of direction")
+            radius = speed ** 3 / np.maximum(np.linalg.norm(np.cross(d1, d2), axis=1), 1e-300)
+            i = int(np.argmin(radius))
+            if radius[i] < MIN_RADIUS:
+                raise PathError(f"the path is not regular: radius of curvature {radius[i]:.3g} m < {MIN_RADIUS} m "
+                                f"at theta = {th[i]:.4g} {between}; a cusp or a reversal of direction")
 
     def sample(self, n=400):
         th = np.linspace(self.theta_0, self.theta_end, n)

@@ -1,0 +1,36 @@
+"""Shared fixtures: the generated library must exist (`make build` or `pfcgen generate && pfcgen build`)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfcgen.runtime.path import Path
+from pfcgen.runtime.robot import DeltaRobot
+from pfcgen.runtime.simulate import COMPLEX_PATH, NOTCH_PATH
+
+
+@pytest.fixture(scope="session")
+def robot():
+    return DeltaRobot()
+
+
+@pytest.fixture(scope="session")
+def complex_path():
+    return Path.from_points(COMPLEX_PATH)
+
+
+@pytest.fixture(scope="session")
+def notch_path():
+    return Path.from_points(NOTCH_PATH)
+
+
+@pytest.fixture(scope="session")
+def closed_path():
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    pts = np.stack([0.09 * np.cos(a), 0.07 * np.sin(a), 0.14 + 0.02 * np.sin(2 * a)], axis=1)
+    return Path.from_points(pts, closed=True)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

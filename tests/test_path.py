@@ -1,0 +1,104 @@
+"""Quartic C^3 spline (47): interpolation, continuity at every knot, table, errors."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfcgen.runtime.library import CFunction, meta
+from pfcgen.runtime.path import Path, PathError
+from pfcgen.runtime.simulate import COMPLEX_PATH
+
+
+def _segment_poly(path, s, t, k):
+    """k-th derivative of segment s's own polynomial at local coordinate t (no lookup)."""
+    c = path.coeffs[s]
+    out = np.zeros(3)
+    for j in range(k, 5):
+        out += np.prod(range(j - k + 1, j + 1)) * t ** (j - k) * c[:, j]
+    return out
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_interpolates_points_and_is_c3_at_every_knot(closed):
+    a = np.linspace(0, 2 * np.pi, 9, endpoint=False)
+    pts = np.stack([0.1 * np.cos(a), 0.08 * np.sin(a), 0.14 + 0.02 * np.cos(3 * a)], axis=1)
+    p = Path.from_points(pts if closed else pts[:7], closed=closed)
+    n = p.n_seg
+    for s in range(n):
+        h = p.knots[s + 1] - p.knots[s]
+        assert np.allclose(_segment_poly(p, s, 0.0, 0), p.points[s], atol=1e-14)
+        assert np.allclose(_segment_poly(p, s, h, 0), p.points[(s + 1) % len(p.points)], atol=1e-13)
+    joints = range(n) if closed else range(n - 1)
+    for s in joints:
+        h = p.knots[s + 1] - p.knots[s]
+        for k in range(4):  # C^0..C^3
+            left = _segment_poly(p, s, h, k)
+            right = _segment_poly(p, (s + 1) % n, 0.0, k)
+            scale = max(1.0, np.max(np.abs(left)))
+            assert np.max(np.abs(left - right)) < 1e-9 * scale, f"derivative {k} jumps at knot {s + 1}"
+        # the fourth derivative is not continuous in general: the spline is exactly C^3
+    if not closed:
+        assert np.allclose(p.evaluate(p.theta_0, 2), 0, atol=1e-12)
+        assert np.allclose(p.evaluate(p.theta_end, 2), 0, atol=1e-10)
+
+
+def test_generated_path_eval_matches_numpy(complex_path, rng):
+    f = CFunction("path_eval")
+    t = complex_path.table()
+    for th in rng.uniform(complex_path.theta_0, complex_path.theta_end, 50):
+        outs = f.evaluate(th, t["path_knots"], t["path_coeffs"], t["path_info"])
+        for k in range(4):
+            assert np.allclose(outs[k], complex_path.evaluate(th, k), rtol=1e-12, atol=1e-12)
+
+
+def test_arc_length_table_against_dense_quadrature(complex_path):
+    th = np.linspace(complex_path.theta_0, complex_path.theta_end, 200001)
+    speed = np.linalg.norm(complex_path.evaluate(th, 1), axis=1)
+    dense = np.sum((speed[1:] + speed[:-1]) / 2 * np.diff(th))
+    assert abs(complex_path.length - dense) < 1e-9
+
+
+@pytest.mark.parametrize("points, closed, message", [
+    ([[0, 0, 0.1], [0.01, 0, 0.1]], False, "at least 3"),
+    ([[0, 0, 0.1], [0.05, 0, 0.1], [0.05, 0, 0.1], [0.1, 0.02, 0.1]], False, "points 1 and 2"),
+    ([[0, 0, 0.1], [0.05, 0, 0.1], [0.05 + 1e-9, 0, 0.1], [0.1, 0.02, 0.1]], False, "nearly repeated"),
+    ([[0, 0, 0.1], [0.05, float("nan"), 0.1], [0.1, 0.02, 0.1]], False, "point 1"),
+    ([[0, 0, 0.1], [0.05, 0, 0.1], [0.1, 0.02, float("inf")]], False, "point 2"),
+    ([[0, 0], [1, 1], [2, 2]], False, "shape"),
+])
+def test_bad_points_are_rejected_with_a_clear_error(points, closed, message):
+    with pytest.raises(PathError, match=message):
+        Path.from_points(points, closed=closed)
+
+
+def test_cusp_is_rejected_as_not_regular():
+    # going out and straight back: the interpolant must reverse direction, sigma' passes near zero
+    pts = [[0, 0, 0.1], [0.05, 0, 0.1], [0.1, 0, 0.1], [0.05, 1e-4, 0.1], [0.0, 2e-4, 0.1]]
+    with pytest.raises(PathError, match="not regular"):
+        Path.from_points(pts)
+
+
+def test_zero_derivative_is_rejected():
+    p = Path.from_points(COMPLEX_PATH)
+    coeffs = p.coeffs.copy()
+    coeffs[2, :, 1] = 0.0  # sigma'(theta_2) = 0
+    with pytest.raises(PathError, match="segment 2"):
+        Path(p.knots, coeffs, False, p.points)
+
+
+def test_too_many_segments_is_rejected():
+    n = meta()["nseg_max"] + 2
+    a = np.linspace(0, 4 * np.pi, n)
+    pts = np.stack([0.1 * np.cos(a), 0.1 * np.sin(a), 0.1 + 0.01 * a], axis=1)
+    with pytest.raises(PathError, match="compiled maximum"):
+        Path.from_points(pts)
+
+
+def test_table_layout(complex_path):
+    t = complex_path.table()
+    nmax = meta()["nseg_max"]
+    assert t["path_knots"].shape == (nmax + 1,) and np.all(np.diff(t["path_knots"]) > 0)
+    assert t["path_coeffs"].shape == (15 * nmax,)
+    s, a, j = 3, 1, 2
+    assert t["path_coeffs"][15 * s + 5 * a + j] == complex_path.coeffs[s, a, j]
+    assert len(complex_path.points) == len(COMPLEX_PATH)
