@@ -1,0 +1,315 @@
+"""`pfcgen embed DIR`: a standalone C folder that runs the closed loop of Simulation.run.
+
+The folder holds the generated C and headers, run_data.c/.h (every input of the run,
+written from the same Simulation setup as the Python runtime, as exact C99 hex floats),
+the loop core pfc_loop.c, a Linux main (periodic 1 kHz loop), a Cortex-M7 main with
+semihosting, and its own Makefile. Nothing in it needs Python.
+
+`pfcgen embed DIR --report` reads the objects that `make -C DIR analysis` builds and prints
+each target's code size and worst-case stack depth of pfc_step (and plant_step).
+"""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from .library import Layout, PfcgenError, generated_dir, meta
+
+TEMPLATE = FsPath(__file__).resolve().parent / "embed_template"
+GENERATED_FILES = ("pfcgen_functions.c", "pfcgen_functions.h", "pfcgen.h")
+TEMPLATE_FILES = ("main.c", "main_m7.c", "startup_m7.c", "mps2_an500.ld", "pfc_loop.c", "pfc_loop.h",
+                  "Makefile", "README.md")
+LOG_COLUMNS = ("t", "q0", "q1", "q2", "dq0", "dq1", "dq2", "tau0", "tau1", "tau2", "theta", "eta1", "xi1",
+               "xi3", "eta1_ref", "alpha", "f_meas0", "f_meas1", "f_meas2", "status")
+ANALYSIS_TARGETS = ("host", "aarch64", "m7")
+
+
+def c_double(v: float) -> str:
+    """An exact C99 literal of a double (hex float), so the C run starts bit for bit where Python does."""
+    v = float(v)
+    if not np.isfinite(v):
+        raise PfcgenError(f"run data must be finite, got {v}")
+    return "0.0" if v == 0.0 and not np.signbit(v) else v.hex()
+
+
+def _array(name: str, size_macro: str, values, names=None) -> str:
+    values = np.asarray(values, dtype=float).ravel()
+    lines = [f"const double {name}[{size_macro}] = {{"]
+    if names is not None:
+        for v, n in zip(values, names):
+            lines.append(f"  {c_double(v)},  /* {n} = {v!r} */")
+    else:
+        items = [c_double(v) for v in values]
+        for i in range(0, len(items), 4):
+            lines.append("  " + ", ".join(items[i:i + 4]) + ",")
+    lines.append("};")
+    return "\n".join(lines)
+
+
+def _entry_names(lay: Layout) -> list[str]:
+    out = []
+    for n, e in lay.entries.items():
+        out += [n] if e["size"] == 1 else [f"{n}[{i}]" for i in range(e["size"])]
+    return out
+
+
+def run_inputs(experiment: str = "free-space", cfg: dict | None = None) -> dict:
+    """Every input of the closed loop, from the same Simulation setup as `pfcgen simulate`."""
+    from .simulate import Simulation
+
+    sim = Simulation(cfg or {}, experiment, progress=False)
+    c = sim.cfg
+    n = int(round(c["simulation"]["duration"] / sim.Ts))
+    q0, dq0 = sim.initial_state()
+    sensor = c.get("sensor", {})
+    noise_std = float(sensor.get("noise", 0.0))
+    noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 3))
+             if noise_std > 0 else None)  # the same draw as Simulation.run
+    return {
+        "sim": sim, "experiment": experiment, "steps": n, "Ts": sim.Ts, "q0": q0, "dq0": dq0,
+        "p_ctrl": sim.ctrl.p_ctrl, "p_robot": sim.robot.p, "p_plant": sim.p_plant, "p_contact": sim.p_contact,
+        "p_ref": sim.reference.input("p_ref").copy(), "path": sim.path.table(), "noise": noise,
+    }
+
+
+def run_data_sources(inp: dict) -> tuple[str, str]:
+    m = meta()
+    nmax = m["nseg_max"]
+    sizes = {"p_ctrl": ("PFC_P_SIZE", "p_ctrl"), "p_robot": ("PFC_ROBOT_SIZE", "p_robot"),
+             "p_plant": ("PFC_ROBOT_SIZE", "p_robot"), "p_contact": ("PFC_CONTACT_SIZE", "p_contact"),
+             "p_ref": ("PFC_PREF_SIZE", "p_ref")}
+    for key, (_, lay) in sizes.items():
+        if len(inp[key]) != m["layouts"][lay]["size"]:
+            raise PfcgenError(f"run data {key} has {len(inp[key])} values, the layout {lay} {m['layouts'][lay]['size']}")
+    tables = {"path_knots": ("PFC_NSEG_MAX + 1", nmax + 1), "path_arclen": ("PFC_NSEG_MAX + 1", nmax + 1),
+              "path_coeffs": ("15 * PFC_NSEG_MAX", 15 * nmax), "path_info": ("PFC_PATH_INFO_SIZE", 5)}
+    for key, (_, size) in tables.items():
+        if len(inp["path"][key]) != size:
+            raise PfcgenError(f"path table {key} has {len(inp['path'][key])} values, expected {size}")
+    has_noise = inp["noise"] is not None
+    h = [
+        "/* run_data.h - inputs of one closed-loop run, written by `pfcgen embed`; do not edit. */",
+        "#ifndef PFC_RUN_DATA_H",
+        "#define PFC_RUN_DATA_H",
+        '#include "pfcgen.h"',
+        "",
+        f'#define PFC_RUN_EXPERIMENT "{inp["experiment"]}"',
+        f"#define PFC_RUN_STEPS {inp['steps']}",
+        f"#define PFC_RUN_TS {c_double(inp['Ts'])}  /* {inp['Ts']!r} s */",
+        f"#define PFC_RUN_HAS_NOISE {int(has_noise)}",
+        "",
+        "extern const double pfc_run_q0[3];  /* initial drive positions (m) */",
+        "extern const double pfc_run_dq0[3];  /* initial drive velocities (m/s) */",
+        "extern const double pfc_run_p_ctrl[PFC_P_SIZE];  /* controller parameters, layout p_ctrl */",
+        "extern const double pfc_run_p_robot[PFC_ROBOT_SIZE];  /* robot model of the controller (nominal) */",
+        "extern const double pfc_run_p_plant[PFC_ROBOT_SIZE];  /* robot parameters of the simulated plant */",
+        "extern const double pfc_run_p_contact[PFC_CONTACT_SIZE];  /* workpiece and sensor of the plant */",
+        "extern const double pfc_run_p_ref[PFC_PREF_SIZE];  /* reference trajectory eta1^d(t) */",
+        "extern const double pfc_run_path_knots[PFC_NSEG_MAX + 1];",
+        "extern const double pfc_run_path_arclen[PFC_NSEG_MAX + 1];",
+        "extern const double pfc_run_path_coeffs[15 * PFC_NSEG_MAX];",
+        "extern const double pfc_run_path_info[PFC_PATH_INFO_SIZE];",
+    ]
+    if has_noise:
+        h.append("extern const double pfc_run_f_noise[PFC_RUN_STEPS][3];  /* sensor noise of each step (N) */")
+    h += ["", "#endif /* PFC_RUN_DATA_H */", ""]
+    c = [
+        f"/* run_data.c - inputs of the {inp['experiment']} run ({inp['steps']} steps of {inp['Ts']!r} s), "
+        "written by `pfcgen embed`",
+        " * from the same Simulation setup as `pfcgen simulate`; hex floats are exact. Do not edit. */",
+        '#include "run_data.h"',
+        "",
+        _array("pfc_run_q0", "3", inp["q0"], ["q0[0]", "q0[1]", "q0[2]"]),
+        _array("pfc_run_dq0", "3", inp["dq0"], ["dq0[0]", "dq0[1]", "dq0[2]"]),
+    ]
+    for key, (macro, lay) in sizes.items():
+        c.append(_array(f"pfc_run_{key}", macro, inp[key], _entry_names(Layout(lay))))
+    for key, (macro, _) in tables.items():
+        names = _entry_names(Layout("path_info")) if key == "path_info" else None
+        c.append(_array(f"pfc_run_{key}", macro, inp["path"][key], names))
+    if has_noise:
+        rows = ",\n".join("  {" + ", ".join(c_double(v) for v in r) + "}" for r in inp["noise"])
+        c.append(f"const double pfc_run_f_noise[PFC_RUN_STEPS][3] = {{\n{rows}\n}};")
+    return "\n".join(h), "\n".join(c) + "\n"
+
+
+def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, verbose: bool = True) -> dict:
+    """Write the standalone folder `out`; return the run inputs (with the Simulation in 'sim')."""
+    gen = generated_dir()
+    missing = [f for f in GENERATED_FILES if not (gen / f).exists()]
+    if missing:
+        raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or `pfcgen generate`) first")
+    inp = run_inputs(experiment, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    for f in GENERATED_FILES:
+        shutil.copyfile(gen / f, out / f)
+    for f in TEMPLATE_FILES:
+        shutil.copyfile(TEMPLATE / f, out / f)
+    h, c = run_data_sources(inp)
+    (out / "run_data.h").write_text(h)
+    (out / "run_data.c").write_text(c)
+    if verbose:
+        print(f"wrote {out}: {inp['experiment']}, {inp['steps']} steps of {inp['Ts']} s; "
+              f"`make -C {out} run` runs it at 1 kHz")
+    return inp
+
+
+# -- reading logs and analysis objects ----------------------------------------------------------
+
+def read_log(path: FsPath) -> dict[str, np.ndarray]:
+    """The CSV of pfc_loop as columns."""
+    with open(path) as f:
+        names = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def python_log_columns(log: dict) -> dict[str, np.ndarray]:
+    """Simulation.run's log under the CSV's column names."""
+    out = {"t": log["t"], "theta": log["theta"], "eta1": log["eta1"], "xi1": log["xi1"], "xi3": log["xi3"],
+           "eta1_ref": log["eta1_ref"], "alpha": log["alpha"], "status": log["status"].astype(float)}
+    for key in ("q", "dq", "tau", "f_meas"):
+        for i in range(3):
+            out[f"{key}{i}"] = log[key][:, i]
+    return out
+
+
+def max_errors(a: dict, b: dict, n: int | None = None) -> dict[str, float]:
+    """Largest |a - b| per log column over the first n rows."""
+    return {k: float(np.max(np.abs(a[k][:n] - b[k][:n]))) for k in LOG_COLUMNS}
+
+
+_CI_NODE = re.compile(r'node:\s*\{\s*title:\s*"([^"]+)"\s*label:\s*"([^"]*)"')
+_CI_EDGE = re.compile(r'edge:\s*\{\s*sourcename:\s*"([^"]+)"\s*targetname:\s*"([^"]+)"')
+_CI_FRAME = re.compile(r"(\d+) bytes \((\w+(?:,\w+)?)\)")
+
+
+def call_graph(ci: FsPath) -> tuple[dict[str, int], dict[str, set], dict[str, str]]:
+    """Frames (bytes), callees and frame qualifiers (static/dynamic/bounded) from gcc's -fcallgraph-info=su."""
+    text = ci.read_text()
+    frames, quals, edges = {}, {}, {}
+    for title, label in _CI_NODE.findall(text):
+        m = _CI_FRAME.search(label.replace("\\n", " "))
+        frames[title] = int(m.group(1)) if m else 0
+        quals[title] = m.group(2) if m else "external"
+    for src, dst in _CI_EDGE.findall(text):
+        edges.setdefault(src, set()).add(dst)
+    return frames, edges, quals
+
+
+def _short(title: str) -> str:
+    return title.split(":")[-1]
+
+
+def stack_depth(ci: FsPath, root: str) -> tuple[int, list[str], bool]:
+    """Deepest stack below `root` (sum of frames along the worst call chain), the chain, and whether
+    every frame on it is static (a bound, not an estimate). External callees (libm) count 0."""
+    frames, edges, quals = call_graph(ci)
+    by_name = {_short(t): t for t in frames}
+    if root not in by_name:
+        raise PfcgenError(f"{root} not in the call graph {ci}")
+    memo: dict[str, tuple[int, list[str], bool]] = {}
+
+    def walk(t, seen):
+        if t in memo:
+            return memo[t]
+        best = (0, [], True)
+        for c in edges.get(t, ()):
+            if c in seen:
+                raise PfcgenError(f"recursion through {_short(c)} in {ci}")
+            d = walk(c, seen | {c})
+            if d[0] > best[0]:
+                best = d
+        q = quals.get(t, "external")
+        res = (frames.get(t, 0) + best[0], [_short(t)] + best[1], best[2] and q in ("static", "external"))
+        memo[t] = res
+        return res
+
+    return walk(by_name[root], {by_name[root]})
+
+
+def text_size(obj: FsPath, ci: FsPath, root: str, nm: str = "nm") -> tuple[int, int]:
+    """(.text bytes of the functions reachable from root, .text bytes of the whole object), from nm."""
+    frames, edges, _ = call_graph(ci)
+    by_name = {_short(t): t for t in frames}
+    reach, todo = set(), [by_name[root]]
+    while todo:
+        t = todo.pop()
+        if t not in reach:
+            reach.add(t)
+            todo += list(edges.get(t, ()))
+    names = {_short(t) for t in reach}
+    out = subprocess.run([nm, "-S", "--defined-only", str(obj)], check=True, capture_output=True, text=True).stdout
+    closure = total = 0
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "Tt":
+            size = int(parts[1], 16)
+            total += size
+            if parts[3] in names:
+                closure += size
+    return closure, total
+
+
+NM = {"host": "nm", "aarch64": "aarch64-linux-gnu-nm", "m7": "arm-none-eabi-nm"}
+
+
+def report(folder: FsPath, roots=("pfc_step", "plant_step")) -> dict:
+    """Code size and stack depth per target from `make -C folder analysis`'s objects."""
+    res = {}
+    for target in ANALYSIS_TARGETS:
+        d = folder / "build" / target
+        obj, ci = d / "pfcgen_functions.o", d / "pfcgen_functions.ci"
+        if not obj.exists() or not ci.exists():
+            continue
+        res[target] = {}
+        for root in roots:
+            depth, chain, bounded = stack_depth(ci, root)
+            text, total = text_size(obj, ci, root, NM[target] if shutil.which(NM[target]) else "nm")
+            res[target][root] = {"text_bytes": text, "stack_bytes": depth, "stack_static": bounded,
+                                 "stack_chain": chain, "object_text_bytes": total}
+    if not res:
+        raise PfcgenError(f"no analysis objects in {folder}/build: run `make -C {folder} analysis` first")
+    return res
+
+
+def _cmd_embed(args):
+    out = FsPath(args.dir)
+    if args.report:
+        r = report(out)
+        if args.json:
+            print(json.dumps(r, indent=2))
+        else:
+            print(f"{'target':8s} {'function':11s} {'.text (B)':>10s} {'stack (B)':>10s}  deepest chain")
+            for target, funcs in r.items():
+                for name, v in funcs.items():
+                    flag = "" if v["stack_static"] else " (dynamic frame)"
+                    print(f"{target:8s} {name:11s} {v['text_bytes']:10d} {v['stack_bytes']:10d}  "
+                          f"{' -> '.join(v['stack_chain'])}{flag}")
+                print(f"{target:8s} {'(object)':11s} {next(iter(funcs.values()))['object_text_bytes']:10d}")
+        return 0
+    from . import config as cfgmod
+
+    cfg = cfgmod.load(args.config) if args.config else {}
+    if args.duration is not None:
+        cfg.setdefault("simulation", {})["duration"] = args.duration
+    embed(out, args.experiment, cfg)
+    return 0
+
+
+def add_parser(sub) -> None:
+    e = sub.add_parser("embed", help="write a standalone C folder (generated C, run data, main, Makefile) "
+                       "that runs the closed loop at 1 kHz without Python")
+    e.add_argument("dir", nargs="?", default="embed", help="output folder (default: embed/)")
+    e.add_argument("--experiment", choices=["free-space", "compliance"], default="free-space")
+    e.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate)")
+    e.add_argument("--duration", type=float, help="simulated time in s (default: the experiment's)")
+    e.add_argument("--report", action="store_true",
+                   help="print code size and stack use per target from `make -C DIR analysis`; writes nothing")
+    e.add_argument("--json", action="store_true", help="with --report: print JSON")
+    e.set_defaults(func=_cmd_embed)

@@ -1,0 +1,71 @@
+# Standalone pfcgen closed loop: generated C, run data and a small main. No Python needed.
+#
+#   make            build ./pfc_loop (host, gcc)         make run       periodic 1 kHz run -> log.csv
+#   make CC=clang   the same with clang                  make run-fast  as fast as possible
+#   make valgrind   memcheck on a short run              make aarch64 / run-aarch64 (qemu-aarch64-static)
+#   make m7 / run-m7   Cortex-M7 bare metal under qemu-system-arm -M mps2-an500 (semihosting)
+#   make analysis      objects with -fstack-usage/-fcallgraph-info for host, aarch64, m7 in build/
+CC       = cc
+OPT      = -O2
+CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off
+LIB_SRC  = pfcgen_functions.c run_data.c pfc_loop.c
+HDR      = pfcgen.h pfcgen_functions.h run_data.h pfc_loop.h
+STEPS    =
+
+AARCH64_CC = aarch64-linux-gnu-gcc
+QEMU_AARCH64 = qemu-aarch64-static
+M7_CC    = arm-none-eabi-gcc
+M7_FLAGS = -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb
+QEMU_ARM = qemu-system-arm
+
+.PHONY: all run run-fast valgrind aarch64 run-aarch64 m7 run-m7 analysis clean
+
+all: pfc_loop
+
+pfc_loop: main.c $(LIB_SRC) $(HDR)
+	$(CC) $(CSTD) $(OPT) main.c $(LIB_SRC) -o $@ -lm
+
+run: pfc_loop
+	./pfc_loop -o log.csv $(if $(STEPS),-n $(STEPS))
+
+run-fast: pfc_loop
+	./pfc_loop --fast -o log.csv $(if $(STEPS),-n $(STEPS))
+
+valgrind: pfc_loop
+	valgrind --tool=memcheck --error-exitcode=1 --leak-check=full --show-leak-kinds=all \
+	  --errors-for-leak-kinds=all ./pfc_loop --fast -q -n $(or $(STEPS),500) -o valgrind_log.csv
+
+aarch64: pfc_loop.aarch64
+
+pfc_loop.aarch64: main.c $(LIB_SRC) $(HDR)
+	$(AARCH64_CC) $(CSTD) $(OPT) -static main.c $(LIB_SRC) -o $@ -lm
+
+run-aarch64: pfc_loop.aarch64
+	$(QEMU_AARCH64) ./pfc_loop.aarch64 --fast -o log_aarch64.csv $(if $(STEPS),-n $(STEPS))
+
+m7: pfc_m7.elf
+
+pfc_m7.elf: main_m7.c startup_m7.c mps2_an500.ld $(LIB_SRC) $(HDR)
+	$(M7_CC) $(CSTD) $(OPT) $(M7_FLAGS) --specs=rdimon.specs -T mps2_an500.ld \
+	  main_m7.c startup_m7.c $(LIB_SRC) -o $@ -lm
+
+run-m7: pfc_m7.elf
+	$(QEMU_ARM) -M mps2-an500 -nographic -monitor none -serial none \
+	  -semihosting-config enable=on,target=native -kernel pfc_m7.elf > log_m7.txt
+	@tail -n 3 log_m7.txt
+
+# Code size and stack use of the generated functions on each target: build/<target>/
+# pfcgen_functions.o (one section per function), .su (frame of every function) and .ci
+# (call graph with frames, to add up the deepest chain below pfc_step).
+ANALYSIS_FLAGS = $(CSTD) $(OPT) -ffunction-sections -fstack-usage -fcallgraph-info=su
+analysis: build/host/pfcgen_functions.o build/aarch64/pfcgen_functions.o build/m7/pfcgen_functions.o
+
+build/host/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
+	mkdir -p $(@D) && cd $(@D) && $(CC) $(ANALYSIS_FLAGS) -c ../../pfcgen_functions.c
+build/aarch64/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
+	mkdir -p $(@D) && cd $(@D) && $(AARCH64_CC) $(ANALYSIS_FLAGS) -c ../../pfcgen_functions.c
+build/m7/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
+	mkdir -p $(@D) && cd $(@D) && $(M7_CC) $(ANALYSIS_FLAGS) $(M7_FLAGS) -c ../../pfcgen_functions.c
+
+clean:
+	rm -rf pfc_loop pfc_loop.aarch64 pfc_m7.elf build *.csv log_m7.txt
