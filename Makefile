@@ -41,3 +41,9 @@ clean:
 
 distclean: clean
 	rm -rf $(VENV) *.egg-info
+
+# `make bench`: the control step timed side by side (native C, ctypes runtime, CasADi VM, numpy),
+# callgrind instruction counts, simulation speed and build time; BENCH_ARGS=--json for JSON.
+.PHONY: bench
+bench: build
+	$(PFCGEN) bench $(BENCH_ARGS)

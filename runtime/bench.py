@@ -1,0 +1,580 @@
+"""pfcgen bench: the control step pfc_step timed side by side, in both modes, in one run.
+
+For each mode (free_space: p_ctrl mode 0 on the free-space experiment; compliance: mode 1 on
+the notch experiment, with the measured contact force) the inputs of pfc_step are taken from a
+short closed-loop simulation, so the step runs in its normal regime. At that state:
+
+  native   the generated C called from runtime/bench_harness.c (compiled with the library's
+           flags), clock_gettime(CLOCK_MONOTONIC) around each call (one clock read included)
+  runtime  Controller.step through ctypes, what the 1 ms loop pays (perf_counter_ns per call)
+  vm       the same casadi.Function in CasADi's virtual machine: a plain call with numpy
+           arguments, and Function.buffer() (`vm_buffer_us`)
+  numpy    pfcgen.runtime.reference_numpy.NumpyStep, the tests' independent implementation
+  callgrind_instructions  instructions of one step (valgrind --toggle-collect=pfc_step)
+  sx_ops   from pfcgen_meta.json
+  sim_realtime_factor     simulated time / wall time of Simulation.run (progress off)
+
+plus build_s (clean generate + compile, as `make clean && make build`), -O1/-O2/-O3 and
+CasADi's cse option against compile time and native step time, and the targets of issue 4.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from .build import CFLAGS
+from .library import CFunction, Layout, PfcgenError, generated_dir, meta
+
+HARNESS = FsPath(__file__).resolve().parent / "bench_harness.c"
+MODES = {"free_space": ("free-space", 0.0, 1.5), "compliance": ("compliance", 1.0, 1.2)}  # experiment, mode, t
+OPT_LEVELS = ("-O1", "-O2", "-O3")
+STAT_KEYS = ("native_us", "runtime_us", "vm_us", "numpy_us")
+
+# (name, what, how to read it, target, True if the value must be at most the target)
+TARGETS = (
+    ("native_median_us", "native step median", "us", 1.0, True),
+    ("runtime_median_us", "Python runtime step median", "us", 5.0, True),
+    ("vm_over_runtime", "VM call / runtime step (medians)", "x", 20.0, False),
+    ("sim_realtime_factor", "simulation real-time factor", "x", 100.0, False),
+)
+BUILD_TARGET_S = 30.0
+
+# call counts (full, quick)
+COUNTS = {"native": (200_000, 20_000), "runtime": (20_000, 2_000), "vm": (2_000, 200), "vm_buffer": (20_000, 2_000),
+          "numpy": (2_000, 200), "callgrind": (1_000, 100), "sim_repeats": (3, 1), "opt_native": (100_000, 20_000)}
+
+
+class BenchError(PfcgenError):
+    pass
+
+
+def _stats(ns) -> dict:
+    a = np.asarray(ns, dtype=float) / 1e3
+    return {"min": round(float(a.min()), 3), "median": round(float(np.median(a)), 3),
+            "p99": round(float(np.percentile(a, 99)), 3)}
+
+
+def _run(cmd, env=None, capture=True) -> subprocess.CompletedProcess:
+    try:
+        return subprocess.run(cmd, check=True, env=env, text=True, capture_output=capture)
+    except subprocess.CalledProcessError as exc:
+        raise BenchError(f"command failed ({exc.returncode}): {' '.join(map(str, cmd))}\n{exc.stderr or ''}") from None
+    except FileNotFoundError:
+        raise BenchError(f"{cmd[0]} not found") from None
+
+
+def machine_info() -> dict:
+    cpu = "unknown"
+    try:
+        for line in FsPath("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import casadi
+
+    cc = os.environ.get("CC", "gcc")
+    try:
+        cc_version = _run([cc, "--version"]).stdout.splitlines()[0]
+    except BenchError:
+        cc_version = None
+    vg = shutil.which("valgrind")
+    return {
+        "cpu": cpu, "cores": os.cpu_count(), "load_avg": [round(x, 2) for x in os.getloadavg()],
+        "kernel": platform.release(), "python": platform.python_version(), "numpy": np.__version__,
+        "casadi": casadi.__version__, "cc": cc_version, "cflags": CFLAGS,
+        "valgrind": _run([vg, "--version"]).stdout.strip() if vg else None,
+    }
+
+
+# -- the realistic state -------------------------------------------------------------------------
+
+def capture_state(experiment: str, mode: float, t_capture: float):
+    """Run `experiment` in closed loop for t_capture seconds; return the Simulation and the inputs
+    of pfc_step at its last sample (plant state, sensor value, controller state, reference)."""
+    from .simulate import Simulation
+
+    sim = Simulation({"simulation": {"duration": t_capture}}, experiment, progress=False)
+    sim.run()
+    ctrl = sim.ctrl
+    if ctrl.p_ctrl[ctrl.layout.index("mode")] != mode:
+        raise BenchError(f"experiment {experiment} runs p_ctrl mode {ctrl.p_ctrl[ctrl.layout.index('mode')]}, "
+                         f"expected {mode}")
+    ref = np.zeros(Layout("ref").size)
+    ref[:3] = sim.reference.output("eta1_ref")
+    values = {"q": sim.plant.input("q"), "dq": sim.plant.input("dq"), "f_meas": sim.plant.input("f_sensor"),
+              "x": ctrl.state, "ref": ref, "p_ctrl": ctrl.p_ctrl, "p_robot": sim.robot.p, **sim.path.table()}
+    names = [n for n, _, _ in meta()["functions"]["pfc_step"]["inputs"]]
+    inputs = [np.array(values[n], dtype=float).ravel() for n in names]
+    if mode > 0.5 and not np.any(inputs[names.index("f_meas")]):
+        raise BenchError(f"{experiment}: no contact force at t = {t_capture} s")
+    return sim, names, inputs
+
+
+# -- native --------------------------------------------------------------------------------------
+
+def compile_harness(gen: FsPath, work: FsPath, opt: str = "-O2", tag: str = "") -> tuple[FsPath, float]:
+    """Compile gen/pfcgen_functions.c (timed: the library's compile) and the harness with the
+    library's flags, linked as two translation units (no inlining of the step into the loop)."""
+    cc = os.environ.get("CC", "gcc")
+    flags = [opt if f.startswith("-O") else f for f in CFLAGS]
+    obj, hobj, exe = (work / f"{n}{tag}{opt}" for n in ("functions.o", "harness.o", "bench_harness"))
+    t0 = time.perf_counter()
+    _run([cc, *flags, "-c", str(gen / "pfcgen_functions.c"), "-o", str(obj)])
+    compile_s = time.perf_counter() - t0
+    _run([cc, *flags, "-I", str(gen), "-c", str(HARNESS), "-o", str(hobj)])
+    _run([cc, str(hobj), str(obj), "-o", str(exe), "-lm"])
+    return exe, compile_s
+
+
+def write_inputs(inputs, path: FsPath) -> FsPath:
+    np.concatenate(inputs).astype("<f8").tofile(path)
+    return path
+
+
+def native(exe: FsPath, inputs_file: FsPath, n: int) -> dict:
+    out = json.loads(_run([str(exe), str(inputs_file), str(n), "time"]).stdout)
+    out["us"] = {"min": out["min_ns"] / 1e3, "median": out["median_ns"] / 1e3, "p99": out["p99_ns"] / 1e3}
+    return out
+
+
+def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath) -> float | None:
+    """Instructions per call of pfc_step: callgrind collecting only inside pfc_step (and its callees)."""
+    vg = shutil.which("valgrind")
+    if vg is None:
+        return None
+    out = work / f"callgrind.{exe.name}.{inputs_file.stem}.out"
+    _run([vg, "--tool=callgrind", "--toggle-collect=pfc_step", f"--callgrind-out-file={out}",
+          str(exe), str(inputs_file), str(n), "count"])
+    total = None
+    for line in out.read_text().splitlines():
+        if line.startswith(("summary:", "totals:")):
+            total = int(line.split()[1])
+    out.unlink()
+    return None if total is None else total / n
+
+
+# -- Python-side timings -------------------------------------------------------------------------
+
+def _timer_overhead_ns() -> float:
+    clock = time.perf_counter_ns
+    t0 = clock()
+    for _ in range(10_000):
+        clock()
+    return (clock() - t0) / 10_000
+
+
+def runtime(sim, names, inputs, n: int) -> dict:
+    """Controller.step as the simulation calls it, reset to the captured state before each call."""
+    ctrl = sim.ctrl
+    v = dict(zip(names, inputs))
+    q, dq, f, x0, ref = v["q"], v["dq"], v["f_meas"], v["x"], v["ref"]
+    state, step, clock = ctrl.state, ctrl.step, time.perf_counter_ns
+    state[:] = x0
+    tau0 = step(q, dq, f, ref).copy()
+    dt = np.empty(n, dtype=np.int64)
+    for _ in range(min(n, 1000)):
+        state[:] = x0
+        step(q, dq, f, ref)
+    for k in range(n):
+        state[:] = x0
+        t0 = clock()
+        step(q, dq, f, ref)
+        dt[k] = clock() - t0
+    state[:] = x0
+    t0 = clock()
+    for _ in range(n):  # the state evolves here, as in a loop
+        step(q, dq, f, ref)
+    batch = (clock() - t0) / n
+    state[:] = x0
+    # the bare ctypes call, inputs already in place
+    fun = CFunction("pfc_step")
+    for buf, a in zip(fun.inputs, inputs):
+        buf[:] = a
+    dt_call = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        t0 = clock()
+        fun()
+        dt_call[k] = clock() - t0
+    return {"us": _stats(dt), "batch_mean_us": round(batch / 1e3, 3), "call_only_us": _stats(dt_call),
+            "tau": tau0, "outputs": [o.copy() for o in fun.outputs]}
+
+
+_VM = {}
+
+
+def vm_function():
+    if "pfc_step" not in _VM:
+        from pfcgen.codegen.generate import all_functions
+
+        f = next(f for f in all_functions() if f.name() == "pfc_step")
+        info = meta()["functions"]["pfc_step"]
+        sizes = [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())], \
+            [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())]
+        if sizes != (info["inputs"], info["outputs"]):
+            raise BenchError(f"codegen/ and {generated_dir()} disagree on pfc_step's inputs or outputs: "
+                             "regenerate and rebuild (`make generate build`)")
+        _VM["pfc_step"] = f
+    return _VM["pfc_step"]
+
+
+def vm(inputs, n: int, n_buffer: int) -> dict:
+    f = vm_function()
+    clock = time.perf_counter_ns
+    out = f(*inputs)
+    outputs = [np.asarray(o, dtype=float).ravel(order="F") for o in out]
+    dt = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        t0 = clock()
+        f(*inputs)
+        dt[k] = clock() - t0
+    result = {"us": _stats(dt), "outputs": outputs}
+    if hasattr(f, "buffer"):
+        buf, evaluate = f.buffer()
+        args = [np.array(a, dtype=float) for a in inputs]
+        res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(res):
+            buf.set_res(i, memoryview(r))
+        dt = np.empty(n_buffer, dtype=np.int64)
+        for k in range(n_buffer):
+            t0 = clock()
+            evaluate()
+            dt[k] = clock() - t0
+        result["buffer_us"] = _stats(dt)
+        result["buffer_outputs"] = [r.copy() for r in res]
+    return result
+
+
+def numpy_step(sim, names, inputs, n: int) -> dict | None:
+    try:
+        from .reference_numpy import NumpyStep
+    except ModuleNotFoundError as exc:
+        if exc.name != "pfcgen.runtime.reference_numpy":
+            raise
+        return None
+    v = dict(zip(names, inputs))
+    ns = NumpyStep(sim.path, v["p_ctrl"], v["p_robot"])
+    args = (v["q"], v["dq"], v["f_meas"], v["x"], v["ref"])
+    out = ns.step(*(a.copy() for a in args))
+    outputs = [np.asarray(o, dtype=float).ravel() for o in out]
+    clock = time.perf_counter_ns
+    dt = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        t0 = clock()
+        ns.step(*args)
+        dt[k] = clock() - t0
+    return {"us": _stats(dt), "outputs": outputs}
+
+
+# -- simulation ----------------------------------------------------------------------------------
+
+def _per_call_us(fun, n=2000) -> float:
+    clock = time.perf_counter_ns
+    t0 = clock()
+    for _ in range(n):
+        fun()
+    return (clock() - t0) / n / 1e3
+
+
+def simulation(experiment: str, repeats: int) -> dict:
+    """Real-time factor of the full experiment, and where a loop iteration's time goes."""
+    from .simulate import Simulation
+
+    walls = []
+    for _ in range(repeats):
+        sim = Simulation({}, experiment, progress=False)
+        t0 = time.perf_counter()
+        log = sim.run()
+        walls.append(time.perf_counter() - t0)
+    n = len(log["t"])
+    simulated = n * sim.Ts
+    wall = float(np.median(walls))
+    ctrl, plant, ref = sim.ctrl, sim.plant, sim.reference
+    f = plant.input("f_sensor").copy()
+    ref_vec = np.zeros(Layout("ref").size)
+    ref_vec[:3] = ref.output("eta1_ref")
+    q, dq, x0 = plant.input("q").copy(), plant.input("dq").copy(), ctrl.state.copy()
+
+    def step():
+        ctrl.step(q, dq, f, ref_vec)
+    per_step = {"plant_step": _per_call_us(plant), "pfc_reference": _per_call_us(ref),
+                "Controller.step": _per_call_us(step)}
+    ctrl.state[:] = x0
+    loop = wall / n * 1e6
+    per_step["rest of the loop (logging, copies, progress)"] = loop - sum(per_step.values())
+    return {"realtime_factor": round(simulated / wall, 2), "simulated_s": simulated, "wall_s": [round(w, 4) for w in walls],
+            "loop_us_per_step": round(loop, 3), "profile_us_per_step": {k: round(v, 3) for k, v in per_step.items()}}
+
+
+# -- build ---------------------------------------------------------------------------------------
+
+def build_time(work: FsPath) -> dict:
+    """`make clean && make build`: `pfcgen generate` and `pfcgen build` as fresh processes."""
+    gen = work / "clean_build"
+    env = dict(os.environ, PFCGEN_GENERATED=str(gen))
+    times = {}
+    for cmd in ("generate", "build"):
+        t0 = time.perf_counter()
+        _run([sys.executable, "-m", "pfcgen.runtime.cli", cmd], env=env)
+        times[cmd] = time.perf_counter() - t0
+    return {"build_s": round(times["generate"] + times["build"], 3), "generate_s": round(times["generate"], 3),
+            "compile_s": round(times["build"], 3)}
+
+
+def generate_without_cse(out: FsPath) -> float:
+    """Generate once with CasADi's cse option off (codegen/functions.py OPTIONS patched in-process)."""
+    from pfcgen.codegen import functions as cfun
+    from pfcgen.codegen.generate import generate
+
+    saved = dict(cfun.OPTIONS)
+    cfun.OPTIONS["cse"] = False
+    try:
+        t0 = time.perf_counter()
+        generate(out, verbose=False)
+        return time.perf_counter() - t0
+    finally:
+        cfun.OPTIONS.clear()
+        cfun.OPTIONS.update(saved)
+
+
+# -- the whole run -------------------------------------------------------------------------------
+
+def _max_diff(a, b) -> float:
+    return float(max(np.max(np.abs(np.asarray(x) - np.asarray(y))) for x, y in zip(a, b)))
+
+
+def run(quick: bool = False, log=print) -> dict:
+    q = 1 if quick else 0
+    count = {k: v[q] for k, v in COUNTS.items()}
+    gen = generated_dir()
+    m = meta()
+    result = {"command": "pfcgen bench" + (" --quick" if quick else ""), "quick": quick, "machine": machine_info(),
+              "generated_dir": str(gen),
+              "method": {
+                  "native": f"C harness, clock_gettime(CLOCK_MONOTONIC) around each of {count['native']} calls "
+                            "(one clock read included in each sample: timer_ns); batch_mean_us: one clock pair "
+                            "around all calls",
+                  "runtime": f"Controller.step, time.perf_counter_ns around each of {count['runtime']} calls "
+                             "(timer overhead included: timer_ns)",
+                  "vm": f"pfc_step(*numpy arrays) in CasADi's VM, {count['vm']} calls; vm_buffer_us: "
+                        f"Function.buffer(), {count['vm_buffer']} calls",
+                  "numpy": f"NumpyStep.step, {count['numpy']} calls",
+                  "callgrind": f"valgrind --tool=callgrind --toggle-collect=pfc_step, {count['callgrind']} calls",
+                  "state": "the inputs of pfc_step at the last sample of a closed-loop simulation "
+                           "(free-space at t = 1.5 s, compliance at t = 1.2 s), the same in every call",
+              },
+              "timer_ns": {"python_perf_counter_ns": round(_timer_overhead_ns(), 1)}}
+    with tempfile.TemporaryDirectory(prefix="pfcgen_bench_") as tmp:
+        work = FsPath(tmp)
+        log("bench: clean generate + build ...")
+        result.update(build_time(work))
+        captured = {}
+        for key, (experiment, mode, t_capture) in MODES.items():
+            log(f"bench: state of {experiment} at t = {t_capture} s ...")
+            sim, names, inputs = capture_state(experiment, mode, t_capture)
+            captured[key] = (sim, names, inputs, write_inputs(inputs, work / f"inputs_{key}.bin"))
+        log("bench: native (-O2) ...")
+        native_outputs = {}
+        exe, compile_s = compile_harness(gen, work, "-O2")
+        for key, (sim, names, inputs, infile) in captured.items():
+            r = {}
+            nat = native(exe, infile, count["native"])
+            result["timer_ns"]["clock_gettime"] = nat["timer_ns"]
+            r["native_us"] = nat["us"]
+            r["native_batch_mean_us"] = round(nat["batch_mean_ns"] / 1e3, 3)
+            log(f"bench: {key}: runtime, vm, numpy ...")
+            rt = runtime(sim, names, inputs, count["runtime"])
+            r["runtime_us"] = rt["us"]
+            r["runtime_batch_mean_us"] = rt["batch_mean_us"]
+            r["runtime_call_only_us"] = rt["call_only_us"]
+            v = vm(inputs, count["vm"], count["vm_buffer"])
+            r["vm_us"] = v["us"]
+            r["vm_buffer_us"] = v.get("buffer_us")
+            npy = numpy_step(sim, names, inputs, count["numpy"])
+            r["numpy_us"] = npy["us"] if npy else None
+            log(f"bench: {key}: callgrind ...")
+            r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work)
+            r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
+            log(f"bench: {key}: closed-loop simulation ...")
+            s = simulation(MODES[key][0], count["sim_repeats"])
+            r["sim_realtime_factor"] = s["realtime_factor"]
+            r["sim"] = s
+            # every implementation computes the same step at the same inputs
+            ref_out = native_outputs[key] = nat["outputs"]
+            r["max_abs_diff_vs_native"] = {
+                "runtime": _max_diff(rt["outputs"], ref_out), "vm": _max_diff(v["outputs"], ref_out),
+                **({"vm_buffer": _max_diff(v["buffer_outputs"], ref_out)} if "buffer_outputs" in v else {}),
+                **({"numpy_tau": _max_diff(npy["outputs"][:1], ref_out[:1]),
+                    "numpy_x_next": _max_diff(npy["outputs"][1:2], ref_out[1:2])} if npy else {})}
+            x = Layout("x").as_dict(inputs[names.index("x")])
+            r["state"] = {"q": inputs[names.index("q")].tolist(), "f_meas": inputs[names.index("f_meas")].tolist(),
+                          "theta_star": x["theta_star"], "eta1": x["eta1"], "tau": nat["outputs"][0]}
+            result[key] = r
+        if quick:
+            levels = {"-O2": compile_s}
+            opt_exes = {"-O2": exe}
+        else:
+            levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
+            for opt in OPT_LEVELS:
+                if opt in levels:
+                    continue
+                log(f"bench: {opt} ...")
+                opt_exes[opt], levels[opt] = compile_harness(gen, work, opt)
+        result["opt_levels"] = {}
+        for opt in sorted(levels):
+            entry = {"compile_s": round(levels[opt], 3)}
+            for key, (_, _, _, infile) in captured.items():
+                if opt == "-O2":
+                    entry[key] = {"native_us": result[key]["native_us"],
+                                  "callgrind_instructions": result[key]["callgrind_instructions"]}
+                else:
+                    entry[key] = {"native_us": native(opt_exes[opt], infile, count["opt_native"])["us"],
+                                  "callgrind_instructions": callgrind(opt_exes[opt], infile, count["callgrind"], work)}
+            result["opt_levels"][opt] = entry
+        if not quick:
+            log("bench: cse off ...")
+            gen_off = work / "no_cse"
+            t_off = generate_without_cse(gen_off)
+            from pfcgen.codegen.generate import generate
+
+            t0 = time.perf_counter()
+            generate(work / "with_cse", verbose=False)
+            t_on = time.perf_counter() - t0
+            exe_off, compile_off = compile_harness(gen_off, work, "-O2", tag="_nocse")
+            meta_off = json.loads((gen_off / "pfcgen_meta.json").read_text())
+            cse = {"on": {"generate_s": round(t_on, 3), "compile_s": round(compile_s, 3),
+                          "c_bytes": (gen / "pfcgen_functions.c").stat().st_size},
+                   "off": {"generate_s": round(t_off, 3), "compile_s": round(compile_off, 3),
+                           "c_bytes": (gen_off / "pfcgen_functions.c").stat().st_size}}
+            for key, (_, _, _, infile) in captured.items():
+                cse["on"][key] = {"native_us": result[key]["native_us"], "sx_ops": result[key]["sx_ops"],
+                                  "callgrind_instructions": result[key]["callgrind_instructions"]}
+                nat = native(exe_off, infile, count["opt_native"])
+                cse["off"][key] = {"native_us": nat["us"], "sx_ops": meta_off["functions"]["pfc_step"]["sx_ops"],
+                                   "callgrind_instructions": callgrind(exe_off, infile, count["callgrind"], work),
+                                   "max_abs_diff_vs_cse_on": _max_diff(nat["outputs"], native_outputs[key])}
+            result["cse"] = cse
+    result["targets"] = targets(result)
+    return result
+
+
+def targets(result: dict) -> list[dict]:
+    out = []
+    for key in MODES:
+        r = result[key]
+        values = {"native_median_us": r["native_us"]["median"], "runtime_median_us": r["runtime_us"]["median"],
+                  "vm_over_runtime": r["vm_us"]["median"] / r["runtime_us"]["median"],
+                  "sim_realtime_factor": r["sim_realtime_factor"]}
+        for name, what, unit, target, at_most in TARGETS:
+            out.append(_target(f"{key}.{name}", f"{what} ({key})", unit, values[name], target, at_most))
+    out.append(_target("build_s", "clean generate + build", "s", result["build_s"], BUILD_TARGET_S, True))
+    return out
+
+
+def _target(name, what, unit, value, target, at_most) -> dict:
+    met = value <= target if at_most else value >= target
+    factor = value / target if at_most else target / value  # > 1: how many times too slow
+    return {"name": name, "what": what, "unit": unit, "value": round(value, 3), "target": target,
+            "at_most": at_most, "met": met,
+            "missed_by": None if met else f"{factor:.2f}x ({'over' if at_most else 'under'} by "
+                                          f"{abs(value - target):.3g} {unit})"}
+
+
+# -- output --------------------------------------------------------------------------------------
+
+def _fmt_stats(s) -> str:
+    return "n/a" if s is None else f"{s['min']:.2f} / {s['median']:.2f} / {s['p99']:.2f}"
+
+
+def table(result: dict) -> str:
+    mach = result["machine"]
+    fs, cp = result["free_space"], result["compliance"]
+    lines = [f"{result['command']}  on {mach['cpu']}, {mach['cores']} cores (load {mach['load_avg'][0]}), "
+             f"{mach['cc']}, CasADi {mach['casadi']}, Python {mach['python']}",
+             "", f"{'pfc_step':34s} {'free_space':>24s} {'compliance':>24s}   target",
+             f"{'  (min / median / p99, us)':34s}"]
+    rows = [("native C (-O2)", "native_us", "<= 1 us median"),
+            ("runtime Controller.step (ctypes)", "runtime_us", "<= 5 us median"),
+            ("  bare ctypes call", "runtime_call_only_us", ""),
+            ("CasADi VM call", "vm_us", ">= 20x runtime"),
+            ("CasADi VM Function.buffer()", "vm_buffer_us", ""),
+            ("numpy NumpyStep.step", "numpy_us", "")]
+    for label, key, tgt in rows:
+        lines.append(f"{label:34s} {_fmt_stats(fs.get(key)):>24s} {_fmt_stats(cp.get(key)):>24s}   {tgt}")
+    ratio = [r["vm_us"]["median"] / r["runtime_us"]["median"] for r in (fs, cp)]
+    lines.append(f"{'VM / runtime (medians)':34s} {ratio[0]:>23.1f}x {ratio[1]:>23.1f}x")
+
+    def num(r, key, fmt):
+        return "n/a" if r.get(key) is None else format(r[key], fmt)
+    lines += [f"{'callgrind instructions / step':34s} {num(fs, 'callgrind_instructions', ',.0f'):>24s} "
+              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}",
+              f"{'SX operations':34s} {fs['sx_ops']:>24,d} {cp['sx_ops']:>24,d}",
+              f"{'simulation real-time factor':34s} {fs['sim_realtime_factor']:>23.1f}x "
+              f"{cp['sim_realtime_factor']:>23.1f}x   >= 100x",
+              f"{'  loop us/step (plant_step)':34s} "
+              f"{fs['sim']['loop_us_per_step']:>13.1f} ({fs['sim']['profile_us_per_step']['plant_step']:>6.1f}) "
+              f"{cp['sim']['loop_us_per_step']:>15.1f} ({cp['sim']['profile_us_per_step']['plant_step']:>6.1f})",
+              f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
+              f"compile {result['compile_s']:.2f} s)   target <= 30 s"]
+    lines += ["", f"{'flags':14s} {'compile s':>9s} {'native free_space':>22s} {'native compliance':>22s} "
+              f"{'instr fs':>9s} {'instr cp':>9s}"]
+    for opt, e in result["opt_levels"].items():
+        lines.append(f"{opt:14s} {e['compile_s']:>9.2f} {_fmt_stats(e['free_space']['native_us']):>22s} "
+                     f"{_fmt_stats(e['compliance']['native_us']):>22s} "
+                     f"{num(e['free_space'], 'callgrind_instructions', '.0f'):>9s} "
+                     f"{num(e['compliance'], 'callgrind_instructions', '.0f'):>9s}")
+    if "cse" in result:
+        for k in ("on", "off"):
+            e = result["cse"][k]
+            lines.append(f"{'-O2 cse ' + k:14s} {e['compile_s']:>9.2f} {_fmt_stats(e['free_space']['native_us']):>22s} "
+                         f"{_fmt_stats(e['compliance']['native_us']):>22s} "
+                         f"{num(e['free_space'], 'callgrind_instructions', '.0f'):>9s} "
+                         f"{num(e['compliance'], 'callgrind_instructions', '.0f'):>9s}"
+                         f"   sx_ops {e['free_space']['sx_ops']}, generate {e['generate_s']:.2f} s, "
+                         f"C {e['c_bytes'] / 1e3:.0f} kB")
+    lines += ["", "targets:"]
+    for t in result["targets"]:
+        status = "met" if t["met"] else f"MISSED by {t['missed_by']}"
+        lines.append(f"  {t['what']:50s} {t['value']:>10.3f} {t['unit']:2s} "
+                     f"({'<=' if t['at_most'] else '>='} {t['target']:g})  {status}")
+    return "\n".join(lines)
+
+
+def _cmd_bench(args):
+    result = run(quick=args.quick, log=(lambda *a: print(*a, file=sys.stderr, flush=True)))
+    if args.json:
+        print(json.dumps(result, indent=1, default=_json_default))
+    else:
+        print(table(result))
+    if args.out:
+        FsPath(args.out).write_text(json.dumps(result, indent=1, default=_json_default) + "\n")
+    return 0
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def add_parser(sub) -> None:
+    b = sub.add_parser("bench", help="time the control step (native C, ctypes runtime, CasADi VM, numpy), "
+                       "instruction counts, simulation speed and build time")
+    b.add_argument("--json", action="store_true", help="print the results as JSON on stdout (progress on stderr)")
+    b.add_argument("--quick", action="store_true", help="fewer calls, no -O1/-O3 or cse comparison (a smoke run)")
+    b.add_argument("--out", help="also write the JSON to this file")
+    b.set_defaults(func=_cmd_bench)
