@@ -47,3 +47,25 @@ distclean: clean
 .PHONY: bench
 bench: build
 	$(PFCGEN) bench $(BENCH_ARGS)
+
+# -- embeddable C (runtime/embed.py, runtime/embed_template/) ---------------------------------
+# `make embed` writes the standalone folder $(EMBED) (generated C, run data, main, Makefile) and
+# builds it; `make cross` also builds and runs it on aarch64 (qemu-aarch64-static) and a Cortex-M7
+# (qemu-system-arm), and prints code size and stack use per target; `make check-c` compiles the
+# generated C with -Werror -pedantic under gcc and clang.
+EMBED ?= embed
+C_STRICT := -std=c99 -Wall -Wextra -Werror -pedantic
+
+.PHONY: embed cross check-c
+
+embed: build
+	$(PFCGEN) embed $(EMBED)
+	$(MAKE) -C $(EMBED)
+
+cross: embed
+	$(MAKE) -C $(EMBED) run-fast run-aarch64 run-m7 analysis
+	$(PFCGEN) embed $(EMBED) --report
+
+check-c: generated/pfcgen_functions.c
+	gcc $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null
+	clang $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null

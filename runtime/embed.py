@@ -251,7 +251,7 @@ def text_size(obj: FsPath, ci: FsPath, root: str, nm: str = "nm") -> tuple[int, 
         if len(parts) == 4 and parts[2] in "Tt":
             size = int(parts[1], 16)
             total += size
-            if parts[3] in names:
+            if re.sub(r"\.cold(\.\d+)?$", "", parts[3]) in names:  # gcc's split-off cold parts
                 closure += size
     return closure, total
 
