@@ -260,7 +260,7 @@ class Simulation:
 
 
 def summary(log: dict, t_settle: float = 0.5) -> dict:
-    late = log["t"] >= t_settle
+    late = log["t"] >= min(t_settle, log["t"][-1] / 2)
     return {
         "steps": int(len(log["t"])),
         "eta1_final": float(log["eta1"][-1]),
