@@ -34,6 +34,9 @@ test: build
 
 demo: build
 	$(PFCGEN) simulate free-space --out $(OUT)/free_space.npz --plot $(OUT)/free_space
+	$(PFCGEN) simulate compliance --out $(OUT)/compliance.npz --plot $(OUT)/compliance
+	$(PFCGEN) simulate compliance --config runtime/configs/compliance_position_mode.toml \
+	    --out $(OUT)/compliance_position_mode.npz --plot $(OUT)/compliance_position_mode
 
 clean:
 	rm -f generated/*.c generated/*.h generated/*.so generated/*.json
