@@ -49,8 +49,9 @@ TARGETS = (
 BUILD_TARGET_S = 30.0
 
 # call counts (full, quick)
+REPEATS = 3  # timings on a shared machine: best of REPEATS runs, by median
 COUNTS = {"native": (200_000, 20_000), "runtime": (20_000, 2_000), "vm": (2_000, 200), "vm_buffer": (20_000, 2_000),
-          "numpy": (2_000, 200), "callgrind": (1_000, 100), "sim_repeats": (3, 1), "opt_native": (100_000, 20_000)}
+          "numpy": (2_000, 200), "callgrind": (1_000, 100), "sim_repeats": (REPEATS, 1), "opt_native": (100_000, 20_000)}
 
 
 class BenchError(PfcgenError):
@@ -89,8 +90,14 @@ def machine_info() -> dict:
     except BenchError:
         cc_version = None
     vg = shutil.which("valgrind")
+    mhz = None
+    try:
+        mhz = float(next(line.split(":")[1] for line in FsPath("/proc/cpuinfo").read_text().splitlines()
+                         if line.startswith("cpu MHz")))
+    except (OSError, StopIteration, ValueError):
+        pass
     return {
-        "cpu": cpu, "cores": os.cpu_count(), "load_avg": [round(x, 2) for x in os.getloadavg()],
+        "cpu": cpu, "cpu_mhz": mhz, "cores": os.cpu_count(), "load_avg": [round(x, 2) for x in os.getloadavg()],
         "kernel": platform.release(), "python": platform.python_version(), "numpy": np.__version__,
         "casadi": casadi.__version__, "cc": cc_version, "cflags": CFLAGS,
         "valgrind": _run([vg, "--version"]).stdout.strip() if vg else None,
@@ -142,10 +149,18 @@ def write_inputs(inputs, path: FsPath) -> FsPath:
     return path
 
 
-def native(exe: FsPath, inputs_file: FsPath, n: int) -> dict:
-    out = json.loads(_run([str(exe), str(inputs_file), str(n), "time"]).stdout)
+def native(exe: FsPath, inputs_file: FsPath, n: int, repeats: int = REPEATS, runs=None) -> dict:
+    """The harness run `repeats` times (n timed calls each, or the given `runs`); the run with the
+    lowest median is kept."""
+    runs = runs or [native_once(exe, inputs_file, n) for _ in range(repeats)]
+    out = min(runs, key=lambda r: r["median_ns"])
     out["us"] = {"min": out["min_ns"] / 1e3, "median": out["median_ns"] / 1e3, "p99": out["p99_ns"] / 1e3}
+    out["medians_us"] = [r["median_ns"] / 1e3 for r in runs]
     return out
+
+
+def native_once(exe: FsPath, inputs_file: FsPath, n: int) -> dict:
+    return json.loads(_run([str(exe), str(inputs_file), str(n), "time"]).stdout)
 
 
 def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath) -> float | None:
@@ -182,15 +197,19 @@ def runtime(sim, names, inputs, n: int) -> dict:
     state, step, clock = ctrl.state, ctrl.step, time.perf_counter_ns
     state[:] = x0
     tau0 = step(q, dq, f, ref).copy()
-    dt = np.empty(n, dtype=np.int64)
     for _ in range(min(n, 1000)):
         state[:] = x0
         step(q, dq, f, ref)
-    for k in range(n):
-        state[:] = x0
-        t0 = clock()
-        step(q, dq, f, ref)
-        dt[k] = clock() - t0
+    runs = []
+    for _ in range(REPEATS):
+        dt = np.empty(n, dtype=np.int64)
+        for k in range(n):
+            state[:] = x0
+            t0 = clock()
+            step(q, dq, f, ref)
+            dt[k] = clock() - t0
+        runs.append(dt)
+    dt = min(runs, key=np.median)
     state[:] = x0
     t0 = clock()
     for _ in range(n):  # the state evolves here, as in a loop
@@ -206,7 +225,8 @@ def runtime(sim, names, inputs, n: int) -> dict:
         t0 = clock()
         fun()
         dt_call[k] = clock() - t0
-    return {"us": _stats(dt), "batch_mean_us": round(batch / 1e3, 3), "call_only_us": _stats(dt_call),
+    return {"us": _stats(dt), "medians_us": [round(float(np.median(r)) / 1e3, 3) for r in runs],
+            "batch_mean_us": round(batch / 1e3, 3), "call_only_us": _stats(dt_call),
             "tau": tau0, "outputs": [o.copy() for o in fun.outputs]}
 
 
@@ -281,11 +301,13 @@ def numpy_step(sim, names, inputs, n: int) -> dict | None:
 # -- simulation ----------------------------------------------------------------------------------
 
 def _per_call_us(fun, n=2000) -> float:
-    clock = time.perf_counter_ns
-    t0 = clock()
-    for _ in range(n):
-        fun()
-    return (clock() - t0) / n / 1e3
+    clock, best = time.perf_counter_ns, float("inf")
+    for _ in range(REPEATS):
+        t0 = clock()
+        for _ in range(n):
+            fun()
+        best = min(best, (clock() - t0) / n / 1e3)
+    return best
 
 
 def simulation(experiment: str, repeats: int) -> dict:
@@ -300,7 +322,7 @@ def simulation(experiment: str, repeats: int) -> dict:
         walls.append(time.perf_counter() - t0)
     n = len(log["t"])
     simulated = n * sim.Ts
-    wall = float(np.median(walls))
+    wall = min(walls)
     ctrl, plant, ref = sim.ctrl, sim.plant, sim.reference
     f = plant.input("f_sensor").copy()
     ref_vec = np.zeros(Layout("ref").size)
@@ -314,7 +336,8 @@ def simulation(experiment: str, repeats: int) -> dict:
     ctrl.state[:] = x0
     loop = wall / n * 1e6
     per_step["rest of the loop (logging, copies, progress)"] = loop - sum(per_step.values())
-    return {"realtime_factor": round(simulated / wall, 2), "simulated_s": simulated, "wall_s": [round(w, 4) for w in walls],
+    return {"realtime_factor": round(simulated / wall, 2), "realtime_factor_median": round(simulated / float(np.median(walls)), 2),
+            "simulated_s": simulated, "wall_s": [round(w, 4) for w in walls],
             "loop_us_per_step": round(loop, 3), "profile_us_per_step": {k: round(v, 3) for k, v in per_step.items()}}
 
 
@@ -364,14 +387,16 @@ def run(quick: bool = False, log=print) -> dict:
               "generated_dir": str(gen),
               "method": {
                   "native": f"C harness, clock_gettime(CLOCK_MONOTONIC) around each of {count['native']} calls "
-                            "(one clock read included in each sample: timer_ns); batch_mean_us: one clock pair "
-                            "around all calls",
+                            "(one clock read included in each sample: timer_ns), best of "
+                            f"{REPEATS} runs by median; batch_mean_us: one clock pair around all calls",
                   "runtime": f"Controller.step, time.perf_counter_ns around each of {count['runtime']} calls "
-                             "(timer overhead included: timer_ns)",
+                             f"(timer overhead included: timer_ns), best of {REPEATS} runs by median",
                   "vm": f"pfc_step(*numpy arrays) in CasADi's VM, {count['vm']} calls; vm_buffer_us: "
                         f"Function.buffer(), {count['vm_buffer']} calls",
                   "numpy": f"NumpyStep.step, {count['numpy']} calls",
                   "callgrind": f"valgrind --tool=callgrind --toggle-collect=pfc_step, {count['callgrind']} calls",
+                  "sim": f"Simulation.run of the whole experiment, progress off, best of {count['sim_repeats']}; "
+                         "profile: per-call cost of each part at the final state, the rest by difference",
                   "state": "the inputs of pfc_step at the last sample of a closed-loop simulation "
                            "(free-space at t = 1.5 s, compliance at t = 1.2 s), the same in every call",
               },
@@ -388,16 +413,22 @@ def run(quick: bool = False, log=print) -> dict:
         log("bench: native (-O2) ...")
         native_outputs = {}
         exe, compile_s = compile_harness(gen, work, "-O2")
+        native_runs = {key: [] for key in captured}
+        for _ in range(REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
+            for key, c in captured.items():
+                native_runs[key].append(native_once(exe, c[3], count["native"]))
         for key, (sim, names, inputs, infile) in captured.items():
             r = {}
-            nat = native(exe, infile, count["native"])
+            nat = native(exe, infile, count["native"], runs=native_runs[key])
             result["timer_ns"]["clock_gettime"] = nat["timer_ns"]
             r["native_us"] = nat["us"]
             r["native_batch_mean_us"] = round(nat["batch_mean_ns"] / 1e3, 3)
+            r["native_medians_us"] = nat["medians_us"]
             log(f"bench: {key}: runtime, vm, numpy ...")
             rt = runtime(sim, names, inputs, count["runtime"])
             r["runtime_us"] = rt["us"]
             r["runtime_batch_mean_us"] = rt["batch_mean_us"]
+            r["runtime_medians_us"] = rt["medians_us"]
             r["runtime_call_only_us"] = rt["call_only_us"]
             v = vm(inputs, count["vm"], count["vm_buffer"])
             r["vm_us"] = v["us"]
@@ -526,6 +557,8 @@ def table(result: dict) -> str:
               f"{'  loop us/step (plant_step)':34s} "
               f"{fs['sim']['loop_us_per_step']:>13.1f} ({fs['sim']['profile_us_per_step']['plant_step']:>6.1f}) "
               f"{cp['sim']['loop_us_per_step']:>15.1f} ({cp['sim']['profile_us_per_step']['plant_step']:>6.1f})",
+              *(f"  {key} loop, us/step: " + ", ".join(f"{k} {v:.1f}" for k, v in result[key]["sim"]["profile_us_per_step"].items())
+                for key in MODES),
               f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
               f"compile {result['compile_s']:.2f} s)   target <= 30 s"]
     lines += ["", f"{'flags':14s} {'compile s':>9s} {'native free_space':>22s} {'native compliance':>22s} "
