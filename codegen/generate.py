@@ -135,6 +135,41 @@ def _layout_doc(lay, prefix):
     return lines, defs
 
 
+# unit and meaning of every function argument, for the header (layouts are documented above it)
+ARG_DOC = {
+    "q": ("m", "drive (slide) positions"), "dq": ("m/s", "drive velocities"),
+    "f_meas": ("N", "measured force of the end-effector force sensor (x, y, z)"),
+    "x": ("-", "controller state, layout x (PFC_X_*)"), "x_next": ("-", "controller state for the next step"),
+    "x0": ("-", "initial controller state, layout x"), "ref": ("-", "reference, layout ref (PFC_REF_*)"),
+    "p_ctrl": ("-", "controller parameters, layout p_ctrl (PFC_P_*)"),
+    "p_robot": ("-", "robot parameters, layout p_robot (PFC_ROBOT_*)"),
+    "p_contact": ("-", "workpiece and sensor, layout p_contact (PFC_CONTACT_*)"),
+    "p_ref": ("-", "reference parameters, layout p_ref (PFC_PREF_*)"),
+    "path_knots": ("m", "path table, see above"), "path_arclen": ("m", "path table, see above"),
+    "path_coeffs": ("-", "path table, see above"), "path_info": ("-", "path table, layout path_info"),
+    "tau": ("N", "drive forces"), "diag": ("-", "diagnostics, layout diag (PFC_DIAG_*)"),
+    "status": ("-", "status bitmask (PFC_STATUS_*), 0 when the initialisation succeeded"),
+    "t": ("s", "time"), "eta1_ref": ("m", "eta1^d and its first two time derivatives (m, m/s, m/s^2)"),
+    "t_end": ("s", "time at which the reference reaches `end` and rests"),
+    "f_ext": ("N", "external force on the end-effector"),
+    "theta_c": ("m", "path parameter of the contact point (plant state)"),
+    "theta_c_next": ("m", "theta_c after dt"),
+    "f_sensor": ("N", "force sensor output (low-pass state)"), "f_sensor_next": ("N", "f_sensor after dt"),
+    "f_noise": ("N", "sensor noise added during this dt"), "dt": ("s", "integration interval (tau held)"),
+    "q_next": ("m", "q after dt"), "dq_next": ("m/s", "dq after dt"),
+    "f_contact": ("N", "contact force of the workpiece at the end of dt"),
+    "ddq": ("m/s^2", "drive accelerations (1a)"), "y": ("m", "end-effector position"),
+    "valid": ("m^2", "discriminant: < 0 where no real solution exists"),
+    "J": ("-", "Jacobian dh/dq (column-major)"), "Jdot_dq": ("m/s^2", "dJ/dt dq"),
+    "D": ("kg", "mass matrix (1a), column-major"), "n": ("N", "C(q, dq) dq + g(q) + friction (1a)"),
+    "theta": ("m", "path parameter"), "sigma": ("m", "sigma(theta) (47)"), "dsigma": ("-", "d sigma / d theta"),
+    "ddsigma": ("1/m", "d^2 sigma / d theta^2"), "dddsigma": ("1/m^2", "d^3 sigma / d theta^3"),
+    "e_perp": ("-", "first normal of the frame (46)"), "J_hat": ("-", "J_hat = L J (25), column-major"),
+    "Jhat_dq": ("m/s", "J_hat dq"), "Jhat_dot_dq": ("m/s^2", "dJ_hat/dt dq"),
+    "theta_dot": ("m/s", "d theta* / dt"), "de_perp_dtheta": ("1/m", "d e_perp / d theta (46)"),
+}
+
+
 def header(functions):
     doc, defs = [], []
     for lay, pre in ((STATE, "PFC_X"), (REFERENCE, "PFC_REF"), (CONTROL, "PFC_P"), (PATH_INFO, "PFC_PATH_INFO"),
@@ -146,10 +181,12 @@ def header(functions):
     fun_doc = []
     for f in functions:
         fun_doc.append(f" * {f.name()}(")
-        for i in range(f.n_in()):
-            fun_doc.append(f" *     in  {f.name_in(i)} [{f.size1_in(i)}x{f.size2_in(i)}]")
-        for i in range(f.n_out()):
-            fun_doc.append(f" *     out {f.name_out(i)} [{f.size1_out(i)}x{f.size2_out(i)}]")
+        for kind, n, names, s1, s2 in (("in ", f.n_in(), f.name_in, f.size1_in, f.size2_in),
+                                       ("out", f.n_out(), f.name_out, f.size1_out, f.size2_out)):
+            for i in range(n):
+                unit, what = ARG_DOC.get(names(i), ("", ""))
+                arg = f"{names(i)} [{s1(i)}x{s2(i)}]"
+                fun_doc.append(f" *     {kind} {arg:22s} {unit:7s} {what}".rstrip())
         fun_doc.append(" * )")
     bits = [f"#define PFC_STATUS_{n} (1u << {b})  /* {'fault' if fl else 'info'}: {d} */"
             for n, (b, fl, d) in STATUS_BITS.items()]

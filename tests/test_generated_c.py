@@ -89,8 +89,9 @@ def test_header_documents_every_input_and_output():
         doc = m.group(1)
         for kind, args in (("in ", info["inputs"]), ("out", info["outputs"])):
             for name, r, c in args:
-                assert re.search(rf"^ \*     {kind} {re.escape(name)} \[{r}x{c}\]", doc, re.M), \
-                    f"{fname}: {kind.strip()} {name} [{r}x{c}] missing from pfcgen.h"
+                # name [rows x cols], then its unit and what it is
+                assert re.search(rf"^ \*     {kind} {re.escape(name)} \[{r}x{c}\] +\S+ +\w", doc, re.M), \
+                    f"{fname}: {kind.strip()} {name} [{r}x{c}] with unit and meaning missing from pfcgen.h"
     for lay, body in meta()["layouts"].items():
         for e in body["entries"]:
             assert re.search(rf"^ \*   \[[0-9.]+\]\s+{re.escape(e['name'])}\s", header, re.M), f"{lay}.{e['name']} undocumented"
