@@ -50,3 +50,18 @@ def e_perp_prime(e_perp, c, theta_s, theta):
 def e_perp2_of(e_par, e_perp):
     """(8) second normal."""
     return ca.cross(e_par, e_perp)
+
+
+FRENET_MIN = 1e-9  # ||e_par'(theta)|| below this: the Frenet-Serret normal is undefined
+
+
+def frenet_normal(c, theta_s, theta):
+    """Frenet-Serret principal normal n = e_par' / ||e_par'|| (the baseline of Sec. I), its
+    derivative n'(theta) by CasADi, and ||e_par'|| (curvature times ||sigma_t'||). The normal
+    is undefined where the curvature vanishes and flips or spins fast near such points;
+    the caller falls back to the parallel transport frame where ||e_par'|| < FRENET_MIN."""
+    e_par = e_par_of(c, theta_s, theta)
+    de_par = ca.jacobian(e_par, theta)
+    k = ca.norm_2(de_par)
+    n = de_par / ca.if_else(k > FRENET_MIN, k, 1.0)
+    return n, ca.jacobian(n, theta), k

@@ -85,7 +85,7 @@ class Layout:
 STATE = Layout("x", [
     Entry("theta_star", 1, 0.0, "path parameter", "previous optimal path parameter theta*_{k-1} (9), (37)"),
     Entry("e_perp", 3, 0.0, "-", "previous first normal e_perp,{k-1} of the parallel transport frame (46)"),
-    Entry("eta1", 1, 0.0, "m", "arc length eta1_{k-1} (38)"),
+    Entry("eta1", 1, 0.0, "m", "arc length eta1_{k-1} (13), (38) with the exact increment"),
     Entry("z", 3, 0.0, "m s", "integrators of e_eta^p, e_xi1^p, e_xi3^p for the integral action of (49)"),
     Entry("w", 3, 0.0, "m", "impedance deviations (eta1^p - eta1^d, xi1^p - xi1^d, xi3^p - xi3^d) (35)"),
     Entry("dw", 3, 0.0, "m/s", "time derivatives of w (35)"),
@@ -107,6 +107,8 @@ REFERENCE = Layout("ref", [
 
 MODE_POSITION = 0.0
 MODE_COMPLIANCE = 1.0
+FRAME_PARALLEL_TRANSPORT = 0.0
+FRAME_FRENET = 1.0
 
 # Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults.
 CONTROL = Layout("p_ctrl", [
@@ -125,6 +127,8 @@ CONTROL = Layout("p_ctrl", [
     Entry("hadamard_min", 1, 1e-3, "-", "J, J_hat singular when |det| / prod(row norms) < hadamard_min"),
     Entry("d_safe", 1, 50.0, "N s/m", "drive damping of the safe output"),
     Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
+    Entry("frame", 1, FRAME_PARALLEL_TRANSPORT, "-",
+          "0: parallel transport frame (46); 1: Frenet-Serret frame (the baseline of Sec. I)"),
 ])
 
 PATH_INFO = Layout("path_info", [
@@ -156,20 +160,27 @@ DIAG = Layout("diag", [
     Entry("hadamard", 1, doc="|det J_hat| / prod(row norms), 1 for orthogonal rows"),
     Entry("newton_step", 1, unit="path parameter", doc="last Newton step |theta_i - theta_{i-1}|"),
     Entry("status", 1, doc="status bitmask, see STATUS_BITS"),
+    Entry("e_perp", 3, doc="first normal e_perp,k of the selected frame (46) or Frenet-Serret"),
+    Entry("de_perp", 3, unit="1/s", doc="its time derivative e_perp' theta-dot* used in J_hat-dot (7)"),
 ])
 
 # Status bitmask of pfc_step (stored as a double holding an integer < 2^16).
-# FAULT bits select the safe output; the others are informational.
+# FAULT bits select the safe output tau_safe = n(q, 0) - d_safe dq (gravity compensation minus
+# damping; without gravity where h(q) does not exist), saturated to +-tau_max; with a fault the
+# integrators z and impedance states w, dw are held, and where the measured position is unusable
+# (NONFINITE_INPUT, FK_NO_SOLUTION, STATE_RESET) also theta*, e_perp and eta1. The other bits
+# are informational: the output is the control law's.
 STATUS_BITS = {
     "NONFINITE_INPUT": (0, True, "NaN or Inf in q, dq, f_meas, the state, the reference or a parameter"),
     "FK_NO_SOLUTION": (1, True, "forward kinematics has no real solution for q"),
     "SINGULAR": (2, True, "J or J_hat singular (Hadamard ratio below hadamard_min)"),
     "OUTSIDE_NEIGHBOURHOOD": (3, True, "alpha >= alpha_max: outside the feasible neighbourhood (12)"),
     "NEWTON_NOT_CONVERGED": (4, False, "Newton (37) not converged within its fixed iteration budget"),
-    "PATH_END": (5, False, "theta* at an end of an open path"),
+    "PATH_END": (5, False, "theta* at an end of an open path (the integrators z are held)"),
     "TAU_SATURATED": (6, False, "a drive force was saturated to tau_max"),
     "FRAME_REINIT": (7, False, "e_perp was re-initialised from e_ref (previous normal parallel to e_par)"),
     "STATE_RESET": (8, True, "non-finite controller state replaced; the step output is the safe output"),
+    "NUMERICAL": (9, True, "the control law gave a non-finite value (numerically singular D, J or J_hat)"),
 }
 
 

@@ -3,7 +3,12 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .spline_path import segment_sigma, sigma_derivatives, wrap_theta
+from .spline_path import info, segment_sigma, sigma_derivatives, wrap_theta
+
+
+def clamp_theta(theta, path_info):
+    """Keep theta inside [theta_0, theta_end] also where wrapping a huge value rounds outside."""
+    return ca.fmin(ca.fmax(theta, info(path_info, "theta_0")), info(path_info, "theta_end"))
 
 
 def newton_update(y_t, c, theta_s, theta, path_info, step_max):
@@ -19,7 +24,7 @@ def newton_update(y_t, c, theta_s, theta, path_info, step_max):
     newton = -dcost / ca.if_else(ddcost > 0, ddcost, 1.0)
     step = ca.if_else(ddcost > 0, newton, -ca.sign(dcost) * step_max)
     step = ca.fmin(ca.fmax(step, -step_max), step_max)
-    theta_new = wrap_theta(theta + step, path_info)
+    theta_new = clamp_theta(wrap_theta(theta + step, path_info), path_info)
     return theta_new, ca.fabs(step)
 
 

@@ -15,12 +15,12 @@ from .functions import function
 from . import frame, impedance
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
-from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
+from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, FRAME_FRENET, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
                      MODE_COMPLIANCE, NEWTON_ITERS, NSEG_MAX, REFERENCE, STATE, status_bit)
 from .model import Model
-from .projection import newton_update
+from .projection import clamp_theta, newton_update
 from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_derivatives,
-                          table_symbols, wrap_delta, wrap_theta)
+                          table_symbols, wrap_theta)
 
 BIG = 1e150  # |x| <= BIG counts as finite; anything beyond is treated like Inf
 
@@ -92,6 +92,7 @@ def law_function(model: Model):
     theta = ca.SX.sym("theta_star")
     c = ca.SX.sym("c", N_COEF)
     ths = ca.SX.sym("theta_s")
+    s_prev, s_k = ca.SX.sym("s_prev"), ca.SX.sym("s_k")  # (13) at theta*_{k-1} and theta*_k, from the table
     _, _, _, p_info = table_symbols(ca.SX)
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
@@ -99,9 +100,13 @@ def law_function(model: Model):
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
 
-    # (46) frame update at theta*_k
+    # (46) frame update at theta*_k, or the Frenet-Serret normal (baseline) where it is defined
     e_par = frame.e_par_of(c, ths, theta)
-    e_perp, reinit = frame.transport(blk(x, STATE, "e_perp"), e_par, P("e_ref"))
+    e_perp_pt, reinit = frame.transport(blk(x, STATE, "e_perp"), e_par, P("e_ref"))
+    n_fs, dn_fs, k_fs = frame.frenet_normal(c, ths, theta)
+    use_fs = ca.logic_and(P("frame") > FRAME_FRENET - 0.5, k_fs > frame.FRENET_MIN)
+    e_perp = ca.if_else(use_fs, n_fs, e_perp_pt)
+    reinit = ca.logic_and(reinit, ca.logic_not(use_fs))
 
     # feedback law (30) with e_perp and v as symbols (differentiation needs e_perp free)
     e_perp_sym = ca.SX.sym("e_perp", 3)
@@ -109,9 +114,14 @@ def law_function(model: Model):
     tau_ext = model.J[:mt, :].T @ f_meas  # tau_ext = J^T tau_y
     law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext)
 
-    # (38) arc length; for a closed path the parameter difference is wrapped
-    _, s1, _, _ = sigma_derivatives(c, ths, theta)
-    eta1 = blk(x, STATE, "eta1") + wrap_delta(theta - blk(x, STATE, "theta_star"), p_info) * ca.norm_2(s1)
+    # (38) with the exact increment: the rectangle rule (theta*_k - theta*_{k-1}) ||sigma_t'(theta*_k)||
+    # drifts against the arc length; s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta]
+    # does not. For a closed path the increment is wrapped into [-length/2, length/2).
+    length = info(p_info, "length")
+    d_s = s_k - s_prev
+    d_s = ca.if_else(info(p_info, "closed") > 0.5,
+                     d_s - length * ca.floor(d_s / ca.if_else(length > 0, length, 1.0) + 0.5), d_s)
+    eta1 = blk(x, STATE, "eta1") + d_s
 
     y_hat = ca.vertcat(eta1, law["xi1"], law["xi3"])
     dy_hat = law["Jhat_dq"][:3]  # eta2 (16), xi2 (19), xi4 (20)
@@ -142,21 +152,32 @@ def law_function(model: Model):
     if m > mt:  # orientation part: hold y_r (ready for m_r > 0, not used by the DELTA robot)
         v = ca.vertcat(v, -law["Jhat_dq"][mt:] * a2[1] - a1[1] * model.h[mt:])
 
-    tau_raw, J_hat, alpha, e_perp2 = law["tau"], law["J_hat"], law["alpha"], law["e_perp2"]
+    J_hat, alpha, e_perp2 = law["J_hat"], law["alpha"], law["e_perp2"]
+    # Frenet-Serret: e_perp-dot = n'(theta*) theta-dot* instead of (7); J_hat-dot dq is linear
+    # in e_perp-dot, so (30) is corrected by the difference (derivatives by CasADi)
+    de_perp_pt, de_perp_fs = law["de_perp"], dn_fs * law["theta_dot"]
+    corr = ca.jtimes(law["Jhat_dq"], e_perp_sym, de_perp_fs - de_perp_pt)
+    tau_raw = ca.if_else(use_fs, law["tau"] - model.D @ ca.solve(J_hat, corr), law["tau"])
+    de_perp = ca.if_else(use_fs, de_perp_fs, de_perp_pt)
 
-    # guards (status bits, fault -> safe output)
+    # guards (status bits, fault -> safe output); comparisons written so that NaN is a fault
     had = hadamard_ratio(J_hat)
     fk_ok = model.valid >= 0
-    singular = had < P("hadamard_min")
-    outside = alpha >= P("alpha_max")
     fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
-    fault = ca.logic_or(ca.logic_or(fault_in, ca.logic_not(fk_ok)), ca.logic_or(singular, outside))
-    fault = ca.logic_or(fault, ca.logic_not(is_finite(tau_raw)))
+    pos_bad = ca.logic_or(fault_in, ca.logic_not(fk_ok))  # no usable measured position
+    pos_ok = ca.logic_not(pos_bad)
+    singular = ca.logic_and(pos_ok, ca.logic_not(had >= P("hadamard_min")))
+    outside = ca.logic_and(pos_ok, ca.logic_not(alpha < P("alpha_max")))
+    numerical = ca.logic_and(pos_ok, ca.logic_not(is_finite(tau_raw)))
+    fault = ca.logic_or(ca.logic_or(pos_bad, numerical), ca.logic_or(singular, outside))
     g_q = ca.substitute(model.n, dq, ca.DM.zeros(m))  # n(q, 0) = g(q)
-    tau_safe = ca.if_else(fk_ok, g_q, ca.DM.zeros(m)) - P("d_safe") * dq
+    g_ok = ca.logic_and(fk_ok, is_finite(g_q))
+    tau_safe = ca.if_else(g_ok, g_q, ca.DM.zeros(m)) - P("d_safe") * dq
     tau_cmd = ca.if_else(fault, tau_safe, tau_raw)
-    tau_cmd = ca.if_else(is_finite(tau_cmd), tau_cmd, ca.DM.zeros(m))
     tmax = P("tau_max")
+    # NaN -> 0, beyond +-BIG -> +-tau_max, then saturation
+    tau_cmd = ca.vertcat(*[ca.if_else(ca.fabs(t) <= BIG, t, ca.if_else(t > 0, tmax, ca.if_else(t < 0, -tmax, 0.0)))
+                           for t in ca.vertsplit(tau_cmd)])
     tau = ca.fmin(ca.fmax(tau_cmd, -tmax), tmax)
     saturated = ca.mmax(ca.fabs(tau_cmd)) > tmax
 
@@ -174,21 +195,26 @@ def law_function(model: Model):
         dw_next.append(xi_next[1])
     w_next = ca.if_else(compliant, ca.vertcat(*w_next), ca.DM.zeros(3))
     dw_next = ca.if_else(compliant, ca.vertcat(*dw_next), ca.DM.zeros(3))
-    hold = ca.logic_or(fault, saturated)
+    hold = ca.logic_or(ca.logic_or(fault, saturated), at_end)
     z_next = ca.if_else(compliant, ca.DM.zeros(3), ca.if_else(hold, z_prev, z))
     w_next = ca.if_else(fault, w, w_next)
     dw_next = ca.if_else(fault, dw, dw_next)
-    x_next = ca.vertcat(theta, e_perp, eta1, z_next, w_next, dw_next)
+    # without a usable position the path state is held (theta*, e_perp, eta1)
+    hold_path = lambda new, name: ca.if_else(pos_bad, blk(x, STATE, name), new)
+    x_next = ca.vertcat(hold_path(theta, "theta_star"), hold_path(e_perp, "e_perp"), hold_path(eta1, "eta1"),
+                        z_next, w_next, dw_next)
     x_next = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
 
     status = (flags_in + _bit(ca.logic_not(fk_ok), "FK_NO_SOLUTION") + _bit(singular, "SINGULAR")
               + _bit(outside, "OUTSIDE_NEIGHBOURHOOD") + _bit(not_conv, "NEWTON_NOT_CONVERGED")
-              + _bit(at_end, "PATH_END") + _bit(saturated, "TAU_SATURATED") + _bit(reinit, "FRAME_REINIT"))
+              + _bit(at_end, "PATH_END") + _bit(saturated, "TAU_SATURATED") + _bit(reinit, "FRAME_REINIT")
+              + _bit(numerical, "NUMERICAL"))
     diag = {
         "theta_star": theta, "eta1": eta1, "eta2": dy_hat[0], "xi1": y_hat[1], "xi2": dy_hat[1],
         "xi3": y_hat[2], "xi4": dy_hat[2], "alpha": alpha, "beta": law["beta"], "v": v[:3], "f_proj": f_proj,
         "eta1_p": y_p[0], "xi1_p": y_p[1], "xi3_p": y_p[2], "y": model.h[:mt], "e_par": e_par,
         "e_perp2": e_perp2, "hadamard": had, "newton_step": newton_step, "status": status,
+        "e_perp": e_perp_sym, "de_perp": de_perp,
     }
     diag_vec = ca.vertcat(*[diag[n] for n in DIAG.names()])
     diag_vec = ca.vertcat(*[ca.if_else(ca.fabs(diag_vec[i]) <= BIG, diag_vec[i], 0.0) for i in range(DIAG.size)])
@@ -198,9 +224,9 @@ def law_function(model: Model):
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
     tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, p_info, newton_step, flags_in]
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "path_info", "newton_step", "flags_in"]
+             "s_prev", "s_k", "path_info", "newton_step", "flags_in"]
     return function("pfc_law", ins, [tau, x_next, diag_vec], names, ["tau", "x_next", "diag"])
 
 
@@ -220,14 +246,18 @@ def step_function(model: Model, q_nominal, p_robot_nominal):
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
     y_t, _ = output(qs)
-    theta = wrap_theta(xs[STATE.index("theta_star")], p_info)
+    theta = clamp_theta(wrap_theta(xs[STATE.index("theta_star")], p_info), p_info)
+    arc = arc_length_function()
+    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    s_prev = arc(c, ths, arclen[idx], theta)
     step_max = pcs[CONTROL.index("theta_step_max")]
     step = ca.MX(0)
     for _ in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
         _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
         theta, step = newton(y_t, c, ths, theta, p_info, step_max)
-    _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-    tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, p_info, step, flags)
+    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    s_k = arc(c, ths, arclen[idx], theta)
+    tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags)
     return function("pfc_step", [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
                        [tau, x_next, diag],
                        ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen",
@@ -250,6 +280,13 @@ def arc_length_in_segment(c, ths, theta):
         _, s1, _, _ = sigma_derivatives(c, ths, th)
         total = total + 0.5 * h * wi * ca.norm_2(s1)
     return total
+
+
+def arc_length_function():
+    """pfc_arc_length: s(theta) = path_arclen[s] + arc length from the segment's first knot (13)."""
+    c, ths, s0, th = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("arclen_s"), ca.SX.sym("theta")
+    return function("pfc_arc_length", [c, ths, s0, th], [s0 + arc_length_in_segment(c, ths, th)],
+                    ["c", "theta_s", "arclen_s", "theta"], ["s"])
 
 
 def init_function(model: Model):
