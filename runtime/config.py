@@ -58,6 +58,13 @@ def _mode(v):
 _mode.__doc__ = '"position" or "compliance"'
 
 
+def _frame(v):
+    return v in ("parallel-transport", "frenet")
+
+
+_frame.__doc__ = '"parallel-transport" or "frenet"'
+
+
 def _nonneg(v):
     return _num(v) and v >= 0
 
@@ -71,7 +78,7 @@ SCHEMA = {
     "gains": {"a_eta": _vec(3), "a_xi": _vec(3)},
     "plant": {"mass_error": _number, "stiction": _bool},
     "simulation": {"duration": _positive, "Ts": _positive},
-    "control": {"mode": _mode, "tau_max": _positive, "alpha_max": _positive},
+    "control": {"mode": _mode, "tau_max": _positive, "alpha_max": _positive, "frame": _frame},
     "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3)},
     "workpiece": {"displacement": _vec(3), "r_ball": _positive, "r_groove": _positive, "k_shell": _positive,
                   "d_shell": _nonneg, "mu": _nonneg},

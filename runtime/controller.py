@@ -8,15 +8,37 @@ from __future__ import annotations
 
 import numpy as np
 
-from .library import CFunction, Layout, PfcgenError, fault_mask, status_names
+import warnings
+
+from .library import CFunction, Layout, PfcgenError, fault_mask, meta, status_names
 from .path import Path
 from .robot import DeltaRobot
 
 MODES = {"position": 0.0, "compliance": 1.0}
+FRAMES = {"parallel-transport": 0.0, "frenet": 1.0}  # p_ctrl entry `frame`
+ON_FAULT = ("hold", "raise")
 
 
 class ControllerError(PfcgenError):
     pass
+
+
+class ControllerFault(ControllerError):
+    """A fault bit of the status word (on_fault="raise"); `status` holds the word."""
+
+    def __init__(self, message, status):
+        super().__init__(message)
+        self.status = status
+
+
+class ControllerFaultWarning(UserWarning):
+    pass
+
+
+def describe_status(word) -> str:
+    """'NAME (what it means), ...' for every bit set in a status word."""
+    bits = meta()["status_bits"]
+    return ", ".join(f"{n} ({bits[n]['doc']})" for n in status_names(word)) or "no status bit"
 
 
 def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
@@ -37,17 +59,43 @@ def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
     amax = p_ctrl[layout.index("alpha_max")]
     if not (0 < amax < 1):
         raise ControllerError(f"alpha_max = {amax} must be in (0, 1) (feasible neighbourhood (12))")
+    bad = [n for n in layout.names() if not np.all(np.isfinite(p_ctrl[layout.slice(n)]))]
+    if bad:
+        raise ControllerError(f"controller parameter {bad[0]} = {p_ctrl[layout.slice(bad[0])].tolist()} is not finite")
+    for name, ok, need in (("tau_max", lambda v: v > 0, "positive"), ("d_safe", lambda v: v >= 0, "non-negative"),
+                           ("newton_tol", lambda v: v > 0, "positive"), ("theta_step_max", lambda v: v > 0, "positive"),
+                           ("hadamard_min", lambda v: 0 <= v < 1, "in [0, 1)")):
+        if name in layout.entries and not ok(p_ctrl[layout.index(name)]):
+            raise ControllerError(f"controller parameter {name} = {p_ctrl[layout.index(name)]:g} must be {need}")
+    if np.linalg.norm(p_ctrl[layout.slice("e_ref")]) == 0:
+        raise ControllerError("controller parameter e_ref = [0, 0, 0] must be a non-zero direction (39)")
 
 
 class Controller:
     """Path following (49) or compliance (35)/(36) control on `path` for `robot`.
 
     Keyword arguments override entries of the p_ctrl layout by name (e.g. Ts=1e-3,
-    a_eta=(...), k_d=(...), mode="compliance").
+    a_eta=(...), k_d=(...), mode="compliance", frame="frenet").
+
+    Fault policy (status bits with fault = true in pfcgen_meta.json): the generated step has
+    already replaced the output by the safe output (gravity compensation minus damping).
+    on_fault="hold" (default) keeps stepping and warns once per fault episode with the
+    reason (`fault_reason`); on_fault="raise" raises ControllerFault after the step (the
+    output buffer holds the safe output). The path must lie in the robot's workspace
+    (check_workspace=False skips the check).
     """
 
-    def __init__(self, robot: DeltaRobot, path: Path, **params):
+    def __init__(self, robot: DeltaRobot, path: Path, on_fault: str = "hold", check_workspace: bool = True,
+                 **params):
+        if on_fault not in ON_FAULT:
+            raise ControllerError(f"on_fault must be one of {ON_FAULT}, got {on_fault!r}")
+        if check_workspace:
+            robot.check_path(path)
         self.robot, self.path = robot, path
+        self.on_fault = on_fault
+        self.fault_reason = ""  # why the latest faulted step faulted ("" if none so far)
+        self._in_fault = False
+        self.steps = 0
         self._step = CFunction("pfc_step")
         self._init = CFunction("pfc_init")
         self.layout = Layout("p_ctrl")
@@ -60,6 +108,10 @@ class Controller:
                 if v not in MODES:
                     raise ControllerError(f"mode must be one of {sorted(MODES)}, got {v!r}")
                 v = MODES[v]
+            if k == "frame" and isinstance(v, str):
+                if v not in FRAMES:
+                    raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {v!r}")
+                v = FRAMES[v]
             if k not in self.layout.entries:
                 raise ControllerError(f"unknown controller parameter {k!r}; known: {', '.join(self.layout.names())}")
             try:
@@ -119,6 +171,19 @@ class Controller:
             self._ref[:] = ref
         self._step()
         self._x[:] = self._x_next
+        self.steps += 1
+        status = int(self._diag[self._status_i])
+        if status & self._fault:
+            if not self._in_fault or self.on_fault == "raise":
+                self._in_fault = True
+                self.fault_reason = f"step {self.steps}: {describe_status(status & self._fault)}"
+                if self.on_fault == "raise":
+                    raise ControllerFault(f"controller fault at {self.fault_reason}; the output is the safe "
+                                          "output (gravity compensation minus damping)", status)
+                warnings.warn(f"controller fault at {self.fault_reason}; holding the safe output",
+                              ControllerFaultWarning, stacklevel=2)
+        else:
+            self._in_fault = False
         return self._tau
 
     @property

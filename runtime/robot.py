@@ -6,6 +6,11 @@ import numpy as np
 from .library import CFunction, Layout, PfcgenError, meta
 
 WORKSPACE_COND_MAX = 15.0
+_WORKSPACE_CACHE: dict = {}  # the workspace depends on the compiled geometry only
+
+
+class WorkspaceError(PfcgenError):
+    pass
 
 
 class DeltaRobot:
@@ -75,6 +80,12 @@ class DeltaRobot:
         return True, ""
 
     def workspace(self, dz=0.005, dr=0.005) -> dict:
+        key = (dz, dr)
+        if key not in _WORKSPACE_CACHE:
+            _WORKSPACE_CACHE[key] = self._workspace(dz, dr)
+        return dict(_WORKSPACE_CACHE[key])
+
+    def _workspace(self, dz, dr) -> dict:
         """The workspace: a vertical cylinder on the z axis (centre, radius, height) inside which
         every checked point (rings of 24 points at every dz, dr) is reachable within the stroke
         with cond(J) < WORKSPACE_COND_MAX. Of all such cylinders the one with the largest
@@ -111,3 +122,18 @@ class DeltaRobot:
         c = np.asarray(ws["centre"])
         d = np.asarray(y) - c
         return bool(np.hypot(d[0], d[1]) <= ws["radius"] and abs(d[2]) <= ws["height"] / 2)
+
+    def check_path(self, path, samples: int = 200) -> None:
+        """Raise WorkspaceError naming the first taught point outside the workspace cylinder,
+        or the first of `samples` points of the spline that is not reachable."""
+        ws = self.workspace()
+        for i, p in enumerate(path.points):
+            if not self.in_workspace(p, ws):
+                raise WorkspaceError(f"path point {i} = {np.round(p, 4).tolist()} is outside the workspace "
+                                     f"(cylinder centre {ws['centre']}, radius {ws['radius']} m, "
+                                     f"height {ws['height']} m)")
+        th, pts = path.sample(samples)
+        for t, p in zip(th, pts):
+            ok, why = self.reachable(p)
+            if not ok:
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({np.round(p, 4).tolist()}) is not reachable: {why}")

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from . import config as cfgmod
-from .controller import Controller
+from .controller import Controller, ControllerFault
 from .library import CFunction, Layout, PfcgenError
 from .path import Path
 from .robot import DeltaRobot
@@ -101,9 +101,17 @@ def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
 
 
 class Simulation:
-    """One closed-loop run; `run()` returns the log as a dict of arrays (one row per step)."""
+    """One closed-loop run; `run()` returns the log as a dict of arrays (one row per step).
 
-    def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True):
+    Fault policy: on_fault="stop" (default) ends the run at the first step with a fault bit;
+    the log then ends with that step and log["stopped"] says when and why (summary() and the
+    CLI print it). on_fault="hold" runs to the end on the controller's safe output.
+    """
+
+    def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop"):
+        if on_fault not in ("stop", "hold"):
+            raise PfcgenError(f"on_fault must be 'stop' or 'hold', got {on_fault!r}")
+        self.on_fault = on_fault
         self.cfg = cfgmod.merge(EXPERIMENTS[experiment], cfg)
         cfgmod.validate(self.cfg)
         self.experiment = experiment
@@ -113,11 +121,13 @@ class Simulation:
         self.path = Path.from_points(c["path"]["points"], c["path"].get("closed", False))
         self._check_path_in_workspace()
         ctrl_params = {"Ts": c["simulation"].get("Ts", 1e-3), **{k: tuple(v) for k, v in c.get("gains", {}).items()}}
-        for key in ("mode", "tau_max", "alpha_max"):
+        for key in ("mode", "tau_max", "alpha_max", "frame"):
             if key in c.get("control", {}):
                 ctrl_params[key] = c["control"][key]
         ctrl_params.update(self._impedance_params())
-        self.ctrl = Controller(self.robot, self.path, **ctrl_params)
+        self._check_reference_on_path()
+        self.ctrl = Controller(self.robot, self.path, on_fault="raise" if on_fault == "stop" else "hold",
+                               check_workspace=False, **ctrl_params)
         self.Ts = self.ctrl.Ts
         self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
         self.p_contact = self.contact_parameters()
@@ -165,17 +175,19 @@ class Simulation:
             out["d_d"] = tuple(2 * zeta * np.sqrt(np.abs(m * k)))  # d = 2 zeta sqrt(m k), Table II
         return out
 
+    def _check_reference_on_path(self):
+        """An open path ends: the tangential reference must stay within [0, length]."""
+        if self.path.closed:
+            return
+        length = self.path.length
+        for key in ("start", "end"):
+            v = self.cfg["reference"].get(key)
+            if v is not None and not 0.0 <= v <= length:
+                raise PfcgenError(f"[reference] {key} = {v} m is outside the open path, whose arc length is "
+                                  f"{length:.4f} m")
+
     def _check_path_in_workspace(self):
-        ws = self.robot.workspace()
-        th, pts = self.path.sample(200)
-        for i, p in enumerate(self.path.points):
-            if not self.robot.in_workspace(p, ws):
-                raise PfcgenError(f"path point {i} = {np.round(p, 4).tolist()} is outside the workspace "
-                                  f"(cylinder centre {ws['centre']}, radius {ws['radius']} m, height {ws['height']} m)")
-        for t, p in zip(th, pts):
-            ok, why = self.robot.reachable(p)
-            if not ok:
-                raise PfcgenError(f"the path at theta = {t:.4f} ({np.round(p, 4).tolist()}) is not reachable: {why}")
+        self.robot.check_path(self.path)
 
     def initial_state(self):
         c = self.cfg
@@ -228,11 +240,16 @@ class Simulation:
         }
         diag = ctrl.diag
         bar = Progress(n, f"simulate {self.experiment}", self.progress)
+        stopped = ""
         for k in range(n):
             t_in[0] = k * Ts
             ref()
             ref_vec[:3] = eta_ref
-            tau = ctrl.step(q, dq, f_sensor, ref_vec)  # the sensor's value at sample k
+            try:
+                tau = ctrl.step(q, dq, f_sensor, ref_vec)  # the sensor's value at sample k
+            except ControllerFault:
+                tau = ctrl._tau  # the safe output of the faulted step, logged as the last row
+                stopped = f"t = {k * Ts:.3f} s, {ctrl.fault_reason}"
             log["q"][k], log["dq"][k], log["tau"][k] = q, dq, tau
             log["f_meas"][k], log["f_contact"][k] = f_sensor, f_contact
             log["diag"][k] = diag
@@ -240,16 +257,21 @@ class Simulation:
             tau_in[:] = tau
             if noise is not None:
                 f_noise[:] = noise[k]
+            if stopped:
+                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
+                    log[key] = log[key][: k + 1]
+                break
             plant()
             q[:], dq[:], theta_c[:], f_sensor[:] = q_next, dq_next, th_next, f_meas
             bar.update(k)
+        log["stopped"] = stopped
         D = log.pop("diag")
         for name, key in (("theta_star", "theta"), ("eta1", "eta1"), ("eta2", "eta2"), ("xi1", "xi1"),
                           ("xi2", "xi2"), ("xi3", "xi3"), ("xi4", "xi4"), ("alpha", "alpha"),
                           ("eta1_p", "eta1_p"), ("xi1_p", "xi1_p"), ("xi3_p", "xi3_p")):
             log[key] = D[:, dl.index(name)]
         log["status"] = D[:, dl.index("status")].astype(np.int64)
-        for name in ("v", "y", "f_proj", "e_par", "e_perp2"):
+        for name in ("v", "y", "f_proj", "e_par", "e_perp2", "e_perp", "de_perp"):
             log[name] = D[:, dl.slice(name)]
         log["eta1_d"] = log["eta1_ref"]
         log["path_samples"] = self.path.sample(400)[1]
@@ -269,4 +291,5 @@ def summary(log: dict, t_settle: float = 0.5) -> dict:
         "max_abs_xi3_after_settle": float(np.max(np.abs(log["xi3"][late]))),
         "max_abs_tau": float(np.max(np.abs(log["tau"]))),
         "status_any": int(np.bitwise_or.reduce(log["status"])),
+        **({"stopped": log["stopped"]} if log.get("stopped") else {}),
     }
