@@ -144,6 +144,16 @@ def compile_harness(gen: FsPath, work: FsPath, opt: str = "-O2", tag: str = "") 
     return exe, compile_s
 
 
+def link_harness(gen: FsPath, work: FsPath, function: str, opt: str = "-O2", tag: str = "") -> FsPath:
+    """The harness for another generated function, against the object compile_harness made."""
+    cc = os.environ.get("CC", "gcc")
+    flags = [opt if f.startswith("-O") else f for f in CFLAGS]
+    obj, hobj, exe = (work / f"{n}{tag}{opt}" for n in ("functions.o", f"harness_{function}.o", f"bench_{function}"))
+    _run([cc, *flags, f"-DBENCH_FUNCTION={function}", "-I", str(gen), "-c", str(HARNESS), "-o", str(hobj)])
+    _run([cc, str(hobj), str(obj), "-o", str(exe), "-lm"])
+    return exe
+
+
 def write_inputs(inputs, path: FsPath) -> FsPath:
     np.concatenate(inputs).astype("<f8").tofile(path)
     return path
@@ -163,13 +173,13 @@ def native_once(exe: FsPath, inputs_file: FsPath, n: int) -> dict:
     return json.loads(_run([str(exe), str(inputs_file), str(n), "time"]).stdout)
 
 
-def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath) -> float | None:
-    """Instructions per call of pfc_step: callgrind collecting only inside pfc_step (and its callees)."""
+def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath, function: str = "pfc_step") -> float | None:
+    """Instructions per call of `function`: callgrind collecting only inside it (and its callees)."""
     vg = shutil.which("valgrind")
     if vg is None:
         return None
     out = work / f"callgrind.{exe.name}.{inputs_file.stem}.out"
-    _run([vg, "--tool=callgrind", "--toggle-collect=pfc_step", f"--callgrind-out-file={out}",
+    _run([vg, "--tool=callgrind", f"--toggle-collect={function}", f"--callgrind-out-file={out}",
           str(exe), str(inputs_file), str(n), "count"])
     total = None
     for line in out.read_text().splitlines():
@@ -310,7 +320,7 @@ def _per_call_us(fun, n=2000) -> float:
     return best
 
 
-def simulation(experiment: str, repeats: int) -> dict:
+def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, work: FsPath | None = None) -> dict:
     """Real-time factor of the full experiment, and where a loop iteration's time goes."""
     from .simulate import Simulation
 
@@ -334,11 +344,18 @@ def simulation(experiment: str, repeats: int) -> dict:
     per_step = {"plant_step": _per_call_us(plant), "pfc_reference": _per_call_us(ref),
                 "Controller.step": _per_call_us(step)}
     ctrl.state[:] = x0
+    plant_native = {}
+    if plant_exe is not None:
+        infile = write_inputs([a.copy() for a in plant.inputs], work / f"plant_{experiment}.bin")
+        plant_native = {"plant_step_native_us": native(plant_exe, infile, 5000)["us"],
+                        "plant_step_callgrind_instructions": callgrind(plant_exe, infile, 10, work, "plant_step"),
+                        "plant_step_sx_ops": meta()["functions"]["plant_step"]["sx_ops"]}
     loop = wall / n * 1e6
     per_step["rest of the loop (logging, copies, progress)"] = loop - sum(per_step.values())
     return {"realtime_factor": round(simulated / wall, 2), "realtime_factor_median": round(simulated / float(np.median(walls)), 2),
             "simulated_s": simulated, "wall_s": [round(w, 4) for w in walls],
-            "loop_us_per_step": round(loop, 3), "profile_us_per_step": {k: round(v, 3) for k, v in per_step.items()}}
+            "loop_us_per_step": round(loop, 3), "profile_us_per_step": {k: round(v, 3) for k, v in per_step.items()},
+            **plant_native}
 
 
 # -- build ---------------------------------------------------------------------------------------
@@ -413,6 +430,7 @@ def run(quick: bool = False, log=print) -> dict:
         log("bench: native (-O2) ...")
         native_outputs = {}
         exe, compile_s = compile_harness(gen, work, "-O2")
+        plant_exe = link_harness(gen, work, "plant_step")
         native_runs = {key: [] for key in captured}
         for _ in range(REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
             for key, c in captured.items():
@@ -439,7 +457,7 @@ def run(quick: bool = False, log=print) -> dict:
             r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work)
             r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
             log(f"bench: {key}: closed-loop simulation ...")
-            s = simulation(MODES[key][0], count["sim_repeats"])
+            s = simulation(MODES[key][0], count["sim_repeats"], plant_exe, work)
             r["sim_realtime_factor"] = s["realtime_factor"]
             r["sim"] = s
             # every implementation computes the same step at the same inputs
@@ -558,6 +576,9 @@ def table(result: dict) -> str:
               f"{fs['sim']['loop_us_per_step']:>13.1f} ({fs['sim']['profile_us_per_step']['plant_step']:>6.1f}) "
               f"{cp['sim']['loop_us_per_step']:>15.1f} ({cp['sim']['profile_us_per_step']['plant_step']:>6.1f})",
               *(f"  {key} loop, us/step: " + ", ".join(f"{k} {v:.1f}" for k, v in result[key]["sim"]["profile_us_per_step"].items())
+                + (f"; plant_step in C {result[key]['sim']['plant_step_native_us']['median']:.1f} us, "
+                   f"{result[key]['sim']['plant_step_callgrind_instructions'] or 0:,.0f} instructions"
+                   if "plant_step_native_us" in result[key]["sim"] else "")
                 for key in MODES),
               f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
               f"compile {result['compile_s']:.2f} s)   target <= 30 s"]

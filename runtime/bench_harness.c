@@ -2,6 +2,7 @@
  *
  *   bench_harness INPUTS N [time|count]
  *
+ * Compile with -DBENCH_FUNCTION=plant_step to time another generated function instead.
  * INPUTS is a binary file with the inputs of pfc_step in their order, as dense doubles
  * (sizes from pfc_step_sparsity_in). Every call sees the same inputs: one realistic state.
  *   time   1000 warm-up calls; N calls, each timed with clock_gettime(CLOCK_MONOTONIC);
@@ -16,6 +17,19 @@
 #include <time.h>
 
 #include "pfcgen_functions.h"
+
+#ifndef BENCH_FUNCTION
+#define BENCH_FUNCTION pfc_step
+#endif
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#define F BENCH_FUNCTION
+#define F_WORK CAT(BENCH_FUNCTION, _work)
+#define F_N_IN CAT(BENCH_FUNCTION, _n_in)
+#define F_N_OUT CAT(BENCH_FUNCTION, _n_out)
+#define F_SPARSITY_IN CAT(BENCH_FUNCTION, _sparsity_in)
+#define F_SPARSITY_OUT CAT(BENCH_FUNCTION, _sparsity_out)
+#define F_NAME_IN CAT(BENCH_FUNCTION, _name_in)
 
 static long long now_ns(void) {
   struct timespec ts;
@@ -46,9 +60,9 @@ int main(int argc, char **argv) {
   }
   n = atoll(argv[2]);
   count_only = argc > 3 && strcmp(argv[3], "count") == 0;
-  if (pfc_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return 1;
-  n_in = pfc_step_n_in();
-  n_out = pfc_step_n_out();
+  if (F_WORK(&sz_arg, &sz_res, &sz_iw, &sz_w)) return 1;
+  n_in = F_N_IN();
+  n_out = F_N_OUT();
   arg = calloc((size_t)sz_arg + 1, sizeof *arg);
   res = calloc((size_t)sz_res + 1, sizeof *res);
   iw = calloc((size_t)sz_iw + 1, sizeof *iw);
@@ -59,41 +73,41 @@ int main(int argc, char **argv) {
     return 1;
   }
   for (i = 0; i < n_in; ++i) {
-    casadi_int m = dense_size(pfc_step_sparsity_in(i));
+    casadi_int m = dense_size(F_SPARSITY_IN(i));
     casadi_real *buf = calloc((size_t)m + 1, sizeof *buf);
     if (fread(buf, sizeof *buf, (size_t)m, fp) != (size_t)m) {
-      fprintf(stderr, "%s: too short for input %s (%lld doubles)\n", argv[1], pfc_step_name_in(i), (long long)m);
+      fprintf(stderr, "%s: too short for input %s (%lld doubles)\n", argv[1], F_NAME_IN(i), (long long)m);
       return 1;
     }
     arg[i] = buf;
   }
   fclose(fp);
-  for (i = 0; i < n_out; ++i) res[i] = calloc((size_t)dense_size(pfc_step_sparsity_out(i)) + 1, sizeof **res);
+  for (i = 0; i < n_out; ++i) res[i] = calloc((size_t)dense_size(F_SPARSITY_OUT(i)) + 1, sizeof **res);
 
   if (count_only) {
     for (k = 0; k < n; ++k) {
-      if (pfc_step(arg, res, iw, w, 0)) return 1;
+      if (F(arg, res, iw, w, 0)) return 1;
       sink += res[0][0];
     }
     printf("{\"calls\": %lld}\n", n);
     return 0;
   }
 
-  for (k = 0; k < 1000; ++k) pfc_step(arg, res, iw, w, 0);
+  for (k = 0; k < 1000; ++k) F(arg, res, iw, w, 0);
   dt = malloc((size_t)(n > 0 ? n : 1) * sizeof *dt);
   t0 = now_ns();
   for (k = 0; k < 1000; ++k) sink += (double)now_ns();
   timer_ns = (now_ns() - t0) / 1000;  /* cost of one clock read, included once in each dt */
   for (k = 0; k < n; ++k) {
     t0 = now_ns();
-    pfc_step(arg, res, iw, w, 0);
+    F(arg, res, iw, w, 0);
     t1 = now_ns();
     dt[k] = t1 - t0;
     sink += res[0][0];
   }
   t0 = now_ns();
   for (k = 0; k < n; ++k) {
-    pfc_step(arg, res, iw, w, 0);
+    F(arg, res, iw, w, 0);
     sink += res[0][0];
   }
   batch_ns = now_ns() - t0;
@@ -102,7 +116,7 @@ int main(int argc, char **argv) {
          "\"batch_mean_ns\": %.3f, \"timer_ns\": %lld, \"outputs\": [",
          n, dt[0], dt[n / 2], dt[(long long)(0.99 * (double)(n - 1))], dt[n - 1], (double)batch_ns / (double)n, timer_ns);
   for (i = 0; i < n_out; ++i) {
-    casadi_int j, m = dense_size(pfc_step_sparsity_out(i));
+    casadi_int j, m = dense_size(F_SPARSITY_OUT(i));
     printf("%s[", i ? ", " : "");
     for (j = 0; j < m; ++j) printf("%s%.17g", j ? ", " : "", res[i][j]);
     printf("]");
