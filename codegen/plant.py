@@ -82,14 +82,16 @@ def plant_step_function(model: Model):
     s_next, th = rk4(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m], p_c)
     body = function("plant_substep", [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info],
                     [ca.vertcat(s_next, wrap_theta(th, p_info))])
-    loop = body.mapaccum("plant_substeps", PLANT_SUBSTEPS)
 
     q, dq = ca.MX.sym("q", m), ca.MX.sym("dq", m)
     dt = ca.MX.sym("dt")
     theta_c = ca.MX.sym("theta_c")
     f_sensor, f_noise = ca.MX.sym("f_sensor", model.m_t), ca.MX.sym("f_noise", model.m_t)
-    traj = loop(ca.vertcat(q, dq, theta_c), tau, f_ext, p, dt / PLANT_SUBSTEPS, p_c, knots, coeffs, p_info)
-    end = traj[:, -1]
+    # explicit calls rather than mapaccum: a map repeats its non-accumulated inputs (the path
+    # table) once per sub-step in the work vector, calls pass pointers
+    end = ca.vertcat(q, dq, theta_c)
+    for _ in range(PLANT_SUBSTEPS):
+        end = body(end, tau, f_ext, p, dt / PLANT_SUBSTEPS, p_c, knots, coeffs, p_info)
     q_n, dq_n, th_n = end[:m], end[m:2 * m], end[2 * m]
     _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
     f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)

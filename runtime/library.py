@@ -7,6 +7,7 @@ no allocation.
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
 import os
 from functools import lru_cache
@@ -97,6 +98,11 @@ class CFunction:
         self._w = np.zeros(max(sz_w, 1))
         self._iw_p = self._iw.ctypes.data_as(ctypes.POINTER(cint))
         self._w_p = self._w.ctypes.data_as(dptr)
+        # the hot path: a second handle without argtypes (no per-call conversion checks),
+        # its arguments bound once
+        raw = library()[name]
+        raw.restype = ctypes.c_int
+        self._call = functools.partial(raw, self._arg, self._res, self._iw_p, self._w_p, ctypes.c_int(0))
 
     def input(self, name: str) -> np.ndarray:
         return self.inputs[self.input_names.index(name)]
@@ -105,7 +111,7 @@ class CFunction:
         return self.outputs[self.output_names.index(name)]
 
     def __call__(self) -> None:
-        rc = self._fun(self._arg, self._res, self._iw_p, self._w_p, 0)
+        rc = self._call()
         if rc != 0:
             raise RuntimeError(f"{self.name} returned {rc}")
 
