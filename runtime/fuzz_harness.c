@@ -1,0 +1,125 @@
+/* fuzz_harness.c - random inputs into the generated control step pfc_step.
+ *
+ * Built by runtime/harness.py together with generated/pfcgen_functions.c, normally with
+ * -fsanitize=address,undefined. Usage: fuzz_harness INPUTS CALLS SEED
+ * INPUTS holds, as raw doubles, every input buffer of pfc_step (in its order) for each of
+ * NTABLE valid paths, preceded by NTABLE: a valid operating point per path. Each call takes
+ * one path's valid operating point and replaces entries of q, dq, f_meas, x, ref, p_ctrl and
+ * p_robot by random values (NaN, +-Inf, huge, tiny, denormal, zero, wide uniform, small
+ * perturbations); one call in four continues from the previous x_next instead (a carried
+ * state). The path table itself is trusted data (checked by Path.from_points) and is not
+ * fuzzed. Every output must be finite and the status word an integer in [0, 2^16), and
+ * |tau| <= tau_max where tau_max is a finite positive value.
+ * Prints one line of key=value results; exit code 0 when every call passed.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pfcgen.h"
+
+#define NIN_FUZZ 7 /* q, dq, f_meas, x, ref, p_ctrl, p_robot: the first seven inputs */
+
+static uint64_t rng_state = 88172645463325252ULL;
+static uint64_t rnd(void) { /* xorshift64* */
+  rng_state ^= rng_state >> 12; rng_state ^= rng_state << 25; rng_state ^= rng_state >> 27;
+  return rng_state * 2685821657736338717ULL;
+}
+static double uni(void) { return (double)(rnd() >> 11) * (1.0 / 9007199254740992.0); }
+
+static double special(double nominal) {
+  static const double table[] = {0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e-17, 1e300, -1e300, 1e150, -1e150,
+                                 1e20, -1e20, 1e6, -1e6, 1.0, -1.0};
+  switch (rnd() % 8) {
+    case 0: return NAN;
+    case 1: return (rnd() & 1) ? INFINITY : -INFINITY;
+    case 2: return table[rnd() % (sizeof table / sizeof table[0])];
+    case 3: return (uni() - 0.5) * 2e3;                     /* wide uniform */
+    case 4: return nominal * (1 + 1e-3 * (uni() - 0.5));    /* small relative perturbation */
+    case 5: return nominal + (uni() - 0.5) * 0.2;           /* moderate absolute perturbation */
+    case 6: return -nominal;
+    default: return nominal * pow(10.0, (uni() - 0.5) * 40); /* scaled by 1e-20 .. 1e20 */
+  }
+}
+
+int main(int argc, char** argv) {
+  if (argc < 4) { fprintf(stderr, "usage: %s INPUTS CALLS SEED\n", argv[0]); return 2; }
+  long calls = atol(argv[2]);
+  rng_state ^= (uint64_t)atoll(argv[3]) * 0x9E3779B97F4A7C15ULL;
+  FILE* fp = fopen(argv[1], "rb");
+  if (!fp) { perror(argv[1]); return 2; }
+  double nt_d;
+  if (fread(&nt_d, sizeof nt_d, 1, fp) != 1) return 2;
+  int ntab = (int)nt_d;
+  casadi_int n_in = pfc_step_n_in(), n_out = pfc_step_n_out();
+  casadi_int sz[32], szo[8];
+  for (casadi_int i = 0; i < n_in; ++i) { const casadi_int* sp = pfc_step_sparsity_in(i); sz[i] = sp[0] * sp[1]; }
+  for (casadi_int i = 0; i < n_out; ++i) { const casadi_int* sp = pfc_step_sparsity_out(i); szo[i] = sp[0] * sp[1]; }
+  double** base = malloc(sizeof(double*) * (size_t)(ntab * n_in));
+  for (int t = 0; t < ntab; ++t)
+    for (casadi_int i = 0; i < n_in; ++i) {
+      base[t * n_in + i] = malloc(sizeof(double) * (size_t)sz[i]);
+      if (fread(base[t * n_in + i], sizeof(double), (size_t)sz[i], fp) != (size_t)sz[i]) { fprintf(stderr, "short input\n"); return 2; }
+    }
+  fclose(fp);
+  double* in[32]; double* out[8];
+  for (casadi_int i = 0; i < n_in; ++i) in[i] = malloc(sizeof(double) * (size_t)sz[i]);
+  for (casadi_int i = 0; i < n_out; ++i) out[i] = malloc(sizeof(double) * (size_t)szo[i]);
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  pfc_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const double** arg = malloc(sizeof(double*) * (size_t)sz_arg);
+  double** res = malloc(sizeof(double*) * (size_t)sz_res);
+  casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
+  double* w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
+  long bad = 0, faults = 0, carried = 0, hist[16] = {0};
+  double tau_abs_max = 0;
+  int have_prev = 0;
+  for (long k = 0; k < calls; ++k) {
+    int t = (int)(rnd() % (uint64_t)ntab);
+    int carry = have_prev && (rnd() % 4 == 0);
+    for (casadi_int i = 0; i < n_in; ++i) {
+      if (i == 3 && carry) { memcpy(in[3], out[1], sizeof(double) * (size_t)sz[3]); ++carried; continue; }
+      memcpy(in[i], base[t * n_in + i], sizeof(double) * (size_t)sz[i]);
+    }
+    /* how many entries to disturb: mostly few, sometimes all of them */
+    int mode = (int)(rnd() % 4);
+    for (casadi_int i = 0; i < NIN_FUZZ; ++i)
+      for (casadi_int j = 0; j < sz[i]; ++j) {
+        int hit = mode == 0 ? (rnd() % 64 == 0) : mode == 1 ? (rnd() % 8 == 0) : mode == 2 ? (rnd() % 2 == 0) : 1;
+        if (hit) in[i][j] = special(in[i][j]);
+      }
+    for (casadi_int i = 0; i < n_in; ++i) arg[i] = in[i];
+    for (casadi_int i = 0; i < n_out; ++i) res[i] = out[i];
+    if (pfc_step(arg, res, iw, w, 0) != 0) { ++bad; continue; }
+    int ok = 1;
+    for (casadi_int i = 0; i < n_out; ++i)
+      for (casadi_int j = 0; j < szo[i]; ++j) ok &= isfinite(out[i][j]) != 0;
+    double st = out[2][PFC_DIAG_STATUS];
+    ok &= st >= 0 && st < 65536 && st == floor(st);
+    double tmax = in[5][PFC_P_TAU_MAX];
+    for (int j = 0; j < 3; ++j) {
+      if (isfinite(tmax) && fabs(tmax) < 1e150 && tmax > 0) ok &= fabs(out[0][j]) <= tmax;
+      if (isfinite(out[0][j]) && fabs(out[0][j]) > tau_abs_max) tau_abs_max = fabs(out[0][j]);
+    }
+    if (!ok) {
+      if (bad < 5) fprintf(stderr, "call %ld: non-finite or out-of-range output\n", k);
+      ++bad;
+    }
+    if (ok) {
+      unsigned s = (unsigned)st;
+      for (int b = 0; b < 16; ++b) hist[b] += (s >> b) & 1u;
+      faults += (s & PFC_STATUS_FAULT_MASK) != 0;
+    }
+    have_prev = ok;
+  }
+  printf("calls=%ld bad=%ld faults=%ld carried=%ld tau_abs_max=%.6g", calls, bad, faults, carried, tau_abs_max);
+  for (int b = 0; b < 16; ++b) if (hist[b]) printf(" bit%d=%ld", b, hist[b]);
+  printf("\n");
+  for (casadi_int i = 0; i < n_in; ++i) free(in[i]);
+  for (casadi_int i = 0; i < n_out; ++i) free(out[i]);
+  for (int i = 0; i < ntab * n_in; ++i) free(base[i]);
+  free(base); free(arg); free(res); free(iw); free(w);
+  return bad ? 1 : 0;
+}

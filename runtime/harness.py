@@ -1,0 +1,179 @@
+"""Fuzz and soak of the generated C, outside Python's loop (runtime/fuzz_harness.c, soak_harness.c).
+
+  python -m pfcgen.runtime.harness fuzz --calls 1000000   # ASan + UBSan, random inputs into pfc_step
+  python -m pfcgen.runtime.harness soak --steps 10000000  # closed loop with the generated plant
+
+Both compile the generated sources (generated/pfcgen_functions.c, $PFCGEN_GENERATED honoured)
+with the harness into a binary next to them, write the input buffers (valid paths and
+operating points, prepared here with the runtime) into a file, run it and print its report.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from .controller import Controller
+from .library import CFunction, Layout, PfcgenError, generated_dir, meta
+from .path import Path
+from .robot import DeltaRobot
+
+HERE = FsPath(__file__).resolve().parent
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer"]
+SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
+           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
+
+
+def compile_harness(name: str, sanitize: bool, opt: str = "-O2") -> FsPath:
+    """Compile runtime/<name>.c with the generated sources; cached by the hash of both."""
+    gen = generated_dir()
+    src = gen / "pfcgen_functions.c"
+    if not src.exists():
+        raise PfcgenError(f"{src} not found: run `pfcgen generate` first")
+    harness = HERE / f"{name}.c"
+    flags = [opt, "-g", "-std=c99", "-Wall", *(SANITIZE if sanitize else [])]
+    key = hashlib.sha256(src.read_bytes() + harness.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
+    exe = gen / f"{name}{'_asan' if sanitize else ''}_{key}"
+    if not exe.exists():
+        cc = os.environ.get("CC", "gcc")
+        tmp = exe.with_suffix(".tmp")
+        subprocess.run([cc, *flags, f"-I{gen}", str(harness), str(src), "-o", str(tmp), "-lm"], check=True)
+        tmp.rename(exe)
+    return exe
+
+
+def fuzz_paths():
+    """A few valid paths: open, closed, straight, self-intersecting."""
+    from .simulate import COMPLEX_PATH, NOTCH_PATH
+
+    a = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    ellipse = np.stack([0.09 * np.cos(a), 0.07 * np.sin(a), 0.14 + 0.02 * np.sin(2 * a)], 1)
+    eight = np.stack([0.08 * np.sin(a), 0.06 * np.sin(a) * np.cos(a), 0.14 + 0.02 * np.sin(2 * a)], 1)
+    line = np.stack([np.linspace(-0.08, 0.08, 6), np.zeros(6), np.full(6, 0.14)], 1)
+    return [Path.from_points(COMPLEX_PATH), Path.from_points(NOTCH_PATH), Path.from_points(ellipse, closed=True),
+            Path.from_points(eight, closed=True), Path.from_points(line)]
+
+
+def _step_inputs(robot, path, theta, rng):
+    """Every pfc_step input at a valid operating point next to `path`."""
+    ctrl = Controller(robot, path, check_workspace=False)
+    q = robot.ik(path.evaluate(theta) + rng.uniform(-3e-3, 3e-3, 3))
+    ctrl.reset(q)
+    step = ctrl._step
+    step.input("q")[:] = q
+    step.input("dq")[:] = rng.uniform(-0.1, 0.1, 3)
+    step.input("f_meas")[:] = rng.uniform(-5, 5, 3)
+    step.input("ref")[:] = 0.0
+    step.input("ref")[0] = ctrl.state[ctrl.state_layout.index("eta1")]
+    step.input("x")[:] = ctrl.state
+    return [np.asarray(a, dtype=np.float64) for a in step.inputs]
+
+
+def fuzz(calls: int = 1_000_000, seed: int = 1, sanitize: bool = True, verbose: bool = True) -> dict:
+    exe = compile_harness("fuzz_harness", sanitize, opt="-O1" if sanitize else "-O2")
+    robot, rng = DeltaRobot(), np.random.default_rng(seed)
+    blocks = []
+    for path in fuzz_paths():
+        for th in path.theta_0 + (path.theta_end - path.theta_0) * np.array([0.1, 0.4, 0.6, 0.9]):
+            blocks.append(_step_inputs(robot, path, th, rng))
+    with tempfile.TemporaryDirectory() as tmp:
+        f = FsPath(tmp) / "fuzz_inputs.bin"
+        np.concatenate([[float(len(blocks))]] + [a for b in blocks for a in b]).tofile(f)
+        return _run([str(exe), str(f), str(calls), str(seed)], verbose)
+
+
+SOAK_CFG = {
+    "path": {"closed": True},
+    "reference": {"start": 0.05, "v_max": 0.3, "t_acc": 0.5, "t_start": 0.2},
+    "initial": {"offset": [0.0, 0.003, -0.002]},
+}
+
+
+def soak(steps: int = 10_000_000, verbose: bool = True, t_settle: float = 1.0) -> dict:
+    """The closed-loop run of the ellipse-like closed path of tests/conftest.py at 0.3 m/s."""
+    from .simulate import Simulation
+
+    exe = compile_harness("soak_harness", sanitize=False)
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    pts = np.stack([0.09 * np.cos(a), 0.07 * np.sin(a), 0.14 + 0.02 * np.sin(2 * a)], 1).tolist()
+    Ts = 1e-3
+    end = 0.05 + 0.3 * (steps * Ts - 0.2 - 0.5)  # the reference moves until the last step
+    cfg = {**SOAK_CFG, "path": {"points": pts, "closed": True},
+           "reference": {**SOAK_CFG["reference"], "end": end}, "simulation": {"duration": 1.0, "Ts": Ts}}
+    sim = Simulation(cfg, progress=False)
+    q0, dq0 = sim.initial_state()
+    sim.ctrl.reset(q0)
+    step = sim.ctrl._step
+    step.input("q")[:], step.input("dq")[:] = q0, dq0
+    step.input("x")[:] = sim.ctrl.state
+    plant = sim.plant
+    plant.input("q")[:], plant.input("dq")[:] = q0, dq0
+    plant.input("p_robot")[:] = sim.p_plant
+    plant.input("p_contact")[:] = sim.p_contact
+    for name, arr in sim.path.table().items():
+        if name in plant.input_names:
+            plant.input(name)[:] = arr
+    plant.input("dt")[:] = Ts
+    peval = CFunction("path_eval")
+    for name in ("path_knots", "path_coeffs", "path_info"):
+        peval.input(name)[:] = sim.path.table()[name]
+    with tempfile.TemporaryDirectory() as tmp:
+        f = FsPath(tmp) / "soak_inputs.bin"
+        bufs = [*step.inputs, *sim.reference.inputs, *plant.inputs, *peval.inputs, np.array([t_settle])]
+        np.concatenate([np.asarray(b, dtype=np.float64).ravel() for b in bufs]).tofile(f)
+        out = _run([str(exe), str(f), str(steps)], verbose)
+    out["path_length_m"] = sim.path.length
+    return out
+
+
+def _run(cmd, verbose):
+    env = {**os.environ, **SAN_ENV}
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if verbose:
+        sys.stdout.write(p.stdout)
+        sys.stderr.write(p.stderr)
+    out = {}
+    for tok in p.stdout.split():
+        k, _, v = tok.partition("=")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            out[k] = v
+    out["returncode"] = p.returncode
+    out["stderr"] = p.stderr
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pfcgen.runtime.harness", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    f = sub.add_parser("fuzz", help="random inputs into pfc_step (ASan + UBSan)")
+    f.add_argument("--calls", type=int, default=1_000_000)
+    f.add_argument("--seed", type=int, default=1)
+    f.add_argument("--no-sanitize", action="store_true")
+    s = sub.add_parser("soak", help="closed loop around a closed path with the generated plant")
+    s.add_argument("--steps", type=int, default=10_000_000)
+    args = ap.parse_args(argv)
+    try:
+        if args.command == "fuzz":
+            r = fuzz(args.calls, args.seed, not args.no_sanitize)
+            ok = r["returncode"] == 0 and r.get("bad") == 0 and "runtime error" not in r["stderr"] \
+                and "ERROR: AddressSanitizer" not in r["stderr"]
+        else:
+            r = soak(args.steps)
+            ok = r["returncode"] == 0 and r.get("orth_err_end", 1) <= 1e-12
+    except PfcgenError as exc:
+        print(f"pfcgen: error: {exc}", file=sys.stderr)
+        return 1
+    print("PASS" if ok else "FAIL")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
