@@ -72,3 +72,14 @@ cross: embed
 check-c: generated/pfcgen_functions.c
 	gcc $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null
 	clang $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null
+
+# Robustness (issue 5): >= 1e6 random inputs into pfc_step under ASan + UBSan, and a soak of
+# 1e7 closed-loop steps (2.8 h of robot time) with the generated plant; both print their numbers.
+FUZZ_CALLS ?= 1000000
+SOAK_STEPS ?= 10000000
+.PHONY: fuzz soak
+fuzz: $(VENV)/.installed
+	$(PY) -m pfcgen.runtime.harness fuzz --calls $(FUZZ_CALLS)
+
+soak: $(VENV)/.installed
+	$(PY) -m pfcgen.runtime.harness soak --steps $(SOAK_STEPS)

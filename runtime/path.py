@@ -15,6 +15,7 @@ from .library import PfcgenError, meta
 
 NEARLY_REPEATED = 1e-4  # consecutive points closer than this times the median chord are rejected
 REGULARITY_MIN = 1e-3  # min ||sigma'|| (chord-length parametrisation gives about 1)
+MAX_COORDINATE = 1e6  # m: larger coordinates are rejected (overflow in the spline's powers)
 MIN_RADIUS = 1e-3  # m: a smaller radius of curvature is a cusp or kink (feasible neighbourhood alpha < 1 below 1 mm)
 _FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
 
@@ -42,6 +43,10 @@ def _check_points(points, closed):
     if bad.size:
         i, j = bad[0]
         raise PathError(f"path point {i} has a non-finite coordinate {'xyz'[j]} = {P[i, j]}")
+    big = np.argwhere(np.abs(P) > MAX_COORDINATE)
+    if big.size:  # the spline's powers of theta would overflow long before a robot cares
+        i, j = big[0]
+        raise PathError(f"path point {i} has coordinate {'xyz'[j]} = {P[i, j]:g} m beyond +-{MAX_COORDINATE:g} m")
     if closed and len(P) > 1 and np.linalg.norm(P[-1] - P[0]) <= 1e-12 * max(1.0, np.abs(P).max()):
         P = P[:-1]  # the first point given again as the last: drop it, the path closes itself
     need = 3
@@ -94,7 +99,11 @@ def _solve_quartic(ring, h, closed):
         A[row] *= h[0] ** 4
         row += 1
     assert row == N
-    b = np.linalg.solve(A, rhs)
+    try:
+        b = np.linalg.solve(A, rhs)
+    except np.linalg.LinAlgError:
+        raise PathError("the spline through the path points has no unique solution (singular interpolation "
+                        "system): check for points that are repeated or far out of scale") from None
     return b.reshape(n, 5, 3)
 
 
