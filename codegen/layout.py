@@ -129,6 +129,8 @@ CONTROL = Layout("p_ctrl", [
     Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
     Entry("frame", 1, FRAME_PARALLEL_TRANSPORT, "-",
           "0: parallel transport frame (46); 1: Frenet-Serret frame (the baseline of Sec. I)"),
+    Entry("inner_integral", 1, 1.0, "-",
+          "compliance mode: 1 keeps the integral action of (49) in the inner loop (36), 0 is (36) as printed"),
 ])
 
 PATH_INFO = Layout("path_info", [

@@ -60,13 +60,6 @@ def wrap_theta(theta, path_info):
     return ca.if_else(info(path_info, "closed") > 0.5, wrapped, clamped)
 
 
-def wrap_delta(dtheta, path_info):
-    """A parameter difference, for a closed path into [-period/2, period/2)."""
-    period = info(path_info, "theta_end") - info(path_info, "theta_0")
-    wrapped = dtheta - period * ca.floor(dtheta / period + 0.5)
-    return ca.if_else(info(path_info, "closed") > 0.5, wrapped, dtheta)
-
-
 def lookup_segment(theta, knots, coeffs, path_info):
     """Segment of theta (MX): index, its 15 coefficients and its first knot.
 

@@ -147,7 +147,10 @@ def law_function(model: Model):
     z_prev = blk(x, STATE, "z")
     z = z_prev + Ts * e  # integral of e^p for (49)
     v_pos = position_control(e, de, ddy_p, z, a0, a1, a2)  # (49)
-    v_comp = inner_loop(e, de, ddy_p, a1, a2)  # (36)
+    # (36); by default with the integral action of (49) too, so that without contact force the
+    # compliance mode is exactly position control and the inner loop rejects model errors
+    inner_i = P("inner_integral") > 0.5
+    v_comp = inner_loop(e, de, ddy_p, a1, a2) - ca.if_else(inner_i, a0 * z, ca.DM.zeros(3))
     v = ca.if_else(compliant, v_comp, v_pos)
     if m > mt:  # orientation part: hold y_r (ready for m_r > 0, not used by the DELTA robot)
         v = ca.vertcat(v, -law["Jhat_dq"][mt:] * a2[1] - a1[1] * model.h[mt:])
@@ -196,7 +199,8 @@ def law_function(model: Model):
     w_next = ca.if_else(compliant, ca.vertcat(*w_next), ca.DM.zeros(3))
     dw_next = ca.if_else(compliant, ca.vertcat(*dw_next), ca.DM.zeros(3))
     hold = ca.logic_or(ca.logic_or(fault, saturated), at_end)
-    z_next = ca.if_else(compliant, ca.DM.zeros(3), ca.if_else(hold, z_prev, z))
+    z_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
+                        ca.if_else(hold, z_prev, z))
     w_next = ca.if_else(fault, w, w_next)
     dw_next = ca.if_else(fault, dw, dw_next)
     # without a usable position the path state is held (theta*, e_perp, eta1)

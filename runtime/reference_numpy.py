@@ -87,6 +87,8 @@ class NumpyPath:
         self.closed = pi[info.index("closed")] > 0.5
         self.th0, self.th1 = pi[info.index("theta_0")], pi[info.index("theta_end")]
         self.knots = table["path_knots"][: self.n + 1]
+        self.arclen = table["path_arclen"][: self.n + 1]
+        self.length = pi[info.index("length")]
         self.C = table["path_coeffs"][: 15 * self.n].reshape(self.n, 3, 5)
 
     def wrap(self, th):
@@ -95,11 +97,16 @@ class NumpyPath:
             return th - per * np.floor((th - self.th0) / per)
         return min(max(th, self.th0), self.th1)
 
-    def wrap_delta(self, d):
-        if self.closed:
-            per = self.th1 - self.th0
-            return d - per * np.floor(d / per + 0.5)
-        return d
+    def arc_length(self, th):
+        """(13) from theta_0: the table's value at the segment's knot plus Gauss-Legendre inside."""
+        s = int(np.clip(np.searchsorted(self.knots, th, side="right") - 1, 0, self.n - 1))
+        xg, wg = np.polynomial.legendre.leggauss(12)
+        a, half = self.knots[s], (th - self.knots[s]) / 2
+        speed = [np.linalg.norm(self.derivs(a + half * (1 + x))[1]) for x in xg]
+        return self.arclen[s] + half * float(np.dot(wg, speed))
+
+    def wrap_arc(self, d):
+        return d - self.length * np.floor(d / self.length + 0.5) if self.closed else d
 
     def derivs(self, th):
         s = int(np.clip(np.searchsorted(self.knots, th, side="right") - 1, 0, self.n - 1))
@@ -164,7 +171,9 @@ class NumpyStep:
         num = ep_prev - (e_par @ ep_prev) * e_par  # (46)
         e_perp = num / np.linalg.norm(num)
         e_perp2 = np.cross(e_par, e_perp)
-        eta1 = x[self.X.index("eta1")] + pa.wrap_delta(th - x[self.X.index("theta_star")]) * ns1  # (38)
+        # (38) with the exact increment of the arc length (13), as the generated step
+        th_prev = pa.wrap(x[self.X.index("theta_star")])
+        eta1 = x[self.X.index("eta1")] + pa.wrap_arc(pa.arc_length(th) - pa.arc_length(th_prev))
         r = y - s0
         alpha = r @ s2 / (s1 @ s1)
         beta = 1 / (1 - alpha)
@@ -200,7 +209,8 @@ class NumpyStep:
         a0, a1, a2 = (np.array([a_eta[j], a_xi[j], a_xi[j]]) for j in range(3))
         z_prev = x[self.X.slice("z")]
         z = z_prev + P("Ts") * e
-        v = r_acc + ddw - a2 * de - a1 * e - (0.0 if compliant else a0 * z)
+        integral = (not compliant) or P("inner_integral") > 0.5
+        v = r_acc + ddw - a2 * de - a1 * e - (a0 * z if integral else 0.0)
         tau_ext = J.T @ f
         tau_raw = n - tau_ext + Dm @ np.linalg.solve(J_hat, v - Jhat_dot_dq)  # (30)
         had = abs(np.linalg.det(J_hat)) / np.prod(np.linalg.norm(J_hat, axis=1))
@@ -213,7 +223,8 @@ class NumpyStep:
             status |= self.bit["OUTSIDE_NEIGHBOURHOOD"]
         if step > P("newton_tol"):
             status |= self.bit["NEWTON_NOT_CONVERGED"]
-        if not pa.closed and (th <= pa.th0 or th >= pa.th1):
+        at_end = not pa.closed and (th <= pa.th0 or th >= pa.th1)
+        if at_end:
             status |= self.bit["PATH_END"]
         g_q = rb.dynamics(q, np.zeros(3), y, J, np.zeros(3))[1]
         tau_cmd = g_q - P("d_safe") * dq if fault else tau_raw
@@ -222,13 +233,14 @@ class NumpyStep:
         if saturated:
             status |= self.bit["TAU_SATURATED"]
         tau = np.clip(tau_cmd, -tmax, tmax)
+        z_n = z_prev if (fault or saturated or at_end) else z
+        if not integral:
+            z_n = np.zeros(3)
         if compliant:
             w_n = np.array([(self.Phi[i] @ [w[i], dw[i]] + self.Gam[i] * f_proj[i])[0] for i in range(3)])
             dw_n = np.array([(self.Phi[i] @ [w[i], dw[i]] + self.Gam[i] * f_proj[i])[1] for i in range(3)])
-            z_n = np.zeros(3)
         else:
             w_n, dw_n = np.zeros(3), np.zeros(3)
-            z_n = z_prev if (fault or saturated) else z
         if fault:
             w_n, dw_n = w, dw
         x_next = np.concatenate([[th], e_perp, [eta1], z_n, w_n, dw_n])
