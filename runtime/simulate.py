@@ -283,7 +283,7 @@ class Simulation:
 
 def summary(log: dict, t_settle: float = 0.5) -> dict:
     late = log["t"] >= min(t_settle, log["t"][-1] / 2)
-    return {
+    out = {
         "steps": int(len(log["t"])),
         "eta1_final": float(log["eta1"][-1]),
         "eta1_ref_final": float(log["eta1_ref"][-1]),
@@ -293,3 +293,18 @@ def summary(log: dict, t_settle: float = 0.5) -> dict:
         "status_any": int(np.bitwise_or.reduce(log["status"])),
         **({"stopped": log["stopped"]} if log.get("stopped") else {}),
     }
+    if float(log.get("contact_enabled", 0.0)) > 0.5:
+        f = np.linalg.norm(log["f_contact"], axis=1)
+        started = np.flatnonzero(np.abs(np.diff(log["eta1_ref"])) > 0)
+        moving = log["t"] >= (log["t"][started[0]] if started.size else 0.0)
+        out.update({
+            "peak_contact_force": float(np.max(f)),
+            "final_contact_force": float(f[-1]),
+            "max_inner_error_xi1_during_motion": float(np.max(np.abs(log["xi1"] - log["xi1_p"])[moving])),
+            "max_inner_error_xi3_during_motion": float(np.max(np.abs(log["xi3"] - log["xi3_p"])[moving])),
+            "max_inner_error_eta1_during_motion": float(np.max(np.abs(log["eta1"] - log["eta1_p"])[moving])),
+            "final_xi1_p": float(log["xi1_p"][-1]),
+            "final_xi3_p": float(log["xi3_p"][-1]),
+            "max_eta2": float(np.max(log["eta2"])),
+        })
+    return out
