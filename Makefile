@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 PFCGEN := $(VENV)/bin/pfcgen
 OUT    ?= out
 
-.PHONY: all venv generate build test demo clean distclean
+.PHONY: all venv generate build test demo figures clean distclean
 
 all: build
 
@@ -37,6 +37,12 @@ demo: build
 	$(PFCGEN) simulate compliance --out $(OUT)/compliance.npz --plot $(OUT)/compliance
 	$(PFCGEN) simulate compliance --config runtime/configs/compliance_position_mode.toml \
 	    --out $(OUT)/compliance_position_mode.npz --plot $(OUT)/compliance_position_mode
+
+# the pictures in the README (committed): the two experiments' figures
+FIGURES := runtime/figures
+figures: build
+	$(PFCGEN) simulate free-space --quiet --plot $(FIGURES)/free_space
+	$(PFCGEN) simulate compliance --quiet --plot $(FIGURES)/compliance
 
 clean:
 	rm -f generated/*.c generated/*.h generated/*.so generated/*.json

@@ -24,6 +24,11 @@ def _path3d(log, title, ax=None, extra=None):
     y = log["y"]
     ax.plot(y[:, 0], y[:, 1], y[:, 2], "C0", lw=1.6, label="output $y$")
     ax.scatter(*y[0], c="C3", s=25, label="start")
+    pts_all = np.vstack([P, y])
+    centre = (pts_all.max(axis=0) + pts_all.min(axis=0)) / 2
+    half = max(np.max(pts_all.max(axis=0) - pts_all.min(axis=0)) / 2, 0.01)
+    for set_lim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        set_lim(c - half, c + half)  # equal scales: no exaggerated axis
     ax.set_xlabel("x / m")
     ax.set_ylabel("y / m")
     ax.set_zlabel("z / m")
