@@ -1,11 +1,12 @@
 """Quartic C^3 spline interpolation of taught points (Sec. III-A, V-C, (47)), as runtime data.
 
-The knots are the taught points themselves, parametrised by chord length
-(theta in metres, close to the arc length). Each segment is a quartic; the
-spline interpolates every point and is C^3 at every interior knot. End
-conditions: open paths have sigma'' = 0 at both ends and a continuous fourth
-derivative at the first interior knot (not-a-knot); closed paths are periodic
-C^3 across the wrap. The table written here is the generated code's path input.
+The path parameter is the chord length of the taught points (theta in metres,
+close to the arc length). Each segment is a quartic; the spline interpolates every
+point and is C^3 everywhere. Open paths: the knots are the taught points, with
+sigma'' = 0 at both ends and a continuous fourth derivative at the first interior
+knot (not-a-knot). Closed paths: periodic C^3, the knots midway between the taught
+points (well-posed for any number of points, see _solve_quartic_periodic). The table
+written here is the generated code's path input.
 """
 from __future__ import annotations
 
@@ -107,14 +108,55 @@ def _solve_quartic(ring, h, closed):
     return b.reshape(n, 5, 3)
 
 
+def _solve_quartic_periodic(P, chords):
+    """Closed path: a periodic quartic spline whose knots lie midway between the taught points,
+    each point inside its own segment. Interpolating at the knots themselves is ill-posed for an
+    even degree and an even number of points (a periodic alternating spline vanishes at every
+    knot: 15 % radius error on an 8-point circle); midpoints make it well-posed for any count.
+    Returns (knots, coeffs[s, axis, j], theta of each point)."""
+    n = len(P)
+    theta = np.concatenate([[0.0], np.cumsum(chords)])  # theta[n] = period
+    period = theta[-1]
+    prev = np.concatenate([[theta[n - 1] - period], theta[:n - 1]])
+    knots = np.concatenate([(prev + theta[:n]) / 2, [(prev[0] + theta[0]) / 2 + period]])
+    h = np.diff(knots)
+    u = (theta[:n] - knots[:n]) / h  # each point's place inside its segment, in (0, 1)
+    N = 5 * n
+    A = np.zeros((N, N))
+    rhs = np.zeros((N, 3))
+    col = lambda s, j: 5 * s + j
+    row = 0
+    for s in range(n):
+        A[row, col(s, 0):col(s, 0) + 5] = u[s] ** np.arange(5)  # sigma_s(theta_s) = p_s
+        rhs[row] = P[s]
+        row += 1
+        t = (s + 1) % n
+        for k in range(4):  # C^0..C^3 at the knot between segment s and s + 1
+            for j in range(k, 5):
+                A[row, col(s, j)] = _falling(j, k)
+            A[row, col(t, k)] = -_FACT[k] * (h[s] / h[t]) ** k
+            row += 1
+    try:
+        b = np.linalg.solve(A, rhs).reshape(n, 5, 3)
+    except np.linalg.LinAlgError:
+        raise PathError("the periodic spline through the path points has no unique solution (singular "
+                        "interpolation system): check for points that are repeated or far out of scale") from None
+    coeffs = np.empty((n, 3, 5))
+    for j in range(5):
+        coeffs[:, :, j] = b[:, j, :] / h[:, None] ** j
+    return knots, coeffs, theta[:n]
+
+
 class Path:
     """A regular C^3 path sigma_t(theta) of l quartic segments (47)."""
 
-    def __init__(self, knots, coeffs, closed, points):
+    def __init__(self, knots, coeffs, closed, points, point_theta=None):
         self.knots = np.asarray(knots, dtype=float)  # (l+1,)
         self.coeffs = np.asarray(coeffs, dtype=float)  # (l, 3, 5): [segment, axis, power]
         self.closed = bool(closed)
         self.points = np.asarray(points, dtype=float)
+        # path parameter of each taught point (the knots of an open path)
+        self.point_theta = self.knots[: len(self.points)] if point_theta is None else np.asarray(point_theta)
         self.arclen = self._arc_lengths()
         self._check_regular()
 
@@ -126,12 +168,15 @@ class Path:
         if n > nmax:
             raise PathError(f"the path has {n} segments, more than the compiled maximum of {nmax} "
                             f"(PFC_NSEG_MAX): use fewer points or regenerate with a larger NSEG_MAX")
+        if closed:
+            knots, coeffs, point_theta = _solve_quartic_periodic(P, chords)
+            return cls(knots, coeffs, True, P, point_theta)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         b = _solve_quartic(ring, chords, closed)
         coeffs = np.empty((n, 3, 5))
         for j in range(5):
             coeffs[:, :, j] = b[:, j, :] / chords[:, None] ** j
-        return cls(knots, coeffs, closed, P)
+        return cls(knots, coeffs, False, P)
 
     # -- evaluation (numpy, for plots, checks and the Python side) -------------------------
     @property
@@ -198,7 +243,8 @@ class Path:
             if not np.all(np.isfinite(speed)):
                 raise PathError(f"segment {s} of the path has non-finite coefficients")
             i = int(np.argmin(speed))
-            between = f"in segment {s} (between points {s} and {(s + 1) % len(self.points)})"
+            between = (f"in segment {s} (around point {s})" if self.closed
+                       else f"in segment {s} (between points {s} and {s + 1})")
             if speed[i] < REGULARITY_MIN:
                 raise PathError(f"the path is not regular: |sigma'| = {speed[i]:.3g} at theta = {th[i]:.4g} "
                                 f"{between}; a cusp or a reversal of direction")

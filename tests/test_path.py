@@ -24,10 +24,12 @@ def test_interpolates_points_and_is_c3_at_every_knot(closed):
     pts = np.stack([0.1 * np.cos(a), 0.08 * np.sin(a), 0.14 + 0.02 * np.cos(3 * a)], axis=1)
     p = Path.from_points(pts if closed else pts[:7], closed=closed)
     n = p.n_seg
-    for s in range(n):
-        h = p.knots[s + 1] - p.knots[s]
-        assert np.allclose(_segment_poly(p, s, 0.0, 0), p.points[s], atol=1e-14)
-        assert np.allclose(_segment_poly(p, s, h, 0), p.points[(s + 1) % len(p.points)], atol=1e-13)
+    for s in range(n):  # every taught point is interpolated, by its own segment's polynomial
+        t = p.point_theta[s] - p.knots[s]
+        assert np.allclose(_segment_poly(p, s, t, 0), p.points[s], atol=1e-14)
+        if not closed:
+            h = p.knots[s + 1] - p.knots[s]
+            assert np.allclose(_segment_poly(p, s, h, 0), p.points[s + 1], atol=1e-13)
     joints = range(n) if closed else range(n - 1)
     for s in joints:
         h = p.knots[s + 1] - p.knots[s]
@@ -40,6 +42,18 @@ def test_interpolates_points_and_is_c3_at_every_knot(closed):
     if not closed:
         assert np.allclose(p.evaluate(p.theta_0, 2), 0, atol=1e-12)
         assert np.allclose(p.evaluate(p.theta_end, 2), 0, atol=1e-10)
+
+
+@pytest.mark.parametrize("n", [4, 8, 9, 12, 16, 17])
+def test_closed_spline_is_accurate_for_even_and_odd_point_counts(n):
+    """Regression: with knots at the taught points an even count makes the periodic quartic
+    system (nearly) singular (15 % radius error on an 8-point circle); midpoint knots do not."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    p = Path.from_points(np.stack([0.05 * np.cos(a), 0.05 * np.sin(a), 0.1 + 0 * a], axis=1), closed=True)
+    _, s = p.sample(4000)
+    err = np.max(np.abs(np.hypot(s[:, 0], s[:, 1]) - 0.05)) / 0.05
+    bound = {4: 1e-2, 8: 2e-4, 9: 1e-4, 12: 2e-5, 16: 5e-6, 17: 5e-6}[n]  # measured: 7.6e-3 ... 1.2e-6
+    assert err < bound
 
 
 def test_generated_path_eval_matches_numpy(complex_path, rng):
