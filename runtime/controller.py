@@ -102,22 +102,19 @@ class Controller:
         self.state_layout = Layout("x")
         self.diag_layout = Layout("diag")
         self.ref_layout = Layout("ref")
-        p = self.layout.nominal()
-        for k, v in params.items():
-            if k == "mode":
-                if v not in MODES:
-                    raise ControllerError(f"mode must be one of {sorted(MODES)}, got {v!r}")
-                v = MODES[v]
-            if k == "frame" and isinstance(v, str):
-                if v not in FRAMES:
-                    raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {v!r}")
-                v = FRAMES[v]
-            if k not in self.layout.entries:
-                raise ControllerError(f"unknown controller parameter {k!r}; known: {', '.join(self.layout.names())}")
-            try:
-                p[self.layout.slice(k)] = v
-            except ValueError:
-                raise ControllerError(f"controller parameter {k!r} needs {self.layout.entries[k]['size']} values, got {v!r}") from None
+        params = dict(params)
+        if "mode" in params:
+            if params["mode"] not in MODES:
+                raise ControllerError(f"mode must be one of {sorted(MODES)}, got {params['mode']!r}")
+            params["mode"] = MODES[params["mode"]]
+        if isinstance(params.get("frame"), str):
+            if params["frame"] not in FRAMES:
+                raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {params['frame']!r}")
+            params["frame"] = FRAMES[params["frame"]]
+        try:
+            p = self.layout.vector(params, "controller parameter")
+        except PfcgenError as exc:
+            raise ControllerError(str(exc)) from None
         check_gains(p, self.layout)
         self.p_ctrl = p
         s = self._step

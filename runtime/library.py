@@ -153,6 +153,19 @@ class Layout:
     def names(self) -> list[str]:
         return list(self.entries)
 
+    def vector(self, overrides: dict, what: str) -> np.ndarray:
+        """The nominal vector with entries replaced by name; unknown names and wrong sizes
+        raise a PfcgenError naming them."""
+        vec = self.nominal()
+        for k, v in overrides.items():
+            if k not in self.entries:
+                raise PfcgenError(f"unknown {what} {k!r}; known: {', '.join(self.names())}")
+            try:
+                vec[self.slice(k)] = v
+            except (ValueError, TypeError):
+                raise PfcgenError(f"{what} {k!r} needs {self.entries[k]['size']} values, got {v!r}") from None
+        return vec
+
     def as_dict(self, vec) -> dict:
         return {n: (vec[self.slice(n)].copy() if e["size"] > 1 else float(vec[e["offset"]]))
                 for n, e in self.entries.items()}

@@ -37,6 +37,19 @@ def _path3d(log, title, ax=None, extra=None):
     return fig
 
 
+def _save_signals(fig, ax, title, path) -> FsPath:
+    for a in ax.ravel():
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, loc="best")
+    for a in ax[-1]:
+        a.set_xlabel("t / s")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def free_space_figures(log: dict, outdir) -> list[FsPath]:
     out = FsPath(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,17 +77,7 @@ def free_space_figures(log: dict, outdir) -> list[FsPath]:
     ax[0, 1].set_ylabel("m")
     ax[1, 1].set_ylabel("m/s")
     ax[2, 1].set_ylabel("N")
-    for a in ax.ravel():
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc="best")
-    for a in ax[-1]:
-        a.set_xlabel("t / s")
-    # inset-free zoom: limit the transversal plot to the interesting range after convergence
-    fig.suptitle("Path following in free space (cf. Fig. 5)")
-    fig.tight_layout()
-    files.append(out / "fig5_signals.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_save_signals(fig, ax, "Path following in free space (cf. Fig. 5)", out / "fig5_signals.png"))
     return files
 
 
@@ -117,16 +120,7 @@ def compliance_figures(log: dict, outdir) -> list[FsPath]:
     for i in range(3):
         ax[2, 1].plot(t, log["tau"][:, i], label=rf"$\tau_{{q,{i + 1}}}$")
     ax[2, 1].set_ylabel("drive force / N")
-    for a in ax.ravel():
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc="best")
-    for a in ax[-1]:
-        a.set_xlabel("t / s")
-    fig.suptitle("Compliant path following (cf. Fig. 7)")
-    fig.tight_layout()
-    files.append(out / "fig7_signals.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_save_signals(fig, ax, "Compliant path following (cf. Fig. 7)", out / "fig7_signals.png"))
     return files
 
 

@@ -18,11 +18,7 @@ class DeltaRobot:
 
     def __init__(self, **params):
         self.layout = Layout("p_robot")
-        self.p = self.layout.nominal()
-        for k, v in params.items():
-            if k not in self.layout.entries:
-                raise PfcgenError(f"unknown robot parameter {k!r}; known: {', '.join(self.layout.names())}")
-            self.p[self.layout.slice(k)] = v
+        self.p = self.layout.vector(params, "robot parameter")
         self.geometry = {k: v["value"] for k, v in meta()["geometry"].items()}
         self._fk = CFunction("delta_fk")
         self._ik = CFunction("delta_ik")
