@@ -256,8 +256,9 @@ def step_function(model: Model, q_nominal, p_robot_nominal):
     s_prev = arc(c, ths, arclen[idx], theta)
     step_max = pcs[CONTROL.index("theta_step_max")]
     step = ca.MX(0)
-    for _ in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
-        _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
+        if i > 0:  # the first iteration starts in theta*_{k-1}'s segment, looked up above
+            _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
         theta, step = newton(y_t, c, ths, theta, p_info, step_max)
     idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s_k = arc(c, ths, arclen[idx], theta)
