@@ -42,14 +42,16 @@ def _bit(cond, name):
     return ca.if_else(cond, float(status_bit(name)), 0.0)
 
 
+def step_inputs(kind, model: Model):
+    """The measured and carried inputs of a control step: q, dq, f_meas, x, ref, p_ctrl, p_robot."""
+    return (kind.sym("q", model.m), kind.sym("dq", model.m), kind.sym("f_meas", model.m_t),
+            kind.sym("x", STATE.size), kind.sym("ref", REFERENCE.size), kind.sym("p_ctrl", CONTROL.size),
+            kind.sym("p_robot", model.params.numel()))
+
+
 def sanitize_function(model: Model):
     """Replace non-finite inputs by safe values and report which ones were bad."""
-    q, dq = ca.SX.sym("q", model.m), ca.SX.sym("dq", model.m)
-    f = ca.SX.sym("f_meas", model.m_t)
-    x = ca.SX.sym("x", STATE.size)
-    ref = ca.SX.sym("ref", REFERENCE.size)
-    p_ctrl = ca.SX.sym("p_ctrl", CONTROL.size)
-    p_robot = ca.SX.sym("p_robot", model.params.numel())
+    q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.SX, model)
     q_nom, p_ctrl_nom, p_robot_nom = ca.SX.sym("q_nom", model.m), ca.DM(CONTROL.nominal()), ca.SX.sym("p_robot_nom", model.params.numel())
     ok_meas = ca.logic_and(ca.logic_and(is_finite(q), is_finite(dq)), is_finite(f))
     ok_in = ca.logic_and(ca.logic_and(ok_meas, is_finite(ref)), ca.logic_and(is_finite(p_ctrl), is_finite(p_robot)))
@@ -240,12 +242,7 @@ def step_function(model: Model, q_nominal, p_robot_nominal):
     output = output_function(model)
     newton = newton_function()
     law = law_function(model)
-    q, dq = ca.MX.sym("q", model.m), ca.MX.sym("dq", model.m)
-    f = ca.MX.sym("f_meas", model.m_t)
-    x = ca.MX.sym("x", STATE.size)
-    ref = ca.MX.sym("ref", REFERENCE.size)
-    p_ctrl = ca.MX.sym("p_ctrl", CONTROL.size)
-    p_robot = ca.MX.sym("p_robot", model.params.numel())
+    q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
