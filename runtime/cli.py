@@ -1,7 +1,8 @@
 """pfcgen command line: generate, build, info, simulate.
 
-Exit codes: 0 success, 1 a pfcgen error (bad path, config, missing library; one
-line on stderr, no traceback), 2 bad command-line usage.
+Exit codes: 0 success, 1 a pfcgen error (bad path, config, missing library, a
+simulation stopped by a controller fault; one line on stderr, no traceback), 2 bad
+command-line usage.
 """
 from __future__ import annotations
 
@@ -91,6 +92,9 @@ def _cmd_simulate(args):
     else:
         for k, v in s.items():
             print(f"{k}: {v}")
+    if s.get("stopped"):  # the run ended early on a controller fault: the log is written, but say so
+        print(f"pfcgen: error: the simulation stopped on a controller fault at {s['stopped']}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -95,6 +95,18 @@ def test_bad_config_gives_one_line_error_and_exit_1(tmp_path, body, message):
     assert len(lines) == 1 and message in lines[0], r.stderr
 
 
+def test_a_run_stopped_by_a_fault_exits_1_with_the_reason(tmp_path):
+    # start near the centre of curvature of the first arc: alpha = 0.85 > alpha_max = 0.8
+    cfg = tmp_path / "far.toml"
+    cfg.write_text("[initial]\noffset = [0.0414, 0.0905, 0.0]\n[control]\nalpha_max = 0.8\n"
+                   "[simulation]\nduration = 0.5\n")
+    out = tmp_path / "far.npz"
+    r = pfcgen("simulate", "free-space", "--config", str(cfg), "--out", str(out), "--quiet", check=False)
+    assert r.returncode == 1
+    assert "OUTSIDE_NEIGHBOURHOOD" in r.stderr and "Traceback" not in r.stderr
+    assert out.exists()  # the log up to the fault is kept
+
+
 def test_help_and_usage_errors():
     assert "simulate" in pfcgen("--help").stdout
     assert pfcgen("simulate", "nonsense", check=False).returncode == 2
