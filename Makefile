@@ -45,8 +45,8 @@ figures: build
 	$(PFCGEN) simulate compliance --quiet --plot $(FIGURES)/compliance
 
 clean:
-	rm -f generated/*.c generated/*.h generated/*.so generated/*.json
-	rm -rf $(OUT) .pytest_cache
+	find generated -mindepth 1 ! -name README.md -delete
+	rm -rf $(OUT) $(EMBED) .pytest_cache
 
 distclean: clean
 	rm -rf $(VENV) *.egg-info
