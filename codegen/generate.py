@@ -75,6 +75,7 @@ def all_functions():
     p_nom = delta_robot.ROBOT.nominal()
     return [
         step.step_function(model, delta_robot.nominal_q(), p_nom),
+        step.step_function(model, delta_robot.nominal_q(), p_nom, frenet=True),
         step.init_function(model),
         reference.reference_function(),
         plant.plant_step_function(model),

@@ -107,8 +107,6 @@ REFERENCE = Layout("ref", [
 
 MODE_POSITION = 0.0
 MODE_COMPLIANCE = 1.0
-FRAME_PARALLEL_TRANSPORT = 0.0
-FRAME_FRENET = 1.0
 
 # Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults.
 CONTROL = Layout("p_ctrl", [
@@ -127,8 +125,6 @@ CONTROL = Layout("p_ctrl", [
     Entry("hadamard_min", 1, 1e-3, "-", "J, J_hat singular when |det| / prod(row norms) < hadamard_min"),
     Entry("d_safe", 1, 50.0, "N s/m", "drive damping of the safe output"),
     Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
-    Entry("frame", 1, FRAME_PARALLEL_TRANSPORT, "-",
-          "0: parallel transport frame (46); 1: Frenet-Serret frame (the baseline of Sec. I)"),
     Entry("inner_integral", 1, 1.0, "-",
           "compliance mode: 1 keeps the integral action of (49) in the inner loop (36), 0 is (36) as printed"),
 ])

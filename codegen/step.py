@@ -15,7 +15,7 @@ from .functions import function
 from . import frame, impedance
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
-from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, FRAME_FRENET, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
+from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
                      MODE_COMPLIANCE, NEWTON_ITERS, NSEG_MAX, REFERENCE, STATE, status_bit)
 from .model import Model
 from .projection import clamp_theta, newton_update
@@ -83,8 +83,9 @@ def newton_function():
                        ["y_t", "c", "theta_s", "theta", "path_info", "step_max"], ["theta_next", "step"])
 
 
-def law_function(model: Model):
-    """pfc_law: everything after theta* is known, as one SX function."""
+def law_function(model: Model, frenet: bool = False):
+    """pfc_law: everything after theta* is known, as one SX function. frenet=True builds the
+    baseline with the Frenet-Serret normal instead of the parallel transport frame (Sec. I)."""
     q, dq, p_robot = model.q, model.dq, model.params
     m, mt = model.m, model.m_t
     f_meas = ca.SX.sym("f_meas", mt)
@@ -105,10 +106,12 @@ def law_function(model: Model):
     # (46) frame update at theta*_k, or the Frenet-Serret normal (baseline) where it is defined
     e_par = frame.e_par_of(c, ths, theta)
     e_perp_pt, reinit = frame.transport(blk(x, STATE, "e_perp"), e_par, P("e_ref"))
-    n_fs, dn_fs, k_fs = frame.frenet_normal(c, ths, theta)
-    use_fs = ca.logic_and(P("frame") > FRAME_FRENET - 0.5, k_fs > frame.FRENET_MIN)
-    e_perp = ca.if_else(use_fs, n_fs, e_perp_pt)
-    reinit = ca.logic_and(reinit, ca.logic_not(use_fs))
+    e_perp = e_perp_pt
+    if frenet:
+        n_fs, dn_fs, k_fs = frame.frenet_normal(c, ths, theta)
+        use_fs = k_fs > frame.FRENET_MIN
+        e_perp = ca.if_else(use_fs, n_fs, e_perp_pt)
+        reinit = ca.logic_and(reinit, ca.logic_not(use_fs))
 
     # feedback law (30) with e_perp and v as symbols (differentiation needs e_perp free)
     e_perp_sym = ca.SX.sym("e_perp", 3)
@@ -158,12 +161,14 @@ def law_function(model: Model):
         v = ca.vertcat(v, -law["Jhat_dq"][mt:] * a2[1] - a1[1] * model.h[mt:])
 
     J_hat, alpha, e_perp2 = law["J_hat"], law["alpha"], law["e_perp2"]
-    # Frenet-Serret: e_perp-dot = n'(theta*) theta-dot* instead of (7); J_hat-dot dq is linear
-    # in e_perp-dot, so (30) is corrected by the difference (derivatives by CasADi)
-    de_perp_pt, de_perp_fs = law["de_perp"], dn_fs * law["theta_dot"]
-    corr = ca.jtimes(law["Jhat_dq"], e_perp_sym, de_perp_fs - de_perp_pt)
-    tau_raw = ca.if_else(use_fs, law["tau"] - model.D @ ca.solve(J_hat, corr), law["tau"])
-    de_perp = ca.if_else(use_fs, de_perp_fs, de_perp_pt)
+    tau_raw, de_perp = law["tau"], law["de_perp"]
+    if frenet:
+        # Frenet-Serret: e_perp-dot = n'(theta*) theta-dot* instead of (7); J_hat-dot dq is linear
+        # in e_perp-dot, so (30) is corrected by the difference (derivatives by CasADi)
+        de_perp_fs = dn_fs * law["theta_dot"]
+        corr = ca.jtimes(law["Jhat_dq"], e_perp_sym, de_perp_fs - law["de_perp"])
+        tau_raw = ca.if_else(use_fs, law["tau"] - model.D @ ca.solve(J_hat, corr), law["tau"])
+        de_perp = ca.if_else(use_fs, de_perp_fs, law["de_perp"])
 
     # guards (status bits, fault -> safe output); comparisons written so that NaN is a fault
     had = hadamard_ratio(J_hat)
@@ -233,15 +238,17 @@ def law_function(model: Model):
     ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
              "s_prev", "s_k", "path_info", "newton_step", "flags_in"]
-    return function("pfc_law", ins, [tau, x_next, diag_vec], names, ["tau", "x_next", "diag"])
+    return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
+                    ["tau", "x_next", "diag"])
 
 
-def step_function(model: Model, q_nominal, p_robot_nominal):
-    """pfc_step: one whole 1 ms control step."""
+def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False):
+    """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
+    separate entry point so that the production step does not evaluate the baseline)."""
     sanitize = sanitize_function(model)
     output = output_function(model)
     newton = newton_function()
-    law = law_function(model)
+    law = law_function(model, frenet)
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
@@ -260,7 +267,8 @@ def step_function(model: Model, q_nominal, p_robot_nominal):
     idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s_k = arc(c, ths, arclen[idx], theta)
     tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags)
-    return function("pfc_step", [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
+    return function("pfc_step_frenet" if frenet else "pfc_step",
+                    [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
                        [tau, x_next, diag],
                        ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen",
                         "path_coeffs", "path_info"],

@@ -15,7 +15,7 @@ from .path import Path
 from .robot import DeltaRobot
 
 MODES = {"position": 0.0, "compliance": 1.0}
-FRAMES = {"parallel-transport": 0.0, "frenet": 1.0}  # p_ctrl entry `frame`
+FRAMES = {"parallel-transport": "pfc_step", "frenet": "pfc_step_frenet"}  # generated entry points
 ON_FAULT = ("hold", "raise")
 
 
@@ -96,7 +96,7 @@ class Controller:
         self.fault_reason = ""  # why the latest faulted step faulted ("" if none so far)
         self._in_fault = False
         self.steps = 0
-        self._step = CFunction("pfc_step")
+
         self._init = CFunction("pfc_init")
         self.layout = Layout("p_ctrl")
         self.state_layout = Layout("x")
@@ -107,10 +107,11 @@ class Controller:
             if params["mode"] not in MODES:
                 raise ControllerError(f"mode must be one of {sorted(MODES)}, got {params['mode']!r}")
             params["mode"] = MODES[params["mode"]]
-        if isinstance(params.get("frame"), str):
-            if params["frame"] not in FRAMES:
-                raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {params['frame']!r}")
-            params["frame"] = FRAMES[params["frame"]]
+        frame = params.pop("frame", "parallel-transport")
+        if frame not in FRAMES:
+            raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {frame!r}")
+        self.frame = frame
+        self._step = CFunction(FRAMES[frame])
         try:
             p = self.layout.vector(params, "controller parameter")
         except PfcgenError as exc:

@@ -3,7 +3,7 @@
   python -m pfcgen.runtime.frames_compare --plot DIR [--json]
 
 Runs the free-space experiment twice on an S-shaped space curve whose curvature passes
-through zero, once with p_ctrl frame = 0 (parallel transport (46)) and once with frame = 1
+through zero, once with pfc_step (parallel transport (46)) and once with pfc_step_frenet
 (Frenet-Serret normal n = e_par'/||e_par'||, derivatives by CasADi), and reports the maxima
 of |d e_perp/dt| and |d tau/dt| (finite differences of the logged samples) for both. Near the
 inflection the Frenet normal turns by about 180 degrees within a few samples; the parallel

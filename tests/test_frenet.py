@@ -1,4 +1,4 @@
-"""The Frenet-Serret frame as the baseline (p_ctrl frame = 1): it is the principal normal where
+"""The Frenet-Serret frame as the baseline (the entry point pfc_step_frenet): it is the principal normal where
 the curvature is non-zero, and on a path with an inflection it spins and the forces jump while
 the parallel transport frame stays smooth (runtime/frames_compare.py)."""
 from __future__ import annotations
@@ -15,10 +15,9 @@ X, D, P = Layout("x"), Layout("diag"), Layout("p_ctrl")
 
 
 def _step(robot, path, theta, frame):
-    f, init = CFunction("pfc_step"), CFunction("pfc_init")
+    f, init = CFunction("pfc_step_frenet" if frame else "pfc_step"), CFunction("pfc_init")
     t = path.table()
     p = P.nominal()
-    p[P.index("frame")] = frame
     q = robot.ik(path.evaluate(theta))
     x0, _ = init.evaluate(q, p, t["path_knots"], t["path_arclen"], t["path_coeffs"], t["path_info"])
     ref = np.zeros(9)
