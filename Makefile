@@ -43,6 +43,7 @@ FIGURES := runtime/figures
 figures: build
 	$(PFCGEN) simulate free-space --quiet --plot $(FIGURES)/free_space
 	$(PFCGEN) simulate compliance --quiet --plot $(FIGURES)/compliance
+	$(PY) -m pfcgen.runtime.frames_compare --plot $(FIGURES)/frames
 
 clean:
 	find generated -mindepth 1 ! -name README.md -delete
