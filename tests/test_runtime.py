@@ -42,3 +42,17 @@ def test_public_api(robot, complex_path):
     assert d["status_names"] == []
     # holding still on the path needs about gravity compensation
     assert np.allclose(tau, robot.bias(q, np.zeros(3)), rtol=1e-6, atol=1e-6)
+
+
+def test_runtime_never_imports_casadi_or_codegen():
+    """Data flows one way: the runtime computes control actions with the generated C only."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from pfcgen.runtime.simulate import Simulation; "
+            "Simulation({'simulation': {'duration': 0.05}}, progress=False).run(); "
+            "Simulation({'simulation': {'duration': 0.05}}, 'compliance', progress=False).run(); "
+            "bad = [m for m in sys.modules if m == 'casadi' or m.startswith('pfcgen.codegen')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
