@@ -74,10 +74,7 @@ class CFunction:
             raise PfcgenError(f"the generated library has no function {name!r}")
         self.name = name
         cint = casadi_int()
-        self._fun = getattr(lib, name)
         dptr = ctypes.POINTER(ctypes.c_double)
-        self._fun.argtypes = [ctypes.POINTER(dptr), ctypes.POINTER(dptr), ctypes.POINTER(cint), dptr, ctypes.c_int]
-        self._fun.restype = ctypes.c_int
         work = getattr(lib, f"{name}_work")
         sizes = [cint() for _ in range(4)]
         rc = work(*[ctypes.byref(s) for s in sizes])
@@ -98,9 +95,9 @@ class CFunction:
         self._w = np.zeros(max(sz_w, 1))
         self._iw_p = self._iw.ctypes.data_as(ctypes.POINTER(cint))
         self._w_p = self._w.ctypes.data_as(dptr)
-        # the hot path: a second handle without argtypes (no per-call conversion checks),
-        # its arguments bound once
-        raw = library()[name]
+        # the hot path: a handle without argtypes (no per-call conversion checks), its
+        # arguments bound once
+        raw = lib[name]
         raw.restype = ctypes.c_int
         self._call = functools.partial(raw, self._arg, self._res, self._iw_p, self._w_p, ctypes.c_int(0))
 
