@@ -63,11 +63,11 @@ def _check_points(points, closed):
             j = (i + 1) % len(P)
             raise PathError(f"path points {i} and {j} are repeated or nearly repeated (distance {c:.3g} m, "
                             f"median spacing {scale:.3g} m)")
-    return P, ring, chords
+    return P, chords
 
 
-def _solve_quartic(ring, h, closed):
-    """Scaled coefficients b[s, j, axis] with sigma_s = sum_j b_j ((theta - theta_s) / h_s)^j."""
+def _solve_quartic_open(P, h):
+    """Open path: scaled coefficients b[s, j, axis] with sigma_s = sum_j b_j ((theta - theta_s) / h_s)^j."""
     n = len(h)  # segments
     N = 5 * n
     A = np.zeros((N, N))
@@ -76,29 +76,26 @@ def _solve_quartic(ring, h, closed):
     col = lambda s, j: 5 * s + j
     for s in range(n):  # interpolation at both ends of every segment
         A[row, col(s, 0)] = 1.0
-        rhs[row] = ring[s]
+        rhs[row] = P[s]
         row += 1
         A[row, col(s, 0):col(s, 0) + 5] = 1.0
-        rhs[row] = ring[s + 1]
+        rhs[row] = P[s + 1]
         row += 1
-    joints = range(n) if closed else range(n - 1)
-    for s in joints:  # C^1, C^2, C^3 at the knot between segment s and s + 1
-        t = (s + 1) % n
+    for s in range(n - 1):  # C^1, C^2, C^3 at the knot between segment s and s + 1
+        t = s + 1
         for k in (1, 2, 3):
             for j in range(k, 5):
                 A[row, col(s, j)] = _falling(j, k)
             A[row, col(t, k)] = -_FACT[k] * (h[s] / h[t]) ** k
             row += 1
-    if not closed:
-        A[row, col(0, 2)] = 1.0  # sigma''(theta_0) = 0
-        row += 1
-        for j in range(2, 5):  # sigma''(theta_l) = 0
-            A[row, col(n - 1, j)] = _falling(j, 2)
-        row += 1
-        A[row, col(0, 4)] = 1.0 / h[0] ** 4  # not-a-knot: equal fourth derivative across theta_1
-        A[row, col(1, 4)] = -1.0 / h[1] ** 4
-        A[row] *= h[0] ** 4
-        row += 1
+    A[row, col(0, 2)] = 1.0  # sigma''(theta_0) = 0
+    row += 1
+    for j in range(2, 5):  # sigma''(theta_l) = 0
+        A[row, col(n - 1, j)] = _falling(j, 2)
+    row += 1
+    A[row, col(0, 4)] = 1.0  # not-a-knot: equal fourth derivative across theta_1
+    A[row, col(1, 4)] = -(h[0] / h[1]) ** 4
+    row += 1
     assert row == N
     try:
         b = np.linalg.solve(A, rhs)
@@ -162,7 +159,7 @@ class Path:
 
     @classmethod
     def from_points(cls, points, closed: bool = False) -> "Path":
-        P, ring, chords = _check_points(points, closed)
+        P, chords = _check_points(points, closed)
         n = len(chords)
         nmax = meta()["nseg_max"]
         if n > nmax:
@@ -172,7 +169,7 @@ class Path:
             knots, coeffs, point_theta = _solve_quartic_periodic(P, chords)
             return cls(knots, coeffs, True, P, point_theta)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
-        b = _solve_quartic(ring, chords, closed)
+        b = _solve_quartic_open(P, chords)
         coeffs = np.empty((n, 3, 5))
         for j in range(5):
             coeffs[:, :, j] = b[:, j, :] / chords[:, None] ** j
