@@ -26,6 +26,10 @@ from .spline_path import N_COEF, lookup_segment, sigma_derivatives, table_symbol
 from .feedback_law import feedback_law
 
 BASENAME = "pfcgen_functions"
+# every vector layout the generated code exposes, with the prefix of its #defines in pfcgen.h
+LAYOUTS = ((STATE, "PFC_X"), (REFERENCE, "PFC_REF"), (CONTROL, "PFC_P"), (PATH_INFO, "PFC_PATH_INFO"),
+           (DIAG, "PFC_DIAG"), (delta_robot.ROBOT, "PFC_ROBOT"), (reference.REF_PARAMS, "PFC_PREF"),
+           (contact.CONTACT, "PFC_CONTACT"))
 CODEGEN_OPTIONS = {"with_header": True, "casadi_int": CASADI_INT, "casadi_real": "double"}
 
 
@@ -93,9 +97,7 @@ def meta(functions):
         "nseg_max": NSEG_MAX,
         "newton_iters": NEWTON_ITERS,
         "plant_substeps": PLANT_SUBSTEPS,
-        "layouts": {lay.name: lay.to_json() for lay in
-                    (STATE, REFERENCE, CONTROL, PATH_INFO, DIAG, delta_robot.ROBOT, reference.REF_PARAMS,
-                     contact.CONTACT)},
+        "layouts": {lay.name: lay.to_json() for lay, _ in LAYOUTS},
         "status_bits": {n: {"bit": b, "fault": f, "doc": d} for n, (b, f, d) in STATUS_BITS.items()},
         "fault_mask": fault_mask(),
         "geometry": geometry,
@@ -173,9 +175,7 @@ ARG_DOC = {
 
 def header(functions):
     doc, defs = [], []
-    for lay, pre in ((STATE, "PFC_X"), (REFERENCE, "PFC_REF"), (CONTROL, "PFC_P"), (PATH_INFO, "PFC_PATH_INFO"),
-                     (DIAG, "PFC_DIAG"), (delta_robot.ROBOT, "PFC_ROBOT"), (reference.REF_PARAMS, "PFC_PREF"),
-                     (contact.CONTACT, "PFC_CONTACT")):
+    for lay, pre in LAYOUTS:
         d, f = _layout_doc(lay, pre)
         doc += d + [" *"]
         defs += f + [""]
