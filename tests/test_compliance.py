@@ -8,13 +8,7 @@ from pfcgen.runtime.controller import Controller
 from pfcgen.runtime.library import CFunction, Layout
 from pfcgen.runtime.simulate import Simulation
 
-X, D, P = None, None, None
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _layouts():
-    global X, D, P
-    X, D, P = Layout("x"), Layout("diag"), Layout("p_ctrl")
+X, D, P = Layout("x"), Layout("diag"), Layout("p_ctrl")
 
 
 def _hold_with_force(robot, path, force_of_frame, eta_d=0.2, seconds=1.5, **params):
@@ -35,7 +29,8 @@ def _hold_with_force(robot, path, force_of_frame, eta_d=0.2, seconds=1.5, **para
     plant.input("q")[:] = q
     ref = np.zeros(9)
     ref[0] = eta_d
-    e_par, e_perp, e_perp2 = path.evaluate(th, 1) / np.linalg.norm(path.evaluate(th, 1)), ctrl.state[X.slice("e_perp")].copy(), None
+    e_par = path.evaluate(th, 1) / np.linalg.norm(path.evaluate(th, 1))
+    e_perp = ctrl.state[X.slice("e_perp")].copy()
     e_perp2 = np.cross(e_par, e_perp)
     f = force_of_frame(e_par, e_perp, e_perp2)
     plant.input("f_ext")[:] = f
