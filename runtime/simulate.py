@@ -13,7 +13,7 @@ import numpy as np
 
 from . import config as cfgmod
 from .controller import Controller, ControllerFault
-from .library import CFunction, Layout, PfcgenError
+from .library import CFunction, Layout, PfcgenError, meta
 from .path import Path
 from .robot import DeltaRobot
 
@@ -85,8 +85,6 @@ class Progress:
 
 def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
     """The plant's p_robot: masses scaled by 1 + mass_error, Stribeck friction if stiction."""
-    from .library import meta
-
     p = robot.p.copy()
     lay = robot.layout
     e = float(plant_cfg.get("mass_error", 0.0))
