@@ -1,8 +1,12 @@
 """A fully actuated rigid body system (1) as CasADi expressions.
 
 The feedback law takes any such model: the DELTA robot is one instance.
-y = h(q) has m = m_t + m_r entries, the first m_t = 3 the position y_t, the
-rest a minimal orientation y_r (m_r = 0 for the DELTA robot).
+m = m_t + m_r outputs, m_t = 3 the position y_t. The orientation comes in one of two forms:
+- a minimal orientation y_r in h (m_r in {1, 2}; h has m entries, J is m x m), or
+- a rotation matrix R(q) of the tool (m_r = 3, serial arms): then h holds the position only
+  (3 entries), J = [J_t; J_omega] is 6 x m with J_omega the angular velocity in world axes
+  (ADAM's MIXED representation), and the rotational output is a local error against the
+  path's orientation (codegen/orientation_path.py), not a function of q alone.
 
 Expressions may use auxiliary symbols `aux` besides q (for a parallel robot the
 end-effector position y = h(q), which keeps the expressions small): each aux
@@ -32,6 +36,7 @@ class Model:
     aux_rate: ca.SX  # d(aux)/dq, so that d(aux)/dt = aux_rate dq
     valid: ca.SX  # >= 0 where h(q) is defined (e.g. a discriminant)
     m_t: int = 3
+    R: ca.SX | None = None  # tool rotation (world <- tool), m_r = 3 only
 
     @property
     def m(self) -> int:
