@@ -5,6 +5,9 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PFCGEN := $(VENV)/bin/pfcgen
 OUT    ?= out
+ROBOTS ?= delta
+ROBOT_ARGS := $(foreach r,$(ROBOTS),--robot $(r))
+LIBS   := $(foreach r,$(ROBOTS),generated/$(r)/libpfcgen_$(r).so)
 
 .PHONY: all venv generate build test demo figures clean distclean
 
@@ -18,16 +21,16 @@ $(VENV)/.installed: pyproject.toml
 
 venv: $(VENV)/.installed
 
-generated/pfcgen_functions.c: $(VENV)/.installed $(wildcard codegen/*.py)
-	$(PFCGEN) generate
-
+# one folder per robot: generated/<robot>/ (sources, headers, meta, libpfcgen_<robot>.so)
 generate: $(VENV)/.installed
-	$(PFCGEN) generate
+	$(PFCGEN) generate $(ROBOT_ARGS)
 
-generated/libpfcgen.so: generated/pfcgen_functions.c
-	$(PFCGEN) build
+generated/%/.built: $(VENV)/.installed $(wildcard codegen/*.py codegen/robots/*.py)
+	$(PFCGEN) generate --robot $*
+	$(PFCGEN) build --robot $*
+	touch $@
 
-build: generated/libpfcgen.so
+build: $(foreach r,$(ROBOTS),generated/$(r)/.built)
 
 test: build
 	$(PY) -m pytest -q
@@ -76,9 +79,10 @@ cross: embed
 	$(MAKE) -C $(EMBED) run-fast run-aarch64 run-m7 analysis
 	$(PFCGEN) embed $(EMBED) --report
 
-check-c: generated/pfcgen_functions.c
-	gcc $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null
-	clang $(C_STRICT) -O2 -c generated/pfcgen_functions.c -o /dev/null
+check-c: build
+	for r in $(ROBOTS); do \
+	  gcc $(C_STRICT) -O2 -c generated/$$r/$${r}_functions.c -o /dev/null && \
+	  clang $(C_STRICT) -O2 -c generated/$$r/$${r}_functions.c -o /dev/null || exit 1; done
 
 # Robustness (issue 5): >= 1e6 random inputs into pfc_step under ASan + UBSan, and a soak of
 # 1e7 closed-loop steps (2.8 h of robot time) with the generated plant; both print their numbers.

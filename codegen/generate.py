@@ -1,9 +1,11 @@
-"""Generator: every result is a named casadi.Function, written as C into generated/.
+"""Generator: every result is a named casadi.Function, written as C into generated/<robot>/.
 
-Writes
-  generated/pfcgen_functions.c/.h  CasADi's C for all functions (one translation unit)
-  generated/pfcgen.h                the documented header: sizes, layouts, status bits
-  generated/pfcgen_meta.json        the same tables for the Python runtime
+Writes, for a robot <r> (C symbols <r>_<role>, macros <R>_<NAME>, acados' convention):
+  generated/<r>/<r>_functions.c/.h  CasADi's C for all functions (one translation unit)
+  generated/<r>/<r>.h               the documented header: sizes, layouts, status bits
+  generated/<r>/pfcgen.h            the same under generic names (pfc_step, PFC_X_SIZE, ...) for
+                                    robot-independent C (loop core, harnesses): include one folder
+  generated/<r>/<r>_meta.json       the same tables for the Python runtime (functions by role)
 """
 from __future__ import annotations
 
@@ -18,37 +20,32 @@ import casadi as ca
 
 from .functions import function
 
-from . import contact, delta_robot, plant, reference, step
+from . import plant, reference, step
 from .frame import e_perp_prime
-from .layout import (CASADI_INT, CONTROL, DIAG, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS,
-                     REFERENCE, STATE, STATUS_BITS, fault_mask)
+from .layout import CASADI_INT, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS, STATUS_BITS, fault_mask
+from .robots import RobotSpec, get_robot
 from .spline_path import N_COEF, lookup_segment, sigma_derivatives, table_symbols
 from .feedback_law import feedback_law
 
-BASENAME = "pfcgen_functions"
-# every vector layout the generated code exposes, with the prefix of its #defines in pfcgen.h
-LAYOUTS = ((STATE, "PFC_X"), (REFERENCE, "PFC_REF"), (CONTROL, "PFC_P"), (PATH_INFO, "PFC_PATH_INFO"),
-           (DIAG, "PFC_DIAG"), (delta_robot.ROBOT, "PFC_ROBOT"), (reference.REF_PARAMS, "PFC_PREF"),
-           (contact.CONTACT, "PFC_CONTACT"))
 CODEGEN_OPTIONS = {"with_header": True, "casadi_int": CASADI_INT, "casadi_real": "double"}
+GENERIC_ROLES = ("pfc_", "plant_", "path_")  # roles robot-independent C calls through pfcgen.h
 
 
-def robot_functions(model):
-    q, dq, p = model.q, model.dq, model.params
-    y = ca.SX.sym("y", 3)
-    q_ik, disc_ik = delta_robot.inverse_kinematics(y)
-    r = model.resolve
-    return [
-        function("delta_fk", [q], [r(model.h), model.valid], ["q"], ["y", "valid"]),
-        function("delta_ik", [y], [q_ik, disc_ik], ["y"], ["q", "valid"]),
-        function("delta_jacobian", [q], [r(model.J)], ["q"], ["J"]),
-        function("delta_Jdot_dq", [q, dq], [r(model.Jdot_dq())], ["q", "dq"], ["Jdot_dq"]),
-        function("delta_mass_matrix", [q, p], [r(model.D)], ["q", "p_robot"], ["D"]),
-        function("delta_bias", [q, dq, p], [r(model.n)], ["q", "dq", "p_robot"], ["n"]),
-    ]
+def basename(spec: RobotSpec) -> str:
+    return f"{spec.name}_functions"
 
 
-def path_functions(model):
+def layouts(spec: RobotSpec):
+    """Every vector layout the generated code exposes, with the suffix of its #defines."""
+    L = spec.layouts
+    out = [(L.state, "X"), (L.ref, "REF"), (L.ctrl, "P"), (PATH_INFO, "PATH_INFO"), (L.diag, "DIAG"),
+           (spec.params, "ROBOT"), (reference.REF_PARAMS, "PREF")]
+    if "contact" in spec.info:
+        out.append((spec.info["contact"], "CONTACT"))
+    return out
+
+
+def path_functions(model, prefix=""):
     """path_eval (sigma and its derivatives at theta) and pfc_jhat (J_hat, J_hat dq, J_hat-dot dq)."""
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     theta = ca.MX.sym("theta")
@@ -56,7 +53,7 @@ def path_functions(model):
     seg = function("path_segment", [c_s, ths_s, th_s], list(sigma_derivatives(c_s, ths_s, th_s)))
     _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s0, s1, s2, s3 = seg(c, ths, theta)
-    path_eval = function("path_eval", [theta, knots, coeffs, p_info], [s0, s1, s2, s3],
+    path_eval = function(prefix + "path_eval", [theta, knots, coeffs, p_info], [s0, s1, s2, s3],
                             ["theta", "path_knots", "path_coeffs", "path_info"],
                             ["sigma", "dsigma", "ddsigma", "dddsigma"])
     e_perp = ca.SX.sym("e_perp", 3)
@@ -67,43 +64,53 @@ def path_functions(model):
                        [model.resolve(law[k]) for k in ("J_hat", "Jhat_dq", "Jhat_dot_dq", "theta_dot")] + [de])
     q, dq, e_p = ca.MX.sym("q", model.m), ca.MX.sym("dq", model.m), ca.MX.sym("e_perp", 3)
     outs = jseg(q, dq, theta, e_p, c, ths)
-    jhat = function("pfc_jhat", [q, dq, theta, e_p, knots, coeffs, p_info], outs,
+    jhat = function(prefix + "pfc_jhat", [q, dq, theta, e_p, knots, coeffs, p_info], outs,
                        ["q", "dq", "theta", "e_perp", "path_knots", "path_coeffs", "path_info"],
                        ["J_hat", "Jhat_dq", "Jhat_dot_dq", "theta_dot", "de_perp_dtheta"])
     return [path_eval, jhat]
 
 
-def all_functions():
-    """Every generated function, in a fixed order (deterministic output)."""
-    model = delta_robot.delta_model()
-    p_nom = delta_robot.ROBOT.nominal()
+def all_functions(spec: RobotSpec | None = None):
+    """Every generated function of one robot, in a fixed order (deterministic output)."""
+    spec = spec or get_robot("delta")
+    model, pre = spec.model, spec.prefix
+    p_nom = spec.params.nominal()
     return [
-        step.step_function(model, delta_robot.nominal_q(), p_nom),
-        step.step_function(model, delta_robot.nominal_q(), p_nom, frenet=True),
-        step.init_function(model),
-        reference.reference_function(),
-        plant.plant_step_function(model),
-        plant.forward_dynamics_function(model),
-        *robot_functions(model),
-        *path_functions(model),
+        step.step_function(model, spec.nominal_q, p_nom, prefix=pre),
+        step.step_function(model, spec.nominal_q, p_nom, frenet=True, prefix=pre),
+        step.init_function(model, prefix=pre),
+        reference.reference_function(prefix=pre),
+        *spec.functions(spec),
+        *path_functions(model, prefix=pre),
     ]
 
 
-def meta(functions):
-    geometry = {k: {"value": v[0], "unit": v[1], "doc": v[2]} for k, v in delta_robot.GEOMETRY.items()}
+def role(spec: RobotSpec, f) -> str:
+    """A function's role: its name without the robot prefix (pfc_step, fk, plant_step, ...)."""
+    assert f.name().startswith(spec.prefix), f.name()
+    return f.name()[len(spec.prefix):]
+
+
+def meta(spec: RobotSpec, functions):
+    m = spec.model
+    extra = {k: v for k, v in spec.info.items() if k != "contact"}
     return {
+        "robot": {"name": spec.name, "family": spec.family, "m": m.m, "m_t": m.m_t, "m_r": m.m_r,
+                  "f_size": spec.f_size, "units": spec.units, "nominal_q": [float(v) for v in spec.nominal_q],
+                  "symbol_prefix": spec.prefix, "macro_prefix": spec.name.upper() + "_",
+                  "library": library_name(spec), "basename": basename(spec)},
         "casadi_version": ca.__version__,
         "casadi_int": CASADI_INT,
         "nseg_max": NSEG_MAX,
         "newton_iters": NEWTON_ITERS,
         "plant_substeps": PLANT_SUBSTEPS,
-        "layouts": {lay.name: lay.to_json() for lay, _ in LAYOUTS},
+        "layouts": {lay.name: lay.to_json() for lay, _ in layouts(spec)},
         "status_bits": {n: {"bit": b, "fault": f, "doc": d} for n, (b, f, d) in STATUS_BITS.items()},
         "fault_mask": fault_mask(),
-        "geometry": geometry,
-        "stiction": delta_robot.STICTION,
+        **extra,
         "functions": {
-            f.name(): {
+            role(spec, f): {
+                "symbol": f.name(),
                 "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
                 "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
                 "sx_ops": _op_count(f),
@@ -111,6 +118,10 @@ def meta(functions):
             for f in functions
         },
     }
+
+
+def library_name(spec: RobotSpec) -> str:
+    return f"libpfcgen_{spec.name}.so"
 
 
 def _op_count(f):
@@ -173,15 +184,16 @@ ARG_DOC = {
 }
 
 
-def header(functions):
+def header(spec: RobotSpec, functions):
+    P = spec.name.upper() + "_"
     doc, defs = [], []
-    for lay, pre in LAYOUTS:
-        d, f = _layout_doc(lay, pre)
+    for lay, suffix in layouts(spec):
+        d, f = _layout_doc(lay, P + suffix)
         doc += d + [" *"]
         defs += f + [""]
     fun_doc = []
     for f in functions:
-        fun_doc.append(f" * {f.name()}(")
+        fun_doc.append(f" * {role(spec, f)}(")
         for kind, n, names, s1, s2 in (("in ", f.n_in(), f.name_in, f.size1_in, f.size2_in),
                                        ("out", f.n_out(), f.name_out, f.size1_out, f.size2_out)):
             for i in range(n):
@@ -189,12 +201,14 @@ def header(functions):
                 arg = f"{names(i)} [{s1(i)}x{s2(i)}]"
                 fun_doc.append(f" *     {kind} {arg:22s} {unit:7s} {what}".rstrip())
         fun_doc.append(" * )")
-    bits = [f"#define PFC_STATUS_{n} (1u << {b})  /* {'fault' if fl else 'info'}: {d} */"
+    bits = [f"#define {P}STATUS_{n} (1u << {b})  /* {'fault' if fl else 'info'}: {d} */"
             for n, (b, fl, d) in STATUS_BITS.items()]
     return "\n".join([
-        "/* pfcgen.h - generated by `make generate`; do not edit.",
+        f"/* {spec.name}.h - generated by `pfcgen generate --robot {spec.name}`; do not edit.",
         " *",
-        " * Path following and compliance control (Bischof, Glueck, Kugi) for the DELTA robot,",
+        f" * Path following and compliance control (Bischof, Glueck, Kugi) for the robot `{spec.name}`",
+        f" * ({spec.info.get('description', spec.family)}; m = {spec.model.m}, m_t = {spec.model.m_t}, "
+        f"m_r = {spec.model.m_r}),",
         " * generated by CasADi as plain C99: no malloc, no file I/O, no global state.",
         " *",
         " * Calling convention of every function F (CasADi):",
@@ -204,17 +218,21 @@ def header(functions):
         " *   column vectors of doubles in the order listed below. Returns 0 on success.",
         f" *   casadi_int is `{CASADI_INT}`.",
         " *",
-        " * Units: SI (m, s, kg, N). Path parameter theta: chord length of the taught points (m).",
+        f" * Every function F below is the C symbol {spec.prefix}F; pfcgen.h beside this file maps",
+        " * the robot-independent roles (pfc_*, plant_*, path_*) and macros (PFC_*) to these names.",
+        " *",
+        f" * Units: SI (q in {spec.units.get('q', '-')}, tau in {spec.units.get('tau', '-')}, f_meas in "
+        f"{spec.units.get('f_meas', '-')}). Path parameter theta: chord length of the taught points (m).",
         " *",
         " * Path table (runtime data, at most PFC_NSEG_MAX segments of (47)):",
-        " *   path_knots  [PFC_NSEG_MAX+1]  theta_0 < ... < theta_l, padded increasing after theta_l",
-        " *   path_arclen [PFC_NSEG_MAX+1]  arc length from theta_0 to each knot",
-        " *   path_coeffs [15*PFC_NSEG_MAX] path_coeffs[15*s + 5*axis + j] = coefficient of",
+        f" *   path_knots  [{P}NSEG_MAX+1]  theta_0 < ... < theta_l, padded increasing after theta_l",
+        f" *   path_arclen [{P}NSEG_MAX+1]  arc length from theta_0 to each knot",
+        f" *   path_coeffs [15*{P}NSEG_MAX] path_coeffs[15*s + 5*axis + j] = coefficient of",
         " *                                 (theta - theta_s)^j of axis (x, y, z) in segment s (47b)",
         " *",
         " * Vector layouts (offsets are also #defined below):",
         *doc,
-        " * Status word (diag[PFC_DIAG_STATUS], an integer stored as double): bitmask below.",
+        f" * Status word (diag[{P}DIAG_STATUS], an integer stored as double): bitmask below.",
         " * Any fault bit means the output tau is the safe output: gravity compensation",
         " * n(q, 0) (if h(q) exists) minus d_safe * dq, saturated to +-tau_max; integrators",
         " * and impedance states are held.",
@@ -222,17 +240,42 @@ def header(functions):
         " * Functions:",
         *fun_doc,
         " */",
-        "#ifndef PFCGEN_H",
-        "#define PFCGEN_H",
-        f'#include "{BASENAME}.h"',
+        f"#ifndef {P}H",
+        f"#define {P}H",
+        f'#include "{basename(spec)}.h"',
         "",
-        f"#define PFC_NSEG_MAX {NSEG_MAX}",
-        f"#define PFC_NEWTON_ITERS {NEWTON_ITERS}",
-        f"#define PFC_PLANT_SUBSTEPS {PLANT_SUBSTEPS}",
-        f"#define PFC_STATUS_FAULT_MASK {fault_mask()}u",
+        f"#define {P}M {spec.model.m}",
+        f"#define {P}M_T {spec.model.m_t}",
+        f"#define {P}M_R {spec.model.m_r}",
+        f"#define {P}F_SIZE {spec.f_size}",
+        f"#define {P}NSEG_MAX {NSEG_MAX}",
+        f"#define {P}NEWTON_ITERS {NEWTON_ITERS}",
+        f"#define {P}PLANT_SUBSTEPS {PLANT_SUBSTEPS}",
+        f"#define {P}STATUS_FAULT_MASK {fault_mask()}u",
         *bits,
         "",
         *defs,
+        f"#endif /* {P}H */",
+        "",
+    ])
+
+
+def generic_header(spec: RobotSpec, robot_header: str, functions_header: str) -> str:
+    """pfcgen.h: the robot's generic roles and macros under robot-independent names, so that
+    one loop core or harness compiles for any robot (-I generated/<robot>)."""
+    P = spec.name.upper() + "_"
+    macros = sorted(set(re.findall(rf"^#define ({P}\w+)", robot_header, re.M)))
+    idents = sorted(set(re.findall(rf"\b({spec.prefix}\w+)\b", functions_header)))
+    generic = [i for i in idents if i[len(spec.prefix):].startswith(GENERIC_ROLES)]
+    return "\n".join([
+        f"/* pfcgen.h - generated by `pfcgen generate --robot {spec.name}`; do not edit.",
+        f" * Robot-independent names for the robot `{spec.name}`: see {spec.name}.h for the documentation. */",
+        "#ifndef PFCGEN_H",
+        "#define PFCGEN_H",
+        f'#include "{spec.name}.h"',
+        f'#define PFC_ROBOT_NAME "{spec.name}"',
+        *[f"#define PFC_{m[len(P):]} {m}" for m in macros if m != P + "H"],
+        *[f"#define {i[len(spec.prefix):]} {i}" for i in generic],
         "#endif /* PFCGEN_H */",
         "",
     ])
@@ -255,34 +298,45 @@ def silence_unused_parameters(src: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def generate(outdir: Path, verbose: bool = True) -> list[str]:
-    outdir.mkdir(parents=True, exist_ok=True)
-    functions = all_functions()
-    gen = ca.CodeGenerator(f"{BASENAME}.c", CODEGEN_OPTIONS)
+def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) -> list[str]:
+    """Write one robot's folder outdir/<robot>/; returns the generated functions' roles."""
+    spec = spec or get_robot("delta")
+    folder = outdir / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    functions = all_functions(spec)
+    base = basename(spec)
+    gen = ca.CodeGenerator(f"{base}.c", CODEGEN_OPTIONS)
     for f in functions:
         gen.add(f)
     cwd = os.getcwd()
     try:
-        os.chdir(outdir)
+        os.chdir(folder)
         gen.generate()
     finally:
         os.chdir(cwd)
-    c_file = outdir / f"{BASENAME}.c"
+    c_file = folder / f"{base}.c"
     c_file.write_text(silence_unused_parameters(c_file.read_text()))
-    (outdir / "pfcgen.h").write_text(header(functions))
-    (outdir / "pfcgen_meta.json").write_text(json.dumps(meta(functions), indent=1, sort_keys=True) + "\n")
-    names = [f.name() for f in functions]
+    robot_header = header(spec, functions)
+    (folder / f"{spec.name}.h").write_text(robot_header)
+    (folder / "pfcgen.h").write_text(generic_header(spec, robot_header, (folder / f"{base}.h").read_text()))
+    (folder / f"{spec.name}_meta.json").write_text(json.dumps(meta(spec, functions), indent=1, sort_keys=True) + "\n")
+    roles = [role(spec, f) for f in functions]
     if verbose:
-        print(f"generated {len(names)} functions into {outdir}: {', '.join(names)}")
-    return names
+        print(f"generated {len(roles)} functions of robot {spec.name!r} into {folder}: {', '.join(roles)}")
+    return roles
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="pfcgen generate", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.environ.get("PFCGEN_GENERATED", str(Path(__file__).resolve().parents[1] / "generated")),
                     help="output folder (default: $PFCGEN_GENERATED or generated/)")
+    ap.add_argument("--robot", default="delta", help="bundled robot name or FILE.urdf")
+    ap.add_argument("--tool", default=None)
+    ap.add_argument("--joints", default=None)
+    ap.add_argument("--name", default=None)
     args = ap.parse_args(argv)
-    generate(Path(args.out))
+    joints = args.joints.split(",") if args.joints else None
+    generate(Path(args.out), get_robot(args.robot, args.tool, joints, args.name))
     return 0
 
 

@@ -81,53 +81,90 @@ class Layout:
         }
 
 
-# The one explicit controller-state vector, carried from step k-1 to step k.
-STATE = Layout("x", [
-    Entry("theta_star", 1, 0.0, "path parameter", "previous optimal path parameter theta*_{k-1} (9), (37)"),
-    Entry("e_perp", 3, 0.0, "-", "previous first normal e_perp,{k-1} of the parallel transport frame (46)"),
-    Entry("eta1", 1, 0.0, "m", "arc length eta1_{k-1} (13), (38) with the exact increment"),
-    Entry("z", 3, 0.0, "m s", "integrators of e_eta^p, e_xi1^p, e_xi3^p for the integral action of (49)"),
-    Entry("w", 3, 0.0, "m", "impedance deviations (eta1^p - eta1^d, xi1^p - xi1^d, xi3^p - xi3^d) (35)"),
-    Entry("dw", 3, 0.0, "m/s", "time derivatives of w (35)"),
-])
+# Rotational default gains: the triple pole of Table I's transversal channel (-50 1/s), and a
+# rotational impedance chosen like Table II (m, k, zeta = 5, d = 2 zeta sqrt(m k)).
+A_ROT = (125000.0, 7500.0, 150.0)
+M_ROT, K_ROT, ZETA_ROT = 0.005, 20.0, 5.0
+D_ROT = 2 * ZETA_ROT * (M_ROT * K_ROT) ** 0.5
 
-# Tangential and transversal references. Position mode: eta1^p, xi1^p, xi3^p of (49).
-# Compliance mode: the desired motion eta1^d (and xi^d, normally zero) of (35).
-REFERENCE = Layout("ref", [
-    Entry("eta1", 1, 0.0, "m", "tangential reference eta1^p (position) or eta1^d (compliance)"),
-    Entry("deta1", 1, 0.0, "m/s", "its first time derivative"),
-    Entry("ddeta1", 1, 0.0, "m/s^2", "its second time derivative"),
-    Entry("xi1", 1, 0.0, "m", "transversal reference along e_perp"),
-    Entry("dxi1", 1, 0.0, "m/s", ""),
-    Entry("ddxi1", 1, 0.0, "m/s^2", ""),
-    Entry("xi3", 1, 0.0, "m", "transversal reference along e_perp2"),
-    Entry("dxi3", 1, 0.0, "m/s", ""),
-    Entry("ddxi3", 1, 0.0, "m/s^2", ""),
-])
+
+def state_layout(m_r: int = 0) -> Layout:
+    """The one explicit controller-state vector, carried from step k-1 to step k."""
+    entries = [
+        Entry("theta_star", 1, 0.0, "path parameter", "previous optimal path parameter theta*_{k-1} (9), (37)"),
+        Entry("e_perp", 3, 0.0, "-", "previous first normal e_perp,{k-1} of the parallel transport frame (46)"),
+        Entry("eta1", 1, 0.0, "m", "arc length eta1_{k-1} (13), (38) with the exact increment"),
+        Entry("z", 3, 0.0, "m s", "integrators of e_eta^p, e_xi1^p, e_xi3^p for the integral action of (49)"),
+        Entry("w", 3, 0.0, "m", "impedance deviations (eta1^p - eta1^d, xi1^p - xi1^d, xi3^p - xi3^d) (35)"),
+        Entry("dw", 3, 0.0, "m/s", "time derivatives of w (35)"),
+    ]
+    if m_r:
+        entries += [
+            Entry("z_r", m_r, 0.0, "rad s", "integrators of the rotational error e_r^p (49)"),
+            Entry("w_r", m_r, 0.0, "rad", "rotational impedance deviation zeta1^p - zeta1^d (35d)"),
+            Entry("dw_r", m_r, 0.0, "rad/s", "time derivative of w_r (35d)"),
+        ]
+    return Layout("x", entries)
+
+
+def reference_layout(m_r: int = 0) -> Layout:
+    """Tangential and transversal references. Position mode: eta1^p, xi1^p, xi3^p of (49).
+    Compliance mode: the desired motion eta1^d (and xi^d, normally zero) of (35)."""
+    entries = [
+        Entry("eta1", 1, 0.0, "m", "tangential reference eta1^p (position) or eta1^d (compliance)"),
+        Entry("deta1", 1, 0.0, "m/s", "its first time derivative"),
+        Entry("ddeta1", 1, 0.0, "m/s^2", "its second time derivative"),
+        Entry("xi1", 1, 0.0, "m", "transversal reference along e_perp"),
+        Entry("dxi1", 1, 0.0, "m/s", ""),
+        Entry("ddxi1", 1, 0.0, "m/s^2", ""),
+        Entry("xi3", 1, 0.0, "m", "transversal reference along e_perp2"),
+        Entry("dxi3", 1, 0.0, "m/s", ""),
+        Entry("ddxi3", 1, 0.0, "m/s^2", ""),
+    ]
+    if m_r:
+        entries += [
+            Entry("zeta", m_r, 0.0, "rad", "rotational reference zeta1^p / zeta1^d relative to sigma_R(theta*), normally 0"),
+            Entry("dzeta", m_r, 0.0, "rad/s", ""),
+            Entry("ddzeta", m_r, 0.0, "rad/s^2", ""),
+        ]
+    return Layout("ref", entries)
+
+
+def control_layout(m_r: int = 0) -> Layout:
+    """Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults."""
+    entries = [
+        Entry("Ts", 1, 1e-3, "s", "sampling time"),
+        Entry("mode", 1, MODE_POSITION, "-", "0: position control (49); 1: compliance control (35), (36)"),
+        Entry("a_eta", 3, (42875.0, 3675.0, 105.0), "1/s^3, 1/s^2, 1/s", "a_eta,0..2 of (49), Table I"),
+        Entry("a_xi", 3, (125000.0, 7500.0, 150.0), "1/s^3, 1/s^2, 1/s", "a_xi,0..2 of (49), Table I"),
+        Entry("m_d", 3, (0.3, 0.3, 0.3), "kg", "m_par^d, m_perp^d, m_perp2^d, Table II"),
+        Entry("d_d", 3, (300.0, 122.47448713915891, 122.47448713915891), "N s/m",
+              "d^d = 2 zeta sqrt(m k) with zeta = 5, Table II"),
+        Entry("k_d", 3, (3000.0, 500.0, 500.0), "N/m", "k_par^d, k_perp^d, k_perp2^d, Table II"),
+        Entry("tau_max", 1, 400.0, "N", "drive force limit; the output is saturated to +-tau_max"),
+        Entry("alpha_max", 1, 0.9, "-", "feasible neighbourhood alpha < alpha_max < 1 (12)"),
+        Entry("newton_tol", 1, 1e-10, "path parameter", "Newton (37) converged when |step| < newton_tol"),
+        Entry("theta_step_max", 1, 0.02, "path parameter", "largest Newton step per iteration"),
+        Entry("hadamard_min", 1, 1e-3, "-", "J, J_hat singular when |det| / prod(row norms) < hadamard_min"),
+        Entry("d_safe", 1, 50.0, "N s/m", "drive damping of the safe output"),
+        Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
+        Entry("inner_integral", 1, 1.0, "-",
+              "compliance mode: 1 keeps the integral action of (49) in the inner loop (36), 0 is (36) as printed"),
+    ]
+    if m_r:
+        entries += [
+            Entry("a_r", 3, A_ROT, "1/s^3, 1/s^2, 1/s", "a_r,0..2 of the rotational rows of (49), triple pole -50 1/s"),
+            Entry("m_r_d", m_r, M_ROT, "kg m^2", "rotational impedance inertia m_r^d (35d)"),
+            Entry("d_r_d", m_r, D_ROT, "N m s/rad", "rotational impedance damping d_r^d = 2 zeta sqrt(m k), zeta = 5"),
+            Entry("k_r_d", m_r, K_ROT, "N m/rad", "rotational impedance stiffness k_r^d (35d), in the path's frame"),
+            Entry("payload_mass", 1, 0.0, "kg", "mass of the tool behind the force/torque sensor (compensated)"),
+            Entry("payload_com", 3, 0.0, "m", "its centre of mass in the sensor frame"),
+        ]
+    return Layout("p_ctrl", entries)
+
 
 MODE_POSITION = 0.0
 MODE_COMPLIANCE = 1.0
-
-# Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults.
-CONTROL = Layout("p_ctrl", [
-    Entry("Ts", 1, 1e-3, "s", "sampling time"),
-    Entry("mode", 1, MODE_POSITION, "-", "0: position control (49); 1: compliance control (35), (36)"),
-    Entry("a_eta", 3, (42875.0, 3675.0, 105.0), "1/s^3, 1/s^2, 1/s", "a_eta,0..2 of (49), Table I"),
-    Entry("a_xi", 3, (125000.0, 7500.0, 150.0), "1/s^3, 1/s^2, 1/s", "a_xi,0..2 of (49), Table I"),
-    Entry("m_d", 3, (0.3, 0.3, 0.3), "kg", "m_par^d, m_perp^d, m_perp2^d, Table II"),
-    Entry("d_d", 3, (300.0, 122.47448713915891, 122.47448713915891), "N s/m",
-          "d^d = 2 zeta sqrt(m k) with zeta = 5, Table II"),
-    Entry("k_d", 3, (3000.0, 500.0, 500.0), "N/m", "k_par^d, k_perp^d, k_perp2^d, Table II"),
-    Entry("tau_max", 1, 400.0, "N", "drive force limit; the output is saturated to +-tau_max"),
-    Entry("alpha_max", 1, 0.9, "-", "feasible neighbourhood alpha < alpha_max < 1 (12)"),
-    Entry("newton_tol", 1, 1e-10, "path parameter", "Newton (37) converged when |step| < newton_tol"),
-    Entry("theta_step_max", 1, 0.02, "path parameter", "largest Newton step per iteration"),
-    Entry("hadamard_min", 1, 1e-3, "-", "J, J_hat singular when |det| / prod(row norms) < hadamard_min"),
-    Entry("d_safe", 1, 50.0, "N s/m", "drive damping of the safe output"),
-    Entry("e_ref", 3, (0.0, 0.0, 1.0), "-", "reference direction for the initial e_perp (39)"),
-    Entry("inner_integral", 1, 1.0, "-",
-          "compliance mode: 1 keeps the integral action of (49) in the inner loop (36), 0 is (36) as printed"),
-])
 
 PATH_INFO = Layout("path_info", [
     Entry("n_seg", 1, 0.0, "-", "number of used segments l <= NSEG_MAX"),
@@ -137,30 +174,44 @@ PATH_INFO = Layout("path_info", [
     Entry("length", 1, 0.0, "m", "arc length of the whole path"),
 ])
 
-DIAG = Layout("diag", [
-    Entry("theta_star", 1, unit="path parameter", doc="optimal path parameter theta*_k (9)"),
-    Entry("eta1", 1, unit="m", doc="arc length (38)"),
-    Entry("eta2", 1, unit="m/s", doc="tangential velocity (16)"),
-    Entry("xi1", 1, unit="m", doc="(17)"),
-    Entry("xi2", 1, unit="m/s", doc="(19)"),
-    Entry("xi3", 1, unit="m", doc="(18), along e_perp2"),
-    Entry("xi4", 1, unit="m/s", doc="(20)"),
-    Entry("alpha", 1, doc="(12)"),
-    Entry("beta", 1, doc="(15)"),
-    Entry("v", 3, unit="m/s^2", doc="new input v of (31), from (49) or (36)"),
-    Entry("f_proj", 3, unit="N", doc="projected forces tau_par, tau_perp, tau_perp2 (34)"),
-    Entry("eta1_p", 1, unit="m", doc="tangential reference of the inner loop"),
-    Entry("xi1_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp"),
-    Entry("xi3_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp2"),
-    Entry("y", 3, unit="m", doc="end-effector position h(q)"),
-    Entry("e_par", 3, doc="unit tangent (4)"),
-    Entry("e_perp2", 3, doc="second normal (8)"),
-    Entry("hadamard", 1, doc="|det J_hat| / prod(row norms), 1 for orthogonal rows"),
-    Entry("newton_step", 1, unit="path parameter", doc="last Newton step |theta_i - theta_{i-1}|"),
-    Entry("status", 1, doc="status bitmask, see STATUS_BITS"),
-    Entry("e_perp", 3, doc="first normal e_perp,k of the selected frame (46) or Frenet-Serret"),
-    Entry("de_perp", 3, unit="1/s", doc="its time derivative e_perp' theta-dot* used in J_hat-dot (7)"),
-])
+
+def diag_layout(m_r: int = 0) -> Layout:
+    """Diagnostics of one step."""
+    entries = [
+        Entry("theta_star", 1, unit="path parameter", doc="optimal path parameter theta*_k (9)"),
+        Entry("eta1", 1, unit="m", doc="arc length (38)"),
+        Entry("eta2", 1, unit="m/s", doc="tangential velocity (16)"),
+        Entry("xi1", 1, unit="m", doc="(17)"),
+        Entry("xi2", 1, unit="m/s", doc="(19)"),
+        Entry("xi3", 1, unit="m", doc="(18), along e_perp2"),
+        Entry("xi4", 1, unit="m/s", doc="(20)"),
+        Entry("alpha", 1, doc="(12)"),
+        Entry("beta", 1, doc="(15)"),
+        Entry("v", 3, unit="m/s^2", doc="new input v of (31), from (49) or (36)"),
+        Entry("f_proj", 3, unit="N", doc="projected forces tau_par, tau_perp, tau_perp2 (34)"),
+        Entry("eta1_p", 1, unit="m", doc="tangential reference of the inner loop"),
+        Entry("xi1_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp"),
+        Entry("xi3_p", 1, unit="m", doc="transversal reference of the inner loop along e_perp2"),
+        Entry("y", 3, unit="m", doc="end-effector position h(q)"),
+        Entry("e_par", 3, doc="unit tangent (4)"),
+        Entry("e_perp2", 3, doc="second normal (8)"),
+        Entry("hadamard", 1, doc="|det J_hat| / prod(row norms), 1 for orthogonal rows"),
+        Entry("newton_step", 1, unit="path parameter", doc="last Newton step |theta_i - theta_{i-1}|"),
+        Entry("status", 1, doc="status bitmask, see STATUS_BITS"),
+        Entry("e_perp", 3, doc="first normal e_perp,k of the selected frame (46) or Frenet-Serret"),
+        Entry("de_perp", 3, unit="1/s", doc="its time derivative e_perp' theta-dot* used in J_hat-dot (7)"),
+    ]
+    if m_r:
+        entries += [
+            Entry("zeta", m_r, unit="rad", doc="rotational output zeta1 = 2 eps(sigma_R(theta*)^T R_e) (21')"),
+            Entry("dzeta", m_r, unit="rad/s", doc="its time derivative zeta2 (22')"),
+            Entry("zeta_p", m_r, unit="rad", doc="rotational reference of the inner loop"),
+            Entry("f_proj_r", m_r, unit="N m", doc="projected torques tau_r (34)"),
+            Entry("v_r", m_r, unit="rad/s^2", doc="rotational rows of the new input v (31)"),
+            Entry("rot_error", 1, unit="rad", doc="rotation angle of sigma_R(theta*)^T R_e"),
+        ]
+    return Layout("diag", entries)
+
 
 # Status bitmask of pfc_step (stored as a double holding an integer < 2^16).
 # FAULT bits select the safe output tau_safe = n(q, 0) - d_safe dq (gravity compensation minus
@@ -192,3 +243,22 @@ def fault_mask() -> int:
 
 def decode_status(word: int) -> list[str]:
     return [n for n, (b, _, _) in STATUS_BITS.items() if int(word) >> b & 1]
+
+
+@dataclass
+class Layouts:
+    """Every vector layout of one robot's generated code, sized from m_t = 3 and m_r."""
+
+    m_r: int = 0
+    state: Layout = field(init=False)
+    ref: Layout = field(init=False)
+    ctrl: Layout = field(init=False)
+    diag: Layout = field(init=False)
+    path_info: Layout = field(init=False)
+
+    def __post_init__(self):
+        self.state = state_layout(self.m_r)
+        self.ref = reference_layout(self.m_r)
+        self.ctrl = control_layout(self.m_r)
+        self.diag = diag_layout(self.m_r)
+        self.path_info = PATH_INFO

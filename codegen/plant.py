@@ -16,12 +16,12 @@ from .model import Model
 from .spline_path import N_COEF, lookup_segment, table_symbols, wrap_theta
 
 
-def forward_dynamics_function(model: Model):
+def forward_dynamics_function(model: Model, prefix: str = ""):
     tau = ca.SX.sym("tau", model.m)
     f_ext = ca.SX.sym("f_ext", model.m_t)
     tau_ext = model.J[: model.m_t, :].T @ f_ext  # tau_ext = J^T f
     ddq = model.ddq(tau, tau_ext)  # (1a)
-    return function(f"{model.name}_ddq", [model.q, model.dq, tau, f_ext, model.params], [model.resolve(ddq)],
+    return function(f"{prefix}ddq", [model.q, model.dq, tau, f_ext, model.params], [model.resolve(ddq)],
                     ["q", "dq", "tau", "f_ext", "p_robot"], ["ddq"])
 
 
@@ -66,7 +66,7 @@ def rk4_function(model: Model):
     return function(f"{model.name}_rk4", [s, tau, f_ext, p, h, c, ths, th0, p_c], [s_next, last["theta"]])
 
 
-def plant_step_function(model: Model):
+def plant_step_function(model: Model, prefix: str = ""):
     """plant_step: advance (q, dq) over one control period dt in PLANT_SUBSTEPS RK4 sub-steps;
     return the sensor's filtered force measurement too."""
     rk4 = rk4_function(model)
@@ -96,7 +96,7 @@ def plant_step_function(model: Model):
     _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
     f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)
     f_meas = sensor_lowpass(f_sensor, f_c + f_noise, p_c[CONTACT.index("cutoff")], dt)
-    return function("plant_step",
+    return function(f"{prefix}plant_step",
                     [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, f_sensor, f_noise, dt],
                     [q_n, dq_n, th_n, f_meas, f_c],
                     ["q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots", "path_coeffs", "path_info",

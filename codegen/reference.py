@@ -46,11 +46,11 @@ def eta1_reference(t, p):
     return s0 + sgn * s, t0 + t_total
 
 
-def reference_function():
+def reference_function(prefix: str = ""):
     t = ca.SX.sym("t")
     p = ca.SX.sym("p_ref", REF_PARAMS.size)
     eta, t_end = eta1_reference(t, p)
     deta = ca.jacobian(eta, t)
     ddeta = ca.jacobian(deta, t)
-    return function("pfc_reference", [t, p], [ca.vertcat(eta, deta, ddeta), t_end],
+    return function(prefix + "pfc_reference", [t, p], [ca.vertcat(eta, deta, ddeta), t_end],
                        ["t", "p_ref"], ["eta1_ref", "t_end"])

@@ -15,8 +15,8 @@ from .functions import function
 from . import frame, impedance
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
-from .layout import (ARC_GAUSS_POINTS, CONTROL, DIAG, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT,
-                     MODE_COMPLIANCE, NEWTON_ITERS, NSEG_MAX, REFERENCE, STATE, status_bit)
+from .layout import (ARC_GAUSS_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
+                     NEWTON_ITERS, NSEG_MAX, Layouts, status_bit)
 from .model import Model
 from .projection import clamp_theta, newton_update
 from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_derivatives,
@@ -33,6 +33,11 @@ def is_finite(x):
     return ok
 
 
+def f_size(model: Model) -> int:
+    """Entries of the measured force f_meas: the rows of J (force, or force and torque)."""
+    return model.J.shape[0]
+
+
 def blk(vec, layout, name):
     sl = layout.slice(name)
     return vec[sl.start:sl.stop]
@@ -44,13 +49,17 @@ def _bit(cond, name):
 
 def step_inputs(kind, model: Model):
     """The measured and carried inputs of a control step: q, dq, f_meas, x, ref, p_ctrl, p_robot."""
-    return (kind.sym("q", model.m), kind.sym("dq", model.m), kind.sym("f_meas", model.m_t),
+    L = Layouts(model.m_r)
+    STATE, REFERENCE, CONTROL = L.state, L.ref, L.ctrl
+    return (kind.sym("q", model.m), kind.sym("dq", model.m), kind.sym("f_meas", f_size(model)),
             kind.sym("x", STATE.size), kind.sym("ref", REFERENCE.size), kind.sym("p_ctrl", CONTROL.size),
             kind.sym("p_robot", model.params.numel()))
 
 
 def sanitize_function(model: Model):
     """Replace non-finite inputs by safe values and report which ones were bad."""
+    L = Layouts(model.m_r)
+    STATE, REFERENCE, CONTROL = L.state, L.ref, L.ctrl
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.SX, model)
     q_nom, p_ctrl_nom, p_robot_nom = ca.SX.sym("q_nom", model.m), ca.DM(CONTROL.nominal()), ca.SX.sym("p_robot_nom", model.params.numel())
     ok_meas = ca.logic_and(ca.logic_and(is_finite(q), is_finite(dq)), is_finite(f))
@@ -59,7 +68,7 @@ def sanitize_function(model: Model):
     clean = lambda v, nominal: ca.vertcat(*[ca.if_else(ca.fabs(v[i]) <= BIG, v[i], nominal[i]) for i in range(v.numel())])
     x_nom = ca.vertcat(0, ca.DM([0, 0, 1]), ca.DM.zeros(STATE.size - 4))
     flags = _bit(1 - ok_in, "NONFINITE_INPUT") + _bit(1 - ok_x, "STATE_RESET")
-    outs = [clean(q, q_nom), clean(dq, ca.DM.zeros(model.m)), clean(f, ca.DM.zeros(model.m_t)),
+    outs = [clean(q, q_nom), clean(dq, ca.DM.zeros(model.m)), clean(f, ca.DM.zeros(f_size(model))),
             clean(x, x_nom), clean(ref, ca.DM.zeros(REFERENCE.size)),
             clean(p_ctrl, p_ctrl_nom), clean(p_robot, p_robot_nom), flags]
     return function(f"{model.name}_sanitize", [q, dq, f, x, ref, p_ctrl, p_robot, q_nom, p_robot_nom], outs,
@@ -86,6 +95,8 @@ def newton_function():
 def law_function(model: Model, frenet: bool = False):
     """pfc_law: everything after theta* is known, as one SX function. frenet=True builds the
     baseline with the Frenet-Serret normal instead of the parallel transport frame (Sec. I)."""
+    L = Layouts(model.m_r)
+    STATE, REFERENCE, CONTROL, DIAG = L.state, L.ref, L.ctrl, L.diag
     q, dq, p_robot = model.q, model.dq, model.params
     m, mt = model.m, model.m_t
     f_meas = ca.SX.sym("f_meas", mt)
@@ -242,9 +253,11 @@ def law_function(model: Model, frenet: bool = False):
                     ["tau", "x_next", "diag"])
 
 
-def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False):
+def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
     """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
     separate entry point so that the production step does not evaluate the baseline)."""
+    L = Layouts(model.m_r)
+    STATE, CONTROL = L.state, L.ctrl
     sanitize = sanitize_function(model)
     output = output_function(model)
     newton = newton_function()
@@ -267,7 +280,7 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
     idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s_k = arc(c, ths, arclen[idx], theta)
     tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags)
-    return function("pfc_step_frenet" if frenet else "pfc_step",
+    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"),
                     [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
                        [tau, x_next, diag],
                        ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen",
@@ -299,9 +312,11 @@ def arc_length_function():
                     ["c", "theta_s", "arclen_s", "theta"], ["s"])
 
 
-def init_function(model: Model):
+def init_function(model: Model, prefix: str = ""):
     """pfc_init: global projection by evenly spread samples (V-B 1), Newton refinement,
     initial e_perp from e_ref (39), eta1 from the arc-length table; returns x_0."""
+    L = Layouts(model.m_r)
+    STATE, CONTROL = L.state, L.ctrl
     # global search: a serial loop over the segments (mapaccum), samples inside each
     acc = ca.SX.sym("acc", 2)  # (best squared distance, best theta)
     y = ca.SX.sym("y_t", 3)
@@ -340,7 +355,7 @@ def init_function(model: Model):
     x0 = ca.vertcat(x0[0], x0[1:4], eta1, ca.MX.zeros(STATE.size - 5))
     status = ca.if_else(valid >= 0, 0.0, float(status_bit("FK_NO_SOLUTION"))) + \
         ca.if_else(step > p_ctrl[CONTROL.index("newton_tol")], float(status_bit("NEWTON_NOT_CONVERGED")), 0.0)
-    return function("pfc_init", [q, p_ctrl, knots, arclen, coeffs, p_info], [x0, status],
+    return function(prefix + "pfc_init", [q, p_ctrl, knots, arclen, coeffs, p_info], [x0, status],
                        ["q", "p_ctrl", "path_knots", "path_arclen", "path_coeffs", "path_info"],
                        ["x0", "status"])
 

@@ -32,7 +32,9 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from .build import CFLAGS
-from .library import CFunction, Layout, PfcgenError, generated_dir, meta
+from .library import CFunction, Layout, PfcgenError, meta, robot_dir
+
+ROBOT = "delta"  # the robot the benchmark times (its per-robot folder)
 
 HARNESS = FsPath(__file__).resolve().parent / "bench_harness.c"
 MODES = {"free_space": ("free-space", 0.0, 1.5), "compliance": ("compliance", 1.0, 1.2)}  # experiment, mode, t
@@ -137,7 +139,7 @@ def compile_harness(gen: FsPath, work: FsPath, opt: str = "-O2", tag: str = "") 
     flags = [opt if f.startswith("-O") else f for f in CFLAGS]
     obj, hobj, exe = (work / f"{n}{tag}{opt}" for n in ("functions.o", "harness.o", "bench_harness"))
     t0 = time.perf_counter()
-    _run([cc, *flags, "-c", str(gen / "pfcgen_functions.c"), "-o", str(obj)])
+    _run([cc, *flags, "-c", str(gen / f"{gen.name}_functions.c"), "-o", str(obj)])
     compile_s = time.perf_counter() - t0
     _run([cc, *flags, "-I", str(gen), "-c", str(HARNESS), "-o", str(hobj)])
     _run([cc, str(hobj), str(obj), "-o", str(exe), "-lm"])
@@ -179,7 +181,7 @@ def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath, function: 
     if vg is None:
         return None
     out = work / f"callgrind.{exe.name}.{inputs_file.stem}.out"
-    _run([vg, "--tool=callgrind", f"--toggle-collect={function}", f"--callgrind-out-file={out}",
+    _run([vg, "--tool=callgrind", f"--toggle-collect={meta()['functions'][function]['symbol']}", f"--callgrind-out-file={out}",
           str(exe), str(inputs_file), str(n), "count"])
     total = None
     for line in out.read_text().splitlines():
@@ -247,12 +249,12 @@ def vm_function():
     if "pfc_step" not in _VM:
         from pfcgen.codegen.generate import all_functions
 
-        f = next(f for f in all_functions() if f.name() == "pfc_step")
+        f = next(f for f in all_functions() if f.name() == f"{ROBOT}_pfc_step")
         info = meta()["functions"]["pfc_step"]
         sizes = [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())], \
             [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())]
         if sizes != (info["inputs"], info["outputs"]):
-            raise BenchError(f"codegen/ and {generated_dir()} disagree on pfc_step's inputs or outputs: "
+            raise BenchError(f"codegen/ and {robot_dir(ROBOT)} disagree on pfc_step's inputs or outputs: "
                              "regenerate and rebuild (`make generate build`)")
         _VM["pfc_step"] = f
     return _VM["pfc_step"]
@@ -367,7 +369,7 @@ def build_time(work: FsPath) -> dict:
     times = {}
     for cmd in ("generate", "build"):
         t0 = time.perf_counter()
-        _run([sys.executable, "-m", "pfcgen.runtime.cli", cmd], env=env)
+        _run([sys.executable, "-m", "pfcgen.runtime.cli", cmd, "--robot", ROBOT], env=env)
         times[cmd] = time.perf_counter() - t0
     return {"build_s": round(times["generate"] + times["build"], 3), "generate_s": round(times["generate"], 3),
             "compile_s": round(times["build"], 3)}
@@ -398,7 +400,7 @@ def _max_diff(a, b) -> float:
 def run(quick: bool = False, log=print) -> dict:
     q = 1 if quick else 0
     count = {k: v[q] for k, v in COUNTS.items()}
-    gen = generated_dir()
+    gen = robot_dir(ROBOT)
     m = meta()
     result = {"command": "pfcgen bench" + (" --quick" if quick else ""), "quick": quick, "machine": machine_info(),
               "generated_dir": str(gen),
@@ -494,19 +496,19 @@ def run(quick: bool = False, log=print) -> dict:
             result["opt_levels"][opt] = entry
         if not quick:
             log("bench: cse off ...")
-            gen_off = work / "no_cse"
-            t_off = generate_without_cse(gen_off)
+            t_off = generate_without_cse(work / "no_cse")
+            gen_off = work / "no_cse" / ROBOT
             from pfcgen.codegen.generate import generate
 
             t0 = time.perf_counter()
             generate(work / "with_cse", verbose=False)
             t_on = time.perf_counter() - t0
             exe_off, compile_off = compile_harness(gen_off, work, "-O2", tag="_nocse")
-            meta_off = json.loads((gen_off / "pfcgen_meta.json").read_text())
+            meta_off = json.loads((gen_off / f"{ROBOT}_meta.json").read_text())
             cse = {"on": {"generate_s": round(t_on, 3), "compile_s": round(compile_s, 3),
-                          "c_bytes": (gen / "pfcgen_functions.c").stat().st_size},
+                          "c_bytes": (gen / f"{ROBOT}_functions.c").stat().st_size},
                    "off": {"generate_s": round(t_off, 3), "compile_s": round(compile_off, 3),
-                           "c_bytes": (gen_off / "pfcgen_functions.c").stat().st_size}}
+                           "c_bytes": (gen_off / f"{ROBOT}_functions.c").stat().st_size}}
             for key, (_, _, _, infile) in captured.items():
                 cse["on"][key] = {"native_us": result[key]["native_us"], "sx_ops": result[key]["sx_ops"],
                                   "callgrind_instructions": result[key]["callgrind_instructions"]}

@@ -16,7 +16,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "pfcgen_functions.h"
+#include "pfcgen.h" /* generic names of one robot: -I generated/<robot> */
 
 #ifndef BENCH_FUNCTION
 #define BENCH_FUNCTION pfc_step

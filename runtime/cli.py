@@ -20,20 +20,42 @@ from .library import PfcgenError
 PLUGIN_COMMANDS = ("embed", "bench")  # runtime/embed.py, runtime/bench.py
 
 
+def _robot_names(args) -> list[str]:
+    return [r for r in (args.robot or ["delta"])]
+
+
 def _cmd_generate(args):
+    import os
+
     from pfcgen.codegen.generate import generate
+    from pfcgen.codegen.robots import RobotError, get_robot
 
     from .library import generated_dir
 
-    generate(FsPath(args.out) if args.out else generated_dir())
+    out = FsPath(args.out) if args.out else generated_dir()
+    if args.out:  # the runtime must find what it generated: later commands in this process too
+        os.environ["PFCGEN_GENERATED"] = str(out.resolve())
+    joints = args.joints.split(",") if args.joints else None
+    robots = _robot_names(args)
+    if (args.tool or joints or args.name) and len(robots) != 1:
+        raise PfcgenError("--tool, --joints and --name describe one URDF robot: give one --robot FILE.urdf")
+    for robot in robots:
+        try:
+            spec = get_robot(robot, args.tool, joints, args.name)
+        except RobotError as exc:
+            raise PfcgenError(str(exc)) from None
+        generate(out, spec)
     return 0
 
 
 def _cmd_build(args):
     from .build import build
+    from .library import generated_robots
 
-    secs = build(cc=args.cc, opt=args.opt)
-    print(f"built in {secs:.2f} s")
+    robots = args.robot or generated_robots() or ["delta"]
+    for robot in robots:
+        secs = build(robot, cc=args.cc, opt=args.opt)
+        print(f"built {robot} in {secs:.2f} s")
     return 0
 
 
@@ -103,9 +125,16 @@ def parser() -> argparse.ArgumentParser:
                                  "control (Bischof, Glueck, Kugi) for a DELTA robot with linear drives")
     sub = ap.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="derive everything with CasADi and write C into generated/")
-    g.add_argument("--out", help="output folder (default: $PFCGEN_GENERATED or generated/)")
+    g.add_argument("--out", help="output folder (default: $PFCGEN_GENERATED, a checkout's generated/, "
+                   "else ~/.cache/pfcgen/generated)")
+    g.add_argument("--robot", action="append", metavar="NAME|FILE.urdf",
+                   help="bundled robot (delta, ur5) or a URDF file; repeat for several (default: delta)")
+    g.add_argument("--tool", help="URDF: the tool frame (a link name)")
+    g.add_argument("--joints", help="URDF: the 6 actuated joints, comma separated (default: the chain to the tool)")
+    g.add_argument("--name", help="URDF: the robot's name (prefix of its C symbols; default: the URDF's name)")
     g.set_defaults(func=_cmd_generate)
-    b = sub.add_parser("build", help="compile generated/ into generated/libpfcgen.so")
+    b = sub.add_parser("build", help="compile generated/<robot>/ into its shared library")
+    b.add_argument("--robot", action="append", metavar="NAME", help="robot to build; repeat (default: every generated one)")
     b.add_argument("--cc", help="C compiler (default: $CC or gcc)")
     b.add_argument("--opt", help="optimisation flag, e.g. -O3 (default -O2)")
     b.set_defaults(func=_cmd_build)

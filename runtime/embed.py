@@ -18,10 +18,15 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from .library import Layout, PfcgenError, generated_dir, meta
+from .library import Layout, PfcgenError, meta, robot_dir
 
 TEMPLATE = FsPath(__file__).resolve().parent / "embed_template"
-GENERATED_FILES = ("pfcgen_functions.c", "pfcgen_functions.h", "pfcgen.h")
+ROBOT = "delta"  # the robot whose closed loop the folder runs
+
+
+def generated_files(robot: str = ROBOT) -> tuple[str, ...]:
+    return (f"{robot}_functions.c", f"{robot}_functions.h", f"{robot}.h", "pfcgen.h")
+
 TEMPLATE_FILES = ("main.c", "main_m7.c", "startup_m7.c", "mps2_an500.ld", "pfc_loop.c", "pfc_loop.h",
                   "Makefile", "README.md")
 LOG_COLUMNS = ("t", "q0", "q1", "q2", "dq0", "dq1", "dq2", "tau0", "tau1", "tau2", "theta", "eta1", "xi1",
@@ -140,14 +145,15 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
 
 def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, verbose: bool = True) -> dict:
     """Write the standalone folder `out`; return the run inputs (with the Simulation in 'sim')."""
-    gen = generated_dir()
-    missing = [f for f in GENERATED_FILES if not (gen / f).exists()]
+    gen = robot_dir(ROBOT)
+    missing = [f for f in generated_files() if not (gen / f).exists()]
     if missing:
         raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or `pfcgen generate`) first")
     inp = run_inputs(experiment, cfg)
     out.mkdir(parents=True, exist_ok=True)
-    for f in GENERATED_FILES:
+    for f in generated_files():
         shutil.copyfile(gen / f, out / f)
+    (out / "robot.mk").write_text(f"ROBOT = {ROBOT}\n")
     for f in TEMPLATE_FILES:
         shutil.copyfile(TEMPLATE / f, out / f)
     h, c = run_data_sources(inp)
@@ -256,6 +262,14 @@ def text_size(obj: FsPath, ci: FsPath, root: str, nm: str = "nm") -> tuple[int, 
     return closure, total
 
 
+def _folder_robot(folder: FsPath) -> str:
+    mk = folder / "robot.mk"
+    m = re.search(r"^ROBOT = (\w+)", mk.read_text(), re.M) if mk.exists() else None
+    if not m:
+        raise PfcgenError(f"{mk} missing or without `ROBOT = name`: write the folder with `pfcgen embed` first")
+    return m.group(1)
+
+
 NM = {"host": "nm", "aarch64": "aarch64-linux-gnu-nm", "m7": "arm-none-eabi-nm"}
 
 
@@ -264,13 +278,14 @@ def report(folder: FsPath, roots=("pfc_step", "plant_step")) -> dict:
     res = {}
     for target in ANALYSIS_TARGETS:
         d = folder / "build" / target
-        obj, ci = d / "pfcgen_functions.o", d / "pfcgen_functions.ci"
+        robot = _folder_robot(folder)
+        obj, ci = d / f"{robot}_functions.o", d / f"{robot}_functions.ci"
         if not obj.exists() or not ci.exists():
             continue
         res[target] = {}
         for root in roots:
-            depth, chain, bounded = stack_depth(ci, root)
-            text, total = text_size(obj, ci, root, NM[target] if shutil.which(NM[target]) else "nm")
+            depth, chain, bounded = stack_depth(ci, f"{robot}_{root}")
+            text, total = text_size(obj, ci, f"{robot}_{root}", NM[target] if shutil.which(NM[target]) else "nm")
             res[target][root] = {"text_bytes": text, "stack_bytes": depth, "stack_static": bounded,
                                  "stack_chain": chain, "object_text_bytes": total}
     if not res:

@@ -3,7 +3,7 @@
   python -m pfcgen.runtime.harness fuzz --calls 1000000   # ASan + UBSan, random inputs into pfc_step
   python -m pfcgen.runtime.harness soak --steps 10000000  # closed loop with the generated plant
 
-Both compile the generated sources (generated/pfcgen_functions.c, $PFCGEN_GENERATED honoured)
+Both compile the generated sources (generated/delta/delta_functions.c, $PFCGEN_GENERATED honoured)
 with the harness into a binary next to them, write the input buffers (valid paths and
 operating points, prepared here with the runtime) into a file, run it and print its report.
 """
@@ -20,7 +20,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from .controller import Controller
-from .library import CFunction, Layout, PfcgenError, generated_dir, meta
+from .library import CFunction, Layout, PfcgenError, meta, robot_dir
 from .path import Path
 from .robot import DeltaRobot
 
@@ -32,8 +32,8 @@ SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
 
 def compile_harness(name: str, sanitize: bool, opt: str = "-O2") -> FsPath:
     """Compile runtime/<name>.c with the generated sources; cached by the hash of both."""
-    gen = generated_dir()
-    src = gen / "pfcgen_functions.c"
+    gen = robot_dir("delta")
+    src = gen / "delta_functions.c"
     if not src.exists():
         raise PfcgenError(f"{src} not found: run `pfcgen generate` first")
     harness = HERE / f"{name}.c"

@@ -1,8 +1,14 @@
-"""Load the generated shared library and call its functions through ctypes.
+"""Load a robot's generated shared library and call its functions through ctypes.
 
-Every function gets its input, output and work buffers once (numpy arrays whose
-memory the C code reads and writes directly); a call is one ctypes call, with
-no allocation.
+One `RobotLibrary` per robot: its meta JSON (the constant model: sizes, layouts, joints)
+and its CDLL; several robots live in one process. Every function gets its input, output
+and work buffers once (numpy arrays whose memory the C code reads and writes directly); a
+call is one ctypes call, with no allocation. Functions are asked for by role (`pfc_step`,
+`fk`, `plant_step`); the C symbol is the robot's prefix plus the role.
+
+Where generated robots live (`generated_dir()`): $PFCGEN_GENERATED if set; in a checkout of
+pfcgen its generated/ folder; installed from a wheel, the user's cache folder
+($XDG_CACHE_HOME/pfcgen/generated, default ~/.cache/pfcgen/generated) — never site-packages.
 """
 from __future__ import annotations
 
@@ -16,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-LIBRARY_NAME = "libpfcgen.so"
+DEFAULT_ROBOT = "delta"
 
 
 class PfcgenError(ValueError):
@@ -27,37 +33,116 @@ class LibraryMissing(PfcgenError):
     pass
 
 
+def in_checkout() -> bool:
+    """Running from a source checkout of pfcgen (not an installed wheel)."""
+    return (REPO / "pyproject.toml").is_file() and (REPO / "codegen").is_dir() and (REPO / "generated").is_dir()
+
+
 def generated_dir() -> Path:
-    return Path(os.environ.get("PFCGEN_GENERATED", REPO / "generated"))
+    """The folder holding one sub-folder per generated robot."""
+    env = os.environ.get("PFCGEN_GENERATED")
+    if env:
+        return Path(env)
+    if in_checkout():
+        return REPO / "generated"
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(cache) / "pfcgen" / "generated"
 
 
-@lru_cache(maxsize=None)
-def meta() -> dict:
-    path = generated_dir() / "pfcgen_meta.json"
-    if not path.exists():
-        raise LibraryMissing(f"{path} not found: run `make generate` (or `pfcgen generate`) first")
-    return json.loads(path.read_text())
+def robot_dir(robot: str = DEFAULT_ROBOT) -> Path:
+    return generated_dir() / robot
+
+
+def generated_robots() -> list[str]:
+    """Names of the robots generated in generated_dir() (those with a meta file)."""
+    root = generated_dir()
+    if not root.is_dir():
+        return []
+    return sorted(d.name for d in root.iterdir() if (d / f"{d.name}_meta.json").is_file())
 
 
 _INT_TYPES = {"long long int": ctypes.c_longlong, "int": ctypes.c_int, "long int": ctypes.c_long}
 
 
-@lru_cache(maxsize=None)
-def library() -> ctypes.CDLL:
-    path = generated_dir() / LIBRARY_NAME
-    if not path.exists():
-        raise LibraryMissing(f"{path} not found: run `make build` (or `pfcgen build`) first")
-    lib = ctypes.CDLL(str(path))
-    size = lib.pfcgen_functions_casadi_int_size()
-    expected = ctypes.sizeof(_INT_TYPES[meta()["casadi_int"]])
-    if size != expected:  # a casadi_int mismatch corrupts every iw buffer (CasADi issue #2616)
-        raise LibraryMissing(f"{path} was built with sizeof(casadi_int) = {size}, the runtime expects {expected}: "
-                             "regenerate and rebuild (`make clean build`)")
-    return lib
+class RobotLibrary:
+    """One robot's generated library: `meta` (constant model) and the loaded CDLL."""
+
+    def __init__(self, robot: str = DEFAULT_ROBOT, folder: Path | None = None):
+        self.name = robot
+        self.folder = Path(folder) if folder else robot_dir(robot)
+        path = self.folder / f"{robot}_meta.json"
+        if not path.exists():
+            known = generated_robots()
+            raise LibraryMissing(f"{path} not found: run `pfcgen generate --robot {robot}` (or `make generate`) first"
+                                 + (f"; generated robots: {', '.join(known)}" if known else ""))
+        self.meta = json.loads(path.read_text())
+        r = self.meta["robot"]
+        self.prefix, self.family = r["symbol_prefix"], r["family"]
+        self.m, self.m_t, self.m_r, self.f_size = r["m"], r["m_t"], r["m_r"], r["f_size"]
+        self.library_path = self.folder / r["library"]
+        self._lib = None
+
+    @property
+    def lib(self) -> ctypes.CDLL:
+        if self._lib is None:
+            path = self.library_path
+            if not path.exists():
+                raise LibraryMissing(f"{path} not found: run `pfcgen build --robot {self.name}` (or `make build`) first")
+            lib = ctypes.CDLL(str(path))
+            size = getattr(lib, f"{self.meta['robot']['basename']}_casadi_int_size")()
+            expected = ctypes.sizeof(self.casadi_int)
+            if size != expected:  # a casadi_int mismatch corrupts every iw buffer (CasADi issue #2616)
+                raise LibraryMissing(f"{path} was built with sizeof(casadi_int) = {size}, the runtime expects "
+                                     f"{expected}: regenerate and rebuild (`make clean build`)")
+            self._lib = lib
+        return self._lib
+
+    @property
+    def casadi_int(self):
+        return _INT_TYPES[self.meta["casadi_int"]]
+
+    def function(self, role: str) -> "CFunction":
+        return CFunction(role, self)
+
+    def layout(self, name: str) -> "Layout":
+        return Layout(name, self)
+
+    def status_names(self, word) -> list[str]:
+        word = int(word)
+        return [n for n, b in self.meta["status_bits"].items() if word >> b["bit"] & 1]
+
+    @property
+    def fault_mask(self) -> int:
+        return int(self.meta["fault_mask"])
+
+    def __repr__(self):
+        return f"RobotLibrary({self.name!r}, m={self.m}, m_r={self.m_r}, folder={str(self.folder)!r})"
 
 
-def casadi_int():
-    return _INT_TYPES[meta()["casadi_int"]]
+_LOADED: dict = {}
+
+
+def load(robot: "str | RobotLibrary | None" = None) -> RobotLibrary:
+    """The library of a generated robot by name (cached per folder), or `robot` itself."""
+    if isinstance(robot, RobotLibrary):
+        return robot
+    robot = robot or DEFAULT_ROBOT
+    key = (str(generated_dir()), robot)
+    if key not in _LOADED:
+        _LOADED[key] = RobotLibrary(robot)
+    return _LOADED[key]
+
+
+def meta(robot=None) -> dict:
+    return load(robot).meta
+
+
+def library(robot=None) -> ctypes.CDLL:
+    return load(robot).lib
+
+
+def casadi_int(robot=None):
+    return load(robot).casadi_int
 
 
 class CFunction:
@@ -67,13 +152,16 @@ class CFunction:
     (`f.inputs[0][:] = q`), call `f()`, read outputs. Nothing is allocated per call.
     """
 
-    def __init__(self, name: str):
-        lib = library()
-        info = meta()["functions"].get(name)
+    def __init__(self, name: str, robot=None):
+        rl = load(robot)
+        lib = rl.lib
+        info = rl.meta["functions"].get(name)
         if info is None:
-            raise PfcgenError(f"the generated library has no function {name!r}")
+            raise PfcgenError(f"the generated library of robot {rl.name!r} has no function {name!r}")
         self.name = name
-        cint = casadi_int()
+        self.robot = rl
+        cint = rl.casadi_int
+        name = info["symbol"]
         dptr = ctypes.POINTER(ctypes.c_double)
         work = getattr(lib, f"{name}_work")
         sizes = [cint() for _ in range(4)]
@@ -128,8 +216,8 @@ class CFunction:
 class Layout:
     """Named blocks of a flat vector, read from the generated meta data."""
 
-    def __init__(self, name: str):
-        lay = meta()["layouts"][name]
+    def __init__(self, name: str, robot=None):
+        lay = load(robot).meta["layouts"][name]
         self.name = name
         self.size = lay["size"]
         self.entries = {e["name"]: e for e in lay["entries"]}
@@ -168,10 +256,9 @@ class Layout:
                 for n, e in self.entries.items()}
 
 
-def status_names(word) -> list[str]:
-    word = int(word)
-    return [n for n, b in meta()["status_bits"].items() if word >> b["bit"] & 1]
+def status_names(word, robot=None) -> list[str]:
+    return load(robot).status_names(word)
 
 
-def fault_mask() -> int:
-    return int(meta()["fault_mask"])
+def fault_mask(robot=None) -> int:
+    return load(robot).fault_mask

@@ -20,13 +20,13 @@ class DeltaRobot:
         self.layout = Layout("p_robot")
         self.p = self.layout.vector(params, "robot parameter")
         self.geometry = {k: v["value"] for k, v in meta()["geometry"].items()}
-        self._fk = CFunction("delta_fk")
-        self._ik = CFunction("delta_ik")
-        self._J = CFunction("delta_jacobian")
-        self._Jd = CFunction("delta_Jdot_dq")
-        self._D = CFunction("delta_mass_matrix")
-        self._n = CFunction("delta_bias")
-        self._ddq = CFunction("delta_ddq")
+        self._fk = CFunction("fk")
+        self._ik = CFunction("ik")
+        self._J = CFunction("jacobian")
+        self._Jd = CFunction("Jdot_dq")
+        self._D = CFunction("mass_matrix")
+        self._n = CFunction("bias")
+        self._ddq = CFunction("ddq")
 
     def with_params(self, **params) -> "DeltaRobot":
         merged = self.layout.as_dict(self.p)

@@ -7,7 +7,7 @@ import pytest
 from pfcgen.codegen.generate import all_functions
 from pfcgen.runtime.library import CFunction, Layout
 
-FUNCTIONS = {f.name(): f for f in all_functions()}
+FUNCTIONS = {f.name()[len("delta_"):]: f for f in all_functions()}  # by role
 TOL = 1e-12
 
 

@@ -61,7 +61,7 @@ def python_log():
 
 def test_embed_folder_is_standalone_c(folder):
     names = {p.name for p in folder.iterdir()}
-    assert {"pfcgen_functions.c", "pfcgen_functions.h", "pfcgen.h", "run_data.c", "run_data.h", "pfc_loop.c",
+    assert {"delta_functions.c", "delta_functions.h", "delta.h", "pfcgen.h", "robot.mk", "run_data.c", "run_data.h", "pfc_loop.c",
             "main.c", "Makefile"} <= names
     assert not [n for n in names if n.endswith((".py", ".npz", ".so"))]
     recipes = [ln for ln in (folder / "Makefile").read_text().splitlines() if ln.startswith("\t")]
@@ -140,7 +140,7 @@ def test_cortex_m7_under_qemu_matches_host(folder, host_log):
 @pytest.mark.parametrize("target,tools", [("host", ("gcc",)), ("m7", ("arm-none-eabi-gcc", "arm-none-eabi-nm"))])
 def test_step_stack_use_is_static_and_bounded(folder, target, tools):
     need(*tools)
-    make(folder, f"build/{target}/pfcgen_functions.o")
+    make(folder, f"build/{target}/delta_functions.o")
     r = embed.report(folder)[target]
     for fname in ("pfc_step", "plant_step"):
         v = r[fname]

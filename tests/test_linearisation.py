@@ -67,7 +67,7 @@ def second_derivative(f, h):
 
 @pytest.mark.parametrize("mode", [0.0, 1.0])
 def test_law_30_linearises_exactly(mode, robot, complex_path, rng):
-    step, ddq_f = CFunction("pfc_step"), CFunction("delta_ddq")
+    step, ddq_f = CFunction("pfc_step"), CFunction("ddq")
     geo = NumpyDelta(robot.p)
     table = complex_path.table()
     P, X = Layout("p_ctrl"), Layout("x")

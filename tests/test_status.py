@@ -102,7 +102,7 @@ def test_nonfinite_state_is_reset_and_gives_the_safe_output(at_path, bad):
 
 def _fk_boundary(robot):
     """Bisection between a configuration with and one without a real forward kinematics."""
-    fk = CFunction("delta_fk")
+    fk = CFunction("fk")
     q_ok, q_bad = Q_NOM, np.array([0.0, 1.5, 1.5])
     assert fk.evaluate(q_bad)[1][0] < 0 <= fk.evaluate(q_ok)[1][0]
     a, b = 0.0, 1.0
@@ -244,12 +244,12 @@ def test_numerical_breakdown_of_the_law(at_path):
 
 
 def test_status_bits_are_documented_in_the_header():
-    from pfcgen.runtime.library import generated_dir
+    from pfcgen.runtime.library import robot_dir
 
-    header = (generated_dir() / "pfcgen.h").read_text()
+    header = (robot_dir("delta") / "delta.h").read_text()
     for name, b in meta()["status_bits"].items():
-        assert f"#define PFC_STATUS_{name} (1u << {b['bit']})" in header
-    assert f"#define PFC_STATUS_FAULT_MASK {FAULT}u" in header
+        assert f"#define DELTA_STATUS_{name} (1u << {b['bit']})" in header
+    assert f"#define DELTA_STATUS_FAULT_MASK {FAULT}u" in header
 
 
 # -- runtime policy -----------------------------------------------------------------------------

@@ -5,11 +5,12 @@
 #   make valgrind   memcheck on a short run              make aarch64 / run-aarch64 (qemu-aarch64-static)
 #   make m7 / run-m7   Cortex-M7 bare metal under qemu-system-arm -M mps2-an500 (semihosting)
 #   make analysis      objects with -fstack-usage/-fcallgraph-info for host, aarch64, m7 in build/
+include robot.mk  # ROBOT = the robot whose generated C this folder holds (written by pfcgen embed)
 CC       = cc
 OPT      = -O2
 CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off
-LIB_SRC  = pfcgen_functions.c run_data.c pfc_loop.c
-HDR      = pfcgen.h pfcgen_functions.h run_data.h pfc_loop.h
+LIB_SRC  = $(ROBOT)_functions.c run_data.c pfc_loop.c
+HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h
 STEPS    =
 
 AARCH64_CC = aarch64-linux-gnu-gcc
@@ -55,17 +56,18 @@ run-m7: pfc_m7.elf
 	@tail -n 3 log_m7.txt
 
 # Code size and stack use of the generated functions on each target: build/<target>/
-# pfcgen_functions.o (one section per function), .su (frame of every function) and .ci
+# $(ROBOT)_functions.o (one section per function), .su (frame of every function) and .ci
 # (call graph with frames, to add up the deepest chain below pfc_step).
 ANALYSIS_FLAGS = $(CSTD) $(OPT) -ffunction-sections -fstack-usage -fcallgraph-info=su
-analysis: build/host/pfcgen_functions.o build/aarch64/pfcgen_functions.o build/m7/pfcgen_functions.o
+FN = $(ROBOT)_functions
+analysis: build/host/$(FN).o build/aarch64/$(FN).o build/m7/$(FN).o
 
-build/host/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
-	mkdir -p $(@D) && cd $(@D) && $(CC) $(ANALYSIS_FLAGS) -c ../../pfcgen_functions.c
-build/aarch64/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
-	mkdir -p $(@D) && cd $(@D) && $(AARCH64_CC) $(ANALYSIS_FLAGS) -c ../../pfcgen_functions.c
-build/m7/pfcgen_functions.o: pfcgen_functions.c pfcgen_functions.h
-	mkdir -p $(@D) && cd $(@D) && $(M7_CC) $(ANALYSIS_FLAGS) $(M7_FLAGS) -c ../../pfcgen_functions.c
+build/host/$(FN).o: $(FN).c $(FN).h
+	mkdir -p $(@D) && cd $(@D) && $(CC) $(ANALYSIS_FLAGS) -c ../../$(FN).c
+build/aarch64/$(FN).o: $(FN).c $(FN).h
+	mkdir -p $(@D) && cd $(@D) && $(AARCH64_CC) $(ANALYSIS_FLAGS) -c ../../$(FN).c
+build/m7/$(FN).o: $(FN).c $(FN).h
+	mkdir -p $(@D) && cd $(@D) && $(M7_CC) $(ANALYSIS_FLAGS) $(M7_FLAGS) -c ../../$(FN).c
 
 clean:
 	rm -rf pfc_loop pfc_loop.aarch64 pfc_m7.elf build *.csv log_m7.txt

@@ -15,8 +15,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .layout import Entry, Layout
-from .model import Model, lagrange_dynamics
+from ..layout import Entry, Layout
+from ..model import Model, lagrange_dynamics
 
 # Geometry: compile-time constants (a different robot is a regeneration).
 GEOMETRY = {
@@ -142,3 +142,41 @@ def delta_model(p_robot=None) -> Model:
 def nominal_q():
     """A configuration in the middle of the workspace (all drives equal)."""
     return np.full(3, 0.6)
+
+
+def robot_functions(spec):
+    """The DELTA's own functions beside the step: kinematics, dynamics, the notch plant."""
+    from .. import plant
+    from ..functions import function
+
+    model = spec.model
+    q, dq, p = model.q, model.dq, model.params
+    y = ca.SX.sym("y", 3)
+    q_ik, disc_ik = inverse_kinematics(y)
+    r = model.resolve
+    return [
+        plant.plant_step_function(model, spec.prefix),
+        plant.forward_dynamics_function(model, spec.prefix),
+        function(f"{spec.prefix}fk", [q], [r(model.h), model.valid], ["q"], ["y", "valid"]),
+        function(f"{spec.prefix}ik", [y], [q_ik, disc_ik], ["y"], ["q", "valid"]),
+        function(f"{spec.prefix}jacobian", [q], [r(model.J)], ["q"], ["J"]),
+        function(f"{spec.prefix}Jdot_dq", [q, dq], [r(model.Jdot_dq())], ["q", "dq"], ["Jdot_dq"]),
+        function(f"{spec.prefix}mass_matrix", [q, p], [r(model.D)], ["q", "p_robot"], ["D"]),
+        function(f"{spec.prefix}bias", [q, dq, p], [r(model.n)], ["q", "dq", "p_robot"], ["n"]),
+    ]
+
+
+def export_robot():
+    """The DELTA robot of Sec. V-A as a registry entry."""
+    from . import RobotSpec
+    from ..contact import CONTACT
+
+    geometry = {k: {"value": v[0], "unit": v[1], "doc": v[2]} for k, v in GEOMETRY.items()}
+    return RobotSpec(
+        name="delta", family="delta", model=delta_model(), params=ROBOT, nominal_q=nominal_q(),
+        functions=robot_functions,
+        info={"description": "DELTA robot with three linear drives (Sec. V-A)", "geometry": geometry,
+              "stiction": STICTION, "contact": CONTACT,
+              "joints": [{"name": f"q{i + 1}", "type": "prismatic", "lower": GEOMETRY["q_min"][0],
+                          "upper": GEOMETRY["q_max"][0]} for i in range(3)]},
+        units={"q": "m", "dq": "m/s", "tau": "N", "f_meas": "N"}, f_size=3)
