@@ -213,7 +213,7 @@ class MujocoPlant:
             # friction from the sub-step's initial state, held over its RK4 stages
             d.qfrc_applied[self._dadr] = tau - self.friction(d.qvel[self._dadr])
             mujoco.mj_step(m, d)
-        mujoco.mj_kinematics(m, d)  # mj_step leaves the poses of the state before its last update
+        mujoco.mj_kinematics(m, d)  # RK4's mj_step leaves the poses of its last stage, not of the new state
         return self.q, self.dq
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:

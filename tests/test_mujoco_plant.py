@@ -130,13 +130,13 @@ def test_tool_pose_and_jacobian_match_pinocchio(arm):
 
 def test_tool_pose_after_step_is_at_the_new_state(arm):
     plant, oracle = arm
-    plant.reset(Q0)
-    q, _ = plant.step(np.zeros(6), DT)  # falls under gravity: q moves
-    assert np.max(np.abs(q - Q0)) > 1e-6
+    """RK4's mj_step leaves the poses of its last stage (q + h k3), ~2e-9 m away at h = 1 ms."""
+    plant.reset(Q0, np.ones(6))
+    q, _ = plant.step(np.zeros(6), 10 * DT)
     p, R = plant.tool_pose()
     p_ref, R_ref = oracle.pose(q)
-    np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(R, R_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(R, R_ref, rtol=0, atol=1e-13)
 
 
 def test_accelerations_match_aba(arm):
