@@ -22,12 +22,17 @@ the two plants model the same system:
   frame origin: it goes through `xfrc_applied` on a massless body added at that origin, which MuJoCo
   maps to J^T wrench at the configuration of every RK4 stage, as the generated plant does.
 
-Expected agreement. M(q), the bias h(q, dq), the tool pose and the Jacobian agree with Pinocchio
-(and so with ADAM's symbolic model) to rounding, ~1e-13. Over a trajectory the two plants use the
-same RK4 with the same step h, so without friction they agree to rounding (amplified by the
-motion's own sensitivity). With friction they differ at first order in h: the generated plant
-evaluates tau_f in every RK4 stage, this plant once per sub-step; for the UR5 over 1 s with
-h = 0.1 ms this is ~1e-6 rad (tests/test_mujoco_plant.py measures it).
+Expected agreement (measured in tests/test_mujoco_plant.py, UR5 and UR10). M(q), h(q, dq), the tool
+pose and the Jacobian agree with Pinocchio, and so with ADAM's symbolic model, to rounding (<= 1e-13);
+accelerations to ~1e-13 relative. Both plants integrate with the same RK4 and step h, so without
+friction they agree to rounding, amplified only by the motion's own sensitivity. With friction they
+differ at first order in h, because the generated plant evaluates tau_f in every RK4 stage and this
+plant once per sub-step: over 1 s at h = 0.1 ms, ~5e-5 rad and ~2e-4 rad/s on the test trajectory,
+halving with h (against an RK4 of Pinocchio's ABA with friction held per sub-step, like this plant:
+2e-15 rad). Either scheme is only meaningful while h (d_visc + f_coulomb / v_coulomb) (M^-1)_ii stays
+well below 2 (the stability limit of a force held over a step; RK4 in every stage: 2.8). Beyond, a
+stick phase chatters instead of creeping and the two plants part: 2.6e-2 rad over 1 s on the UR10's
+light wrist 3 with f_coulomb = 0.5 N m, v_coulomb = 0.01 rad/s (that number is 9.5 there).
 """
 from __future__ import annotations
 
