@@ -64,6 +64,8 @@ def dynamics_urdf(urdf: str | Path, joints: list[str], tool: str) -> str:
         robot = ET.parse(path).getroot()
     except ET.ParseError as e:
         raise MujocoPlantError(f"URDF {path} is not valid XML: {e}") from None
+    if robot.tag != "robot":  # MuJoCo would load an MJCF file as its own model
+        raise MujocoPlantError(f"{path} is not a URDF: its root element is <{robot.tag}>, not <robot>")
     links = {link.get("name") for link in robot.findall("link")}
     types = {j.get("name"): j.get("type") for j in robot.findall("joint")}
     if len(set(joints)) != len(joints):

@@ -298,6 +298,13 @@ def test_invalid_xml(tmp_path):
         MujocoPlant(urdf, UR_JOINTS, TOOL)
 
 
+def test_not_a_urdf(tmp_path):
+    mjcf = tmp_path / "arm.xml"
+    mjcf.write_text("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(MujocoPlantError, match="arm.xml is not a URDF: its root element is <mujoco>"):
+        MujocoPlant(mjcf, UR_JOINTS, TOOL)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"d_visc": [0.1] * 5}, r"d_visc must be a scalar or have shape \(6,\)"),
     ({"f_coulomb": -1.0}, "f_coulomb = .* must be finite and non-negative"),
