@@ -129,8 +129,8 @@ def test_tool_pose_and_jacobian_match_pinocchio(arm):
 
 
 def test_tool_pose_after_step_is_at_the_new_state(arm):
-    plant, oracle = arm
     """RK4's mj_step leaves the poses of its last stage (q + h k3), ~2e-9 m away at h = 1 ms."""
+    plant, oracle = arm
     plant.reset(Q0, np.ones(6))
     q, _ = plant.step(np.zeros(6), 10 * DT)
     p, R = plant.tool_pose()
@@ -145,7 +145,7 @@ def test_accelerations_match_aba(arm):
     for q, dq, tau in random_states(25):
         ref = oracle.aba(q, dq, tau - friction(dq))
         err = np.max(np.abs(plant.acceleration(q, dq, tau) - ref))
-        assert err <= 1e-12 * max(1.0, np.max(np.abs(ref))), err  # measured <= 1e-14 relative
+        assert err <= 1e-12 * max(1.0, np.max(np.abs(ref))), err  # measured <= 6e-14 relative
 
 
 def test_free_trajectory_matches_rk4_of_aba(arm):
@@ -189,7 +189,7 @@ def test_wrench_acts_at_the_tool_origin(arm):
         wrench = np.concatenate([rng.uniform(-50, 50, 3), rng.uniform(-5, 5, 3)])
         ref = oracle.aba(q, dq, tau - friction(dq) + oracle.jacobian(q).T @ wrench)
         err = np.max(np.abs(plant.acceleration(q, dq, tau, wrench) - ref))
-        assert err <= 1e-12 * max(1.0, np.max(np.abs(ref))), err
+        assert err <= 1e-12 * max(1.0, np.max(np.abs(ref))), err  # measured <= 7e-14 relative
         elsewhere = oracle.aba(q, dq, tau - friction(dq) + oracle.jacobian(q, "wrist_3_link").T @ wrench)
         assert np.max(np.abs(elsewhere - ref)) > 1e-3 * max(1.0, np.max(np.abs(ref)))
 
