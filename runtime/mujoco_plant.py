@@ -16,6 +16,8 @@ the two plants model the same system:
   applied through `qfrc_applied`. MuJoCo's frictionloss is a constraint (dry friction, not smooth)
   and would be a different model. `qfrc_applied` is constant inside one `mj_step`, so tau_f is
   re-evaluated from the state at the start of every sub-step and held over its RK4 stages.
+  (A passive-force callback, `mujoco.set_mjcb_passive`, would put tau_f in every stage, as the
+  generated plant does, but it is one callback for the whole process; not used.)
 - Integrator RK4, timestep dt / substeps, gravity [0, 0, -g] set explicitly (MuJoCo's default step
   is 2 ms, ADAM's default gravity 9.80665).
 - tau is held over dt (zero-order hold). An external wrench [f; m] (world axes) acts at the tool
