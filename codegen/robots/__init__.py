@@ -1,0 +1,1 @@
+"""Robot families: one module per family."""

@@ -1,0 +1,284 @@
+"""Serial 6-DOF arms from a URDF (issue 8): kinematics and dynamics (1) by ADAM's CasADi backend.
+
+The URDF is read twice: here with ElementTree, to check the chain from the root link to the tool
+and to report bad input by name, and by ADAM (adam-robotics), which builds the SX expressions.
+ADAM is a floating-base library; the fixed-base equations are the joint block of its
+floating-base quantities with base pose = identity and base twist = 0 (exact, not an
+approximation). Joints that are not actuated are frozen at zero by ADAM.
+
+Frame: the URDF's root link is the world, gravity along its -z. The tool frame's origin is the
+output y_t = h(q), its rotation R(q) (world <- tool) the orientation (m_r = 3, see model.py);
+J = [J_t; J_omega] in ADAM's MIXED representation (linear velocity of the tool origin and angular
+velocity, both in world axes; Pinocchio's LOCAL_WORLD_ALIGNED).
+"""
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..layout import Entry, Layout
+from ..model import Model
+
+M_T, M_R = 3, 3
+N_JOINTS = M_T + M_R  # fully actuated: square J for the law (30)
+HADAMARD_NOMINAL = 1e-2  # |det J| / prod(row norms) at nominal_q: well away from singularities
+LIMIT_MARGIN = 0.1  # nominal_q keeps this fraction of each joint's range from its limits
+
+# The bundled arms (example-robot-data): URDF below the package's robots/ folder and tool frame.
+_BUNDLED = {
+    "ur3": ("ur_description/urdf/ur3_robot.urdf", "tool0"),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
+}
+BUNDLED = tuple(_BUNDLED)
+_ROBOTS_DIR = "share/example-robot-data/robots/"
+
+# Known good configurations by joint names: the UR's elbow-up "home" with the wrist bent.
+_UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+              "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+_KNOWN_NOMINAL = {_UR_JOINTS: (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)}
+
+
+class URDFError(ValueError):
+    """A URDF (or a choice of tool and joints) that cannot give a 6-DOF arm model."""
+
+
+@dataclass
+class ArmSpec:
+    name: str  # C identifier: prefix of the generated symbols
+    model: Model
+    params: Layout  # p_robot: runtime parameters of the generated code
+    joints: list[dict]  # name, type, lower, upper, velocity, effort, in q order (chain order)
+    tool: str
+    base: str  # root link of the URDF (the world)
+    urdf: str  # absolute path
+    nominal_q: np.ndarray
+    family: str = "urdf_arm"
+    m_r: int = M_R
+
+
+def robot_layout(joints) -> Layout:
+    """p_robot of an arm: gravity and joint friction, one entry per joint in q order."""
+    n = len(joints)
+    order = ", ".join(j["name"] for j in joints)
+    return Layout("p_robot", [
+        Entry("g", 1, 9.81, "m/s^2", "gravity along -z of the base (root link)"),
+        Entry("d_visc", n, 1.0, "N m s/rad (N s/m)", f"viscous friction per joint ({order})"),
+        Entry("f_coulomb", n, 0.5, "N m (N)", "Coulomb friction per joint"),
+        Entry("v_coulomb", 1, 0.01, "rad/s (m/s)", "smoothing velocity of tanh in the Coulomb term"),
+    ])
+
+
+def friction(dq, d_visc, f_coulomb, v_coulomb):
+    """tau_f: viscous plus smooth Coulomb friction, per joint."""
+    return d_visc * dq + f_coulomb * ca.tanh(dq / v_coulomb)
+
+
+# -- URDF reading and checks ---------------------------------------------------------------------
+
+def _read(urdf) -> tuple[Path, ET.Element]:
+    path = Path(urdf).expanduser()
+    if not path.is_file():
+        raise URDFError(f"URDF file not found: {path}")
+    path = path.resolve()
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise URDFError(f"{path} is not XML: {err}") from None
+    if root.tag != "robot":
+        raise URDFError(f"{path} is not a URDF: the root element is <{root.tag}>, not <robot>")
+    return path, root
+
+
+def _joint_dict(el: ET.Element, where: str) -> dict:
+    name, jtype = el.get("name"), el.get("type")
+    parent, child = el.find("parent"), el.find("child")
+    if name is None or jtype is None or parent is None or child is None:
+        raise URDFError(f"{where}: a <joint> needs name, type, <parent link> and <child link>")
+    lim = el.find("limit")
+    get = (lambda k: float(lim.get(k)) if lim is not None and lim.get(k) is not None else None)
+    return {"name": name, "type": jtype, "parent": parent.get("link"), "child": child.get("link"),
+            "lower": get("lower"), "upper": get("upper"), "velocity": get("velocity"),
+            "effort": get("effort")}
+
+
+def _chain(path: Path, root: ET.Element, tool: str):
+    """Root link and the joints from it to `tool`, in chain order (root first)."""
+    links = [l.get("name") for l in root.findall("link")]
+    joints = [_joint_dict(j, str(path)) for j in root.findall("joint")]  # direct children only
+    if tool not in links:
+        raise URDFError(f"{path}: unknown tool frame {tool!r}; the links are: {', '.join(links)}")
+    by_child = {j["child"]: j for j in joints}
+    roots = [l for l in links if l not in by_child]
+    if len(roots) != 1:
+        raise URDFError(f"{path}: expected one root link (a link no joint moves), found {roots}")
+    chain, link = [], tool
+    while link in by_child:
+        j = by_child[link]
+        chain.append(j)
+        link = j["parent"]
+        if len(chain) > len(joints):
+            raise URDFError(f"{path}: the joints form a loop through link {link!r}")
+    if link != roots[0]:
+        raise URDFError(f"{path}: tool {tool!r} is not connected to the root link {roots[0]!r}")
+    movable = [j for j in joints if j["type"] != "fixed"]
+    return roots[0], chain[::-1], movable
+
+
+def _actuated(path: Path, tool: str, chain, movable, joints):
+    """The actuated joints: the chain's movable joints, or the given names (in chain order)."""
+    on_chain = [j for j in chain if j["type"] != "fixed"]
+    if joints is None:
+        chosen = on_chain
+    else:
+        known = {j["name"] for j in movable}
+        for name in joints:
+            if name not in known:
+                raise URDFError(f"{path}: unknown joint {name!r}; the movable joints are: "
+                                f"{', '.join(j['name'] for j in movable)}")
+        names = {j["name"] for j in on_chain}
+        off = [n for n in joints if n not in names]
+        if off:
+            raise URDFError(f"{path}: joint(s) {', '.join(off)} not on the chain to {tool!r} "
+                            f"(the chain has: {', '.join(j['name'] for j in on_chain)})")
+        chosen = [j for j in on_chain if j["name"] in set(joints)]
+    cont = [j["name"] for j in chosen if j["type"] == "continuous"]
+    if cont:
+        raise URDFError(f"{path}: joint(s) {', '.join(cont)} are 'continuous'; an arm joint must be "
+                        "'revolute' with <limit lower upper> (edit the URDF)")
+    other = [f"{j['name']} ({j['type']})" for j in chosen if j["type"] not in ("revolute", "prismatic")]
+    if other:
+        raise URDFError(f"{path}: joint(s) {', '.join(other)} are neither revolute nor prismatic")
+    if len(chosen) != N_JOINTS:
+        names = ", ".join(j["name"] for j in chosen)
+        if len(chosen) > N_JOINTS:
+            hint = (f"the arm is redundant and the law (30) needs a square J_hat ({N_JOINTS} x "
+                    f"{N_JOINTS}): lock {len(chosen) - N_JOINTS} joint(s) by naming the other "
+                    f"{N_JOINTS} with --joints")
+        else:
+            hint = f"a fully actuated arm with position and orientation needs {N_JOINTS}"
+        raise URDFError(f"{path}: the chain from the base to {tool!r} has {len(chosen)} actuated "
+                        f"joints ({names}); {hint}")
+    for j in chosen:
+        if j["lower"] is None or j["upper"] is None or not j["lower"] < j["upper"]:
+            raise URDFError(f"{path}: joint {j['name']!r} needs <limit lower=... upper=...> "
+                            f"with lower < upper (has lower={j['lower']}, upper={j['upper']})")
+    return [{k: j[k] for k in ("name", "type", "lower", "upper", "velocity", "effort")} for j in chosen]
+
+
+def _c_identifier(text: str) -> str:
+    ident = re.sub(r"\W", "_", text.lower(), flags=re.ASCII)
+    return ident if ident and not ident[0].isdigit() else "arm_" + ident
+
+
+# -- nominal configuration ---------------------------------------------------------------------
+
+def hadamard_ratio(J) -> float:
+    """|det J| / prod(row norms): 1 for orthogonal rows, 0 at a singularity (scale-free)."""
+    J = np.asarray(J, dtype=float)
+    return float(abs(np.linalg.det(J)) / np.prod(np.linalg.norm(J, axis=1)))
+
+
+def _nominal_q(joints, jacobian, path) -> np.ndarray:
+    """A configuration well inside the limits where J is regular: a known one for the joint names,
+    else the range midpoints clipped to +-pi/2, else deterministic alternatives around them."""
+    lo = np.array([j["lower"] for j in joints])
+    hi = np.array([j["upper"] for j in joints])
+    margin = LIMIT_MARGIN * (hi - lo)
+    a, b = lo + margin, hi - margin
+    mid = np.clip(0.5 * (lo + hi), -np.pi / 2, np.pi / 2)
+    candidates = []
+    known = _KNOWN_NOMINAL.get(tuple(j["name"] for j in joints))
+    if known is not None:
+        candidates.append(np.array(known))
+    candidates.append(mid)
+    alternate = np.array([1.0, -1.0] * (len(joints) // 2) + [1.0] * (len(joints) % 2))
+    for step in (0.5, -0.5, 1.0, -1.0):  # zig-zag bends: away from stretched/aligned axes
+        candidates.append(mid + step * alternate)
+    rng = np.random.default_rng(8)  # fixed seed: the same nominal_q on every run
+    candidates += [rng.uniform(np.maximum(a, -np.pi / 2), np.minimum(b, np.pi / 2)) for _ in range(8)]
+    best, best_ratio = None, -1.0
+    for q in candidates:
+        if np.any(q < a) or np.any(q > b):
+            continue
+        ratio = hadamard_ratio(jacobian(q))
+        if ratio >= HADAMARD_NOMINAL:
+            return q
+        if ratio > best_ratio:
+            best, best_ratio = q, ratio
+    raise URDFError(f"{path}: J is singular (Hadamard ratio <= {best_ratio:.2g}) at every tried "
+                    f"configuration: do the {len(joints)} joints move the tool in all 6 directions?")
+
+
+# -- the model -------------------------------------------------------------------------------
+
+def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
+    """The arm of `urdf` with the output frame `tool` as a Model (1) with m_t = m_r = 3.
+
+    `joints`: the 6 actuated joints (default: the movable joints on the chain from the root link
+    to `tool`); q follows the chain order whatever the order given. Other joints are locked at 0.
+    """
+    from adam.casadi import KinDynComputations  # heavy import: only where a model is built
+    from adam.core.constants import Representations
+
+    path, root = _read(urdf)
+    base, chain, movable = _chain(path, root, tool)
+    arm_joints = _actuated(path, tool, chain, movable, joints)
+    names = [j["name"] for j in arm_joints]
+    layout = robot_layout(arm_joints)
+
+    q = ca.SX.sym("q", N_JOINTS)
+    dq = ca.SX.sym("dq", N_JOINTS)
+    p = ca.SX.sym("p_robot", layout.size)
+    g = p[layout.index("g")]
+    # gravity as a symbol: ADAM's RNEA is linear in it, so n is exact at every runtime g
+    kd = KinDynComputations(str(path), names, gravity=ca.vertcat(0, 0, -g, 0, 0, 0))
+    kd.set_frame_velocity_representation(Representations.MIXED_REPRESENTATION)
+    H_base = ca.SX.eye(4)  # base pose = identity, base twist = 0: the fixed-base joint block
+    T_tool = kd.forward_kinematics(tool, H_base, q)
+    J = kd.relative_jacobian(tool, q)  # [linear; angular] in world axes (MIXED)
+    D = kd.mass_matrix(H_base, q)[6:, 6:]
+    bias = kd.bias_force(H_base, q, ca.SX.zeros(6), dq)[6:]  # Coriolis/centrifugal + gravity
+    tau_f = friction(dq, p[layout.slice("d_visc")], p[layout.slice("f_coulomb")],
+                     p[layout.index("v_coulomb")])
+    # ADAM rebuilds the same link transforms for each quantity: merge them once
+    h, R, J, D, n = ca.cse([T_tool[:3, 3], T_tool[:3, :3], J, D, bias + tau_f])
+
+    model = Model(name=name or _c_identifier(root.get("name") or path.stem), q=q, dq=dq, params=p,
+                  h=h, J=J, D=D, n=n, aux=ca.SX(0, 1), aux_value=ca.SX(0, 1),
+                  aux_rate=ca.SX(0, N_JOINTS), valid=ca.SX(1), m_t=M_T, R=R)
+    jacobian = ca.Function("jacobian", [q], [J])
+    return ArmSpec(name=model.name, model=model, params=layout, joints=arm_joints, tool=tool,
+                   base=base, urdf=str(path), nominal_q=_nominal_q(arm_joints, jacobian, path))
+
+
+# -- bundled arms ----------------------------------------------------------------------------
+
+def _robots_dir() -> Path:
+    """example-robot-data's robots/ folder, found from the installed distribution's file list."""
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        raise URDFError("the bundled arms need example-robot-data (pip install example-robot-data)") from None
+    for f in dist.files or ():
+        s = f.as_posix()
+        if _ROBOTS_DIR in s:
+            return Path(dist.locate_file(s[: s.index(_ROBOTS_DIR) + len(_ROBOTS_DIR)]))
+    raise URDFError(f"example-robot-data {dist.version} has no {_ROBOTS_DIR} folder")
+
+
+def bundled_urdf(name: str) -> tuple[str, str, list[str]]:
+    """(URDF path, tool frame, actuated joints in chain order) of a bundled arm."""
+    if name not in _BUNDLED:
+        raise URDFError(f"unknown bundled arm {name!r}; known: {', '.join(BUNDLED)}")
+    rel, tool = _BUNDLED[name]
+    path, root = _read(_robots_dir() / rel)
+    _, chain, movable = _chain(path, root, tool)
+    return str(path), tool, [j["name"] for j in _actuated(path, tool, chain, movable, None)]
