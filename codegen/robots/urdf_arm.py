@@ -13,6 +13,7 @@ velocity, both in world axes; Pinocchio's LOCAL_WORLD_ALIGNED).
 """
 from __future__ import annotations
 
+import copy
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -217,6 +218,43 @@ def _nominal_q(joints, jacobian, path) -> np.ndarray:
                     f"configuration: do the {len(joints)} joints move the tool in all 6 directions?")
 
 
+# -- ADAM -----------------------------------------------------------------------------------
+
+def _with_urdf_defaults(root: ET.Element) -> str:
+    """The URDF as a string with the defaults ADAM 0.5 does not fill in written out: a missing
+    joint or inertial <origin> is the identity, a missing joint <axis> is x (URDF spec)."""
+    root = copy.deepcopy(root)
+    for el in root.findall("joint") + root.findall("link/inertial"):
+        if el.find("origin") is None:
+            ET.SubElement(el, "origin", xyz="0 0 0", rpy="0 0 0")
+    for el in root.findall("joint"):
+        if el.get("type") != "fixed" and el.find("axis") is None:
+            ET.SubElement(el, "axis", xyz="1 0 0")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _adam_algorithms(root: ET.Element, names: list[str]):
+    """ADAM's rigid-body algorithms on SX for the actuated joints `names` (others frozen at 0)."""
+    from adam.casadi.casadi_like import SpatialMath  # heavy import: only where a model is built
+    from adam.core import RBDAlgorithms
+    from adam.core.constants import Representations
+    from adam.model import Model as AdamModel, build_model_factory
+
+    math_ = SpatialMath()
+    model = AdamModel.build(factory=build_model_factory(_with_urdf_defaults(root), math_),
+                            joints_name_list=names)
+    # ADAM 0.5 stacks three 3-vectors of zeros under a prismatic axis (12 x 1): give those joints
+    # the 6 x 1 motion subspace [axis; 0] before the algorithms cache it
+    zero = math_.zeros(1)
+    for joint in model.joints.values():
+        if joint.type == "prismatic":
+            a = joint.axis
+            joint.motion_subspace = (lambda a=a: math_.vertcat(a[0], a[1], a[2], zero, zero, zero))
+    rbd = RBDAlgorithms(model=model, math=math_)
+    rbd.set_frame_velocity_representation(Representations.MIXED_REPRESENTATION)
+    return rbd
+
+
 # -- the model -------------------------------------------------------------------------------
 
 def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
@@ -225,27 +263,22 @@ def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
     `joints`: the 6 actuated joints (default: the movable joints on the chain from the root link
     to `tool`); q follows the chain order whatever the order given. Other joints are locked at 0.
     """
-    from adam.casadi import KinDynComputations  # heavy import: only where a model is built
-    from adam.core.constants import Representations
-
     path, root = _read(urdf)
     base, chain, movable = _chain(path, root, tool)
     arm_joints = _actuated(path, tool, chain, movable, joints)
-    names = [j["name"] for j in arm_joints]
     layout = robot_layout(arm_joints)
 
     q = ca.SX.sym("q", N_JOINTS)
     dq = ca.SX.sym("dq", N_JOINTS)
     p = ca.SX.sym("p_robot", layout.size)
-    g = p[layout.index("g")]
-    # gravity as a symbol: ADAM's RNEA is linear in it, so n is exact at every runtime g
-    kd = KinDynComputations(str(path), names, gravity=ca.vertcat(0, 0, -g, 0, 0, 0))
-    kd.set_frame_velocity_representation(Representations.MIXED_REPRESENTATION)
+    rbd = _adam_algorithms(root, [j["name"] for j in arm_joints])
     H_base = ca.SX.eye(4)  # base pose = identity, base twist = 0: the fixed-base joint block
-    T_tool = kd.forward_kinematics(tool, H_base, q)
-    J = kd.relative_jacobian(tool, q)  # [linear; angular] in world axes (MIXED)
-    D = kd.mass_matrix(H_base, q)[6:, 6:]
-    bias = kd.bias_force(H_base, q, ca.SX.zeros(6), dq)[6:]  # Coriolis/centrifugal + gravity
+    T_tool = rbd.forward_kinematics(tool, H_base, q).array
+    J = rbd.relative_jacobian(tool, q).array  # [linear; angular] in world axes (MIXED)
+    D = rbd.crba(H_base, q)[0].array[6:, 6:]
+    # gravity as a symbol: the RNEA is linear in it, so n is exact at every runtime g
+    gravity = ca.vertcat(0, 0, -p[layout.index("g")], 0, 0, 0)
+    bias = rbd.rnea(H_base, q, ca.SX.zeros(6), dq, gravity).array[6:]  # Coriolis/centrifugal + gravity
     tau_f = friction(dq, p[layout.slice("d_visc")], p[layout.slice("f_coulomb")],
                      p[layout.index("v_coulomb")])
     # ADAM rebuilds the same link transforms for each quantity: merge them once

@@ -1,0 +1,335 @@
+"""The URDF arm model (codegen/robots/urdf_arm.py) against Pinocchio, an independent numeric
+implementation of the same rigid-body algorithms: M, n, FK, J, J-dot dq and forward dynamics at
+random states, the runtime gravity at two values, the friction term, and clear errors for URDFs
+that cannot give a 6-DOF arm."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pfcgen.codegen.functions import function
+from pfcgen.codegen.robots.urdf_arm import (BUNDLED, URDFError, _robots_dir, arm_model,
+                                            bundled_urdf, hadamard_ratio)
+
+N_STATES = 24
+TOL = 1e-10  # ADAM and Pinocchio run the same recursions in double precision: ~1e-14 expected
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED  # = ADAM's MIXED representation
+
+
+class Arm:
+    """One arm: its spec, the model's casadi.Functions and the Pinocchio oracle."""
+
+    def __init__(self, urdf, tool, joints=None, pin_model=None):
+        self.spec = arm_model(urdf, tool, joints)
+        m = self.spec.model
+        q, dq, p, tau = m.q, m.dq, m.params, ca.SX.sym("tau", m.m)
+        self.mass = function("arm_mass_matrix", [q, p], [m.D], ["q", "p_robot"], ["D"])
+        self.bias = function("arm_bias", [q, dq, p], [m.n], ["q", "dq", "p_robot"], ["n"])
+        self.fk = function("arm_fk", [q], [m.h, m.R], ["q"], ["y", "R"])
+        self.jac = function("arm_jacobian", [q], [m.J], ["q"], ["J"])
+        self.jdot_dq = function("arm_Jdot_dq", [q, dq], [m.Jdot_dq()], ["q", "dq"], ["Jdot_dq"])
+        self.ddq = function("arm_ddq", [q, dq, p, tau], [m.ddq(tau, ca.SX.zeros(m.m))],
+                            ["q", "dq", "p_robot", "tau"], ["ddq"])
+        self.pin = pin.buildModelFromUrdf(self.spec.urdf) if pin_model is None else pin_model
+        self.data = self.pin.createData()
+        self.frame = self.pin.getFrameId(tool, pin.BODY)
+        lo = np.array([j["lower"] for j in self.spec.joints])
+        hi = np.array([j["upper"] for j in self.spec.joints])
+        self.q_range = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+
+    def p(self, g=9.81, friction=False, **values):
+        layout = self.spec.params
+        p = np.array(layout.nominal())
+        p[layout.index("g")] = g
+        if not friction:
+            p[layout.slice("d_visc")] = 0.0
+            p[layout.slice("f_coulomb")] = 0.0
+        for k, v in values.items():
+            p[layout.slice(k)] = v
+        return p
+
+    def states(self, seed=1):
+        rng = np.random.default_rng(seed)
+        for _ in range(N_STATES):
+            yield rng.uniform(*self.q_range), rng.uniform(-2.0, 2.0, 6)
+
+    def set_gravity(self, g):
+        self.pin.gravity.linear = np.array([0.0, 0.0, -g])
+
+
+@pytest.fixture(scope="module", params=["ur5", "ur10"])
+def arm(request):
+    path, tool, joints = bundled_urdf(request.param)
+    a = Arm(path, tool)
+    assert [j["name"] for j in a.spec.joints] == joints == [a.pin.names[i] for i in range(1, 7)]
+    return a
+
+
+def crba(a, q):
+    M = pin.crba(a.pin, a.data, q)
+    return np.triu(M) + np.triu(M, 1).T  # Pinocchio fills the upper triangle only
+
+
+def test_bundled_arms_are_found_and_ordered():
+    assert BUNDLED == ("ur3", "ur5", "ur10")
+    for name in BUNDLED:
+        path, tool, joints = bundled_urdf(name)
+        assert path.endswith(f"{name}_robot.urdf") and tool == "tool0"
+        assert joints == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                          "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    with pytest.raises(URDFError, match="unknown bundled arm 'ur7'; known: ur3, ur5, ur10"):
+        bundled_urdf("ur7")
+
+
+def test_spec_fields(arm):
+    s = arm.spec
+    assert s.family == "urdf_arm" and s.m_r == 3 and s.model.m_t == 3 and s.model.m_r == 3
+    assert s.name in ("ur5", "ur10") and s.base == "world" and s.tool == "tool0"
+    assert s.model.h.shape == (3, 1) and s.model.R.shape == (3, 3) and s.model.J.shape == (6, 6)
+    assert s.params.names() == ["g", "d_visc", "f_coulomb", "v_coulomb"] and s.params.size == 14
+    assert s.joints[2] == {"name": "elbow_joint", "type": "revolute", "lower": -3.14159265359,
+                           "upper": 3.14159265359, "velocity": 3.15, "effort": s.joints[2]["effort"]}
+    np.testing.assert_allclose(s.nominal_q, [0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0])
+    assert hadamard_ratio(arm.jac(s.nominal_q)) > 0.2  # far from singular (1 = orthogonal rows)
+
+
+def test_empty_aux_is_transparent(arm):
+    m = arm.spec.model
+    assert m.resolve(m.h) is m.h and float(ca.DM(m.valid)) == 1.0
+    grad = ca.Function("g", [m.q], [m.total_gradient(m.h[0])])
+    jac0 = ca.Function("j", [m.q], [m.J[0, :].T])
+    q = arm.spec.nominal_q + 0.1
+    assert np.max(np.abs(grad(q) - jac0(q))) < 1e-14  # total gradient = first row of J_t
+
+
+def test_mass_matrix_matches_crba(arm):
+    err = max(np.max(np.abs(arm.mass(q, arm.p()) - crba(arm, q))) for q, _ in arm.states())
+    assert err < TOL
+
+
+@pytest.mark.parametrize("g", [9.81, 3.7])
+def test_bias_matches_nonlinear_effects(arm, g):
+    arm.set_gravity(g)
+    err = max(np.max(np.abs(np.ravel(arm.bias(q, dq, arm.p(g))) - pin.nonLinearEffects(arm.pin, arm.data, q, dq)))
+              for q, dq in arm.states())
+    assert err < TOL
+
+
+def test_gravity_is_the_runtime_parameter(arm):
+    """n(q, 0) at two g is Pinocchio's gravity torque at each; the two differ by O(10 N m)."""
+    q = arm.spec.nominal_q
+    n = {}
+    for g in (9.81, 3.7):
+        arm.set_gravity(g)
+        n[g] = np.ravel(arm.bias(q, np.zeros(6), arm.p(g)))
+        assert np.max(np.abs(n[g] - pin.computeGeneralizedGravity(arm.pin, arm.data, q))) < TOL
+    assert np.max(np.abs(n[9.81] - n[3.7])) > 5.0
+    np.testing.assert_allclose(n[9.81] / 9.81, n[3.7] / 3.7, rtol=0, atol=1e-12)  # linear in g
+
+
+def test_friction_term(arm):
+    rng = np.random.default_rng(7)
+    d_visc, f_c, v_c = rng.uniform(0.2, 2.0, 6), rng.uniform(0.1, 1.0, 6), 0.05
+    p = arm.p(friction=True, d_visc=d_visc, f_coulomb=f_c, v_coulomb=v_c)
+    for q, dq in arm.states():
+        tau_f = np.ravel(arm.bias(q, dq, p) - arm.bias(q, dq, arm.p()))
+        np.testing.assert_allclose(tau_f, d_visc * dq + f_c * np.tanh(dq / v_c), rtol=0, atol=1e-12)
+
+
+def test_forward_kinematics(arm):
+    for q, _ in arm.states():
+        pin.framesForwardKinematics(arm.pin, arm.data, q)
+        oMf = arm.data.oMf[arm.frame]
+        y, R = arm.fk(q)
+        assert np.max(np.abs(np.ravel(y) - oMf.translation)) < TOL
+        assert np.max(np.abs(np.array(R) - oMf.rotation)) < TOL
+
+
+def test_jacobian_local_world_aligned(arm):
+    for q, _ in arm.states():
+        J_pin = pin.computeFrameJacobian(arm.pin, arm.data, q, arm.frame, LWA)
+        assert np.max(np.abs(np.array(arm.jac(q)) - J_pin)) < TOL
+
+
+def test_jdot_dq_central_difference(arm):
+    """J-dot dq by CasADi (jtimes of J dq) against (J(q + h dq) - J(q - h dq)) / (2h) dq.
+
+    Truncation error h^2/6 |d^3 J/dt^3 dq| ~ 1e-10 * |dq|^3 (lengths ~1 m, |dq| <= 2: ~1e-9);
+    rounding eps |J| / h ~ 2e-16 / 1e-5 = 2e-11: 1e-8 bounds both with margin."""
+    h = 1e-5
+    for q, dq in arm.states():
+        fd = (np.array(arm.jac(q + h * dq)) - np.array(arm.jac(q - h * dq))) / (2 * h) @ dq
+        assert np.max(np.abs(np.ravel(arm.jdot_dq(q, dq)) - fd)) < 1e-8
+
+
+def test_jdot_dq_is_classical_acceleration(arm):
+    """With ddq = 0, J-dot dq is the tool origin's classical acceleration and angular
+    acceleration in world axes (Pinocchio's LOCAL_WORLD_ALIGNED)."""
+    for q, dq in arm.states():
+        pin.forwardKinematics(arm.pin, arm.data, q, dq, np.zeros(6))
+        a = pin.getFrameClassicalAcceleration(arm.pin, arm.data, arm.frame, LWA)
+        assert np.max(np.abs(np.ravel(arm.jdot_dq(q, dq)) - a.vector)) < TOL
+
+
+def test_forward_dynamics_matches_aba(arm):
+    rng = np.random.default_rng(3)
+    arm.set_gravity(9.81)
+    for q, dq in arm.states():
+        tau = rng.uniform(-20, 20, 6)
+        ddq = np.ravel(arm.ddq(q, dq, arm.p(), tau))
+        assert np.max(np.abs(ddq - pin.aba(arm.pin, arm.data, q, dq, tau))) < 1e-8  # cond(M) ~ 1e3
+
+
+# -- synthetic arms: prismatic joints, the nominal configuration, locking, bad input -----------
+
+LINKS = [  # (joint type, axis, origin of the joint in the parent link)
+    ("revolute", "0 0 1", "0 0 0.1"), ("revolute", "0 1 0", "0 0 0.2"), ("revolute", "0 1 0", "0.4 0 0"),
+    ("revolute", "1 0 0", "0.3 0 0.05"), ("revolute", "0 1 0", "0.1 0 0"), ("revolute", "1 0 0", "0.1 0 0"),
+]
+
+
+def serial_urdf(tmp_path, links=LINKS, extra="", name="Test-Arm 1"):
+    """A URDF of a serial chain base_link -> link1 ... -> linkN -> flange (fixed)."""
+    out = [f'<robot name="{name}">', '<link name="base_link"/>']
+    for i, (jtype, axis, xyz) in enumerate(links, start=1):
+        lim = "-0.2" if jtype == "prismatic" else "-2.5"
+        up = "0.3" if jtype == "prismatic" else "2.5"
+        out += [f'<link name="link{i}"><inertial><origin xyz="0.05 0.01 0.02"/><mass value="{1.5 - 0.1 * i}"/>'
+                f'<inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.03" iyz="0.002" izz="0.01"/></inertial></link>',
+                f'<joint name="j{i}" type="{jtype}"><parent link="{"base_link" if i == 1 else f"link{i - 1}"}"/>'
+                f'<child link="link{i}"/>' + (f'<origin xyz="{xyz}" rpy="0.1 0 0"/>' if xyz else "")
+                + (f'<axis xyz="{axis}"/>' if axis else "") +
+                f'<limit lower="{lim}" upper="{up}" effort="50" velocity="2"/></joint>']
+    out += ['<link name="flange"/>', f'<joint name="flange_joint" type="fixed"><parent link="link{len(links)}"/>'
+            '<child link="flange"/><origin xyz="0.05 0 0"/></joint>', extra, "</robot>"]
+    path = tmp_path / "arm.urdf"
+    path.write_text("\n".join(out))
+    return path
+
+
+VARIANTS = {
+    "prismatic": [("prismatic", "0 1 0", "0 0 0.1")] + LINKS[1:],
+    # URDF defaults: no <axis> (x) on joint 1, no <origin> (identity) on joint 5
+    "defaults": [("revolute", None, "0 0 0.1")] + LINKS[1:4] + [("revolute", "0 1 0", None), LINKS[5]],
+}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_synthetic_arm_matches_pinocchio(tmp_path, variant):
+    a = Arm(serial_urdf(tmp_path, VARIANTS[variant]), "flange")
+    assert a.spec.name == "test_arm_1" and a.spec.base == "base_link"
+    assert [j["type"] for j in a.spec.joints].count("prismatic") == (variant == "prismatic")
+    a.set_gravity(9.81)
+    for q, dq in a.states():
+        assert np.max(np.abs(a.mass(q, a.p()) - crba(a, q))) < TOL
+        assert np.max(np.abs(np.ravel(a.bias(q, dq, a.p())) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
+        assert np.max(np.abs(np.array(a.jac(q)) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
+
+
+def test_nominal_q_of_an_unknown_arm_is_regular_and_inside_the_limits(tmp_path):
+    s = arm_model(serial_urdf(tmp_path), "flange")
+    assert np.all(np.abs(s.nominal_q) <= 2.5 - 0.1 * 5.0)  # 10 % of the range away from the limits
+    J = ca.Function("J", [s.model.q], [s.model.J])
+    assert hadamard_ratio(J(s.nominal_q)) >= 1e-2
+    assert np.array_equal(s.nominal_q, arm_model(serial_urdf(tmp_path), "flange").nominal_q)  # deterministic
+
+
+def test_locked_joint_is_frozen_at_zero():
+    """The 7-joint panda with joint 7 locked: Pinocchio's reduced model at q7 = 0 (fingers 0)."""
+    path = _robots_dir() / "panda_description/urdf/panda.urdf"
+    if not path.is_file():
+        pytest.skip("example-robot-data has no panda")
+    full = pin.buildModelFromUrdf(str(path))
+    locked = [full.getJointId(n) for n in ("panda_joint7", "panda_finger_joint1", "panda_finger_joint2")]
+    reduced = pin.buildReducedModel(full, locked, pin.neutral(full))
+    a = Arm(path, "panda_hand_tcp", [f"panda_joint{i}" for i in range(1, 7)], pin_model=reduced)
+    assert a.spec.name == "panda" and len(a.spec.joints) == 6
+    a.set_gravity(9.81)
+    for q, dq in a.states():
+        assert np.max(np.abs(a.mass(q, a.p()) - crba(a, q))) < TOL
+        assert np.max(np.abs(np.ravel(a.bias(q, dq, a.p())) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
+        assert np.max(np.abs(np.array(a.jac(q)) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(URDFError, match=r"URDF file not found: .*nowhere\.urdf"):
+        arm_model(tmp_path / "nowhere.urdf", "tool0")
+
+
+def test_not_xml(tmp_path):
+    path = tmp_path / "arm.urdf"
+    path.write_text("robot: ur5\n")
+    with pytest.raises(URDFError, match=r"arm\.urdf is not XML: syntax error: line 1"):
+        arm_model(path, "tool0")
+
+
+def test_not_a_urdf(tmp_path):
+    path = tmp_path / "arm.sdf"
+    path.write_text('<sdf version="1.6"><model name="arm"/></sdf>')
+    with pytest.raises(URDFError, match=r"arm\.sdf is not a URDF: the root element is <sdf>"):
+        arm_model(path, "tool0")
+
+
+def test_unknown_tool(tmp_path):
+    with pytest.raises(URDFError, match=r"unknown tool frame 'tool0'; the links are: base_link, link1, .*flange"):
+        arm_model(serial_urdf(tmp_path), "tool0")
+
+
+def test_unknown_joint(tmp_path):
+    joints = ["j1", "j2", "j3", "j4", "j5", "wrist"]
+    with pytest.raises(URDFError, match=r"unknown joint 'wrist'; the movable joints are: j1, j2, j3, j4, j5, j6$"):
+        arm_model(serial_urdf(tmp_path), "flange", joints)
+
+
+def test_seven_joints_are_redundant(tmp_path):
+    links = LINKS + [("revolute", "0 0 1", "0.05 0 0")]
+    with pytest.raises(URDFError, match=r"'flange' has 7 actuated joints \(j1, .*, j7\); the arm is redundant and "
+                                        r"the law \(30\) needs a square J_hat.*--joints"):
+        arm_model(serial_urdf(tmp_path, links), "flange")
+
+
+def test_panda_is_redundant():
+    path = _robots_dir() / "panda_description/urdf/panda.urdf"
+    if not path.is_file():
+        pytest.skip("example-robot-data has no panda")
+    with pytest.raises(URDFError, match=r"panda\.urdf: .* has 7 actuated joints .*redundant"):
+        arm_model(path, "panda_hand_tcp")
+
+
+def test_five_joints_are_too_few():
+    path, tool, joints = bundled_urdf("ur5")
+    with pytest.raises(URDFError, match=r"has 5 actuated joints \(shoulder_pan_joint, .*\); .* needs 6"):
+        arm_model(path, tool, joints[:5])
+
+
+def test_continuous_joints(tmp_path):
+    links = list(LINKS)
+    links[3] = ("continuous", "1 0 0", "0.3 0 0.05")
+    with pytest.raises(URDFError, match=r"joint\(s\) j4 are 'continuous'; an arm joint must be 'revolute' with <limit"):
+        arm_model(serial_urdf(tmp_path, links), "flange")
+
+
+def test_kinova_continuous_joints():
+    path = _robots_dir() / "kinova_description/robots/kinova.urdf"
+    if not path.is_file():
+        pytest.skip("example-robot-data has no kinova")
+    with pytest.raises(URDFError, match=r"j2s6s200_joint_1, j2s6s200_joint_4, j2s6s200_joint_6 are 'continuous'"):
+        arm_model(path, "j2s6s200_end_effector")
+
+
+def test_joint_not_on_the_chain(tmp_path):
+    branch = ('<link name="camera"/><joint name="pan" type="revolute"><parent link="link2"/>'
+              '<child link="camera"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+    with pytest.raises(URDFError, match=r"joint\(s\) pan not on the chain to 'flange' \(the chain has: j1, .*j6\)"):
+        arm_model(serial_urdf(tmp_path, extra=branch), "flange", ["j1", "j2", "j3", "j4", "j5", "pan"])
+    assert len(arm_model(serial_urdf(tmp_path, extra=branch), "flange").joints) == 6  # the branch is frozen
+
+
+def test_revolute_without_limits(tmp_path):
+    path = serial_urdf(tmp_path)
+    path.write_text(path.read_text().replace('<limit lower="-2.5" upper="2.5" effort="50" velocity="2"/></joint>\n'
+                                             '<link name="link3"', '</joint>\n<link name="link3"'))
+    with pytest.raises(URDFError, match=r"joint 'j2' needs <limit lower=... upper=...>"):
+        arm_model(path, "flange")
