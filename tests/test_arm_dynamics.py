@@ -18,6 +18,15 @@ TOL = 1e-10  # ADAM and Pinocchio run the same recursions in double precision: ~
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED  # = ADAM's MIXED representation
 
 
+def numeric(f: ca.Function):
+    """Call a casadi.Function with numpy in and out: column vectors as 1-D arrays."""
+    def call(*args):
+        out = [np.array(o) for o in f.call([np.asarray(a, dtype=float) for a in args])]
+        out = [o[:, 0] if o.shape[1] == 1 else o for o in out]
+        return out[0] if len(out) == 1 else tuple(out)
+    return call
+
+
 class Arm:
     """One arm: its spec, the model's casadi.Functions and the Pinocchio oracle."""
 
@@ -25,13 +34,13 @@ class Arm:
         self.spec = arm_model(urdf, tool, joints)
         m = self.spec.model
         q, dq, p, tau = m.q, m.dq, m.params, ca.SX.sym("tau", m.m)
-        self.mass = function("arm_mass_matrix", [q, p], [m.D], ["q", "p_robot"], ["D"])
-        self.bias = function("arm_bias", [q, dq, p], [m.n], ["q", "dq", "p_robot"], ["n"])
-        self.fk = function("arm_fk", [q], [m.h, m.R], ["q"], ["y", "R"])
-        self.jac = function("arm_jacobian", [q], [m.J], ["q"], ["J"])
-        self.jdot_dq = function("arm_Jdot_dq", [q, dq], [m.Jdot_dq()], ["q", "dq"], ["Jdot_dq"])
-        self.ddq = function("arm_ddq", [q, dq, p, tau], [m.ddq(tau, ca.SX.zeros(m.m))],
-                            ["q", "dq", "p_robot", "tau"], ["ddq"])
+        self.mass = numeric(function("arm_mass_matrix", [q, p], [m.D], ["q", "p_robot"], ["D"]))
+        self.bias = numeric(function("arm_bias", [q, dq, p], [m.n], ["q", "dq", "p_robot"], ["n"]))
+        self.fk = numeric(function("arm_fk", [q], [m.h, m.R], ["q"], ["y", "R"]))
+        self.jac = numeric(function("arm_jacobian", [q], [m.J], ["q"], ["J"]))
+        self.jdot_dq = numeric(function("arm_Jdot_dq", [q, dq], [m.Jdot_dq()], ["q", "dq"], ["Jdot_dq"]))
+        self.ddq = numeric(function("arm_ddq", [q, dq, p, tau], [m.ddq(tau, ca.SX.zeros(m.m))],
+                                    ["q", "dq", "p_robot", "tau"], ["ddq"]))
         self.pin = pin.buildModelFromUrdf(self.spec.urdf) if pin_model is None else pin_model
         self.data = self.pin.createData()
         self.frame = self.pin.getFrameId(tool, pin.BODY)
@@ -98,8 +107,8 @@ def test_spec_fields(arm):
 def test_empty_aux_is_transparent(arm):
     m = arm.spec.model
     assert m.resolve(m.h) is m.h and float(ca.DM(m.valid)) == 1.0
-    grad = ca.Function("g", [m.q], [m.total_gradient(m.h[0])])
-    jac0 = ca.Function("j", [m.q], [m.J[0, :].T])
+    grad = numeric(ca.Function("g", [m.q], [m.total_gradient(m.h[0])]))
+    jac0 = numeric(ca.Function("j", [m.q], [m.J[0, :].T]))
     q = arm.spec.nominal_q + 0.1
     assert np.max(np.abs(grad(q) - jac0(q))) < 1e-14  # total gradient = first row of J_t
 
@@ -112,7 +121,7 @@ def test_mass_matrix_matches_crba(arm):
 @pytest.mark.parametrize("g", [9.81, 3.7])
 def test_bias_matches_nonlinear_effects(arm, g):
     arm.set_gravity(g)
-    err = max(np.max(np.abs(np.ravel(arm.bias(q, dq, arm.p(g))) - pin.nonLinearEffects(arm.pin, arm.data, q, dq)))
+    err = max(np.max(np.abs(arm.bias(q, dq, arm.p(g)) - pin.nonLinearEffects(arm.pin, arm.data, q, dq)))
               for q, dq in arm.states())
     assert err < TOL
 
@@ -123,7 +132,7 @@ def test_gravity_is_the_runtime_parameter(arm):
     n = {}
     for g in (9.81, 3.7):
         arm.set_gravity(g)
-        n[g] = np.ravel(arm.bias(q, np.zeros(6), arm.p(g)))
+        n[g] = arm.bias(q, np.zeros(6), arm.p(g))
         assert np.max(np.abs(n[g] - pin.computeGeneralizedGravity(arm.pin, arm.data, q))) < TOL
     assert np.max(np.abs(n[9.81] - n[3.7])) > 5.0
     np.testing.assert_allclose(n[9.81] / 9.81, n[3.7] / 3.7, rtol=0, atol=1e-12)  # linear in g
@@ -134,7 +143,7 @@ def test_friction_term(arm):
     d_visc, f_c, v_c = rng.uniform(0.2, 2.0, 6), rng.uniform(0.1, 1.0, 6), 0.05
     p = arm.p(friction=True, d_visc=d_visc, f_coulomb=f_c, v_coulomb=v_c)
     for q, dq in arm.states():
-        tau_f = np.ravel(arm.bias(q, dq, p) - arm.bias(q, dq, arm.p()))
+        tau_f = arm.bias(q, dq, p) - arm.bias(q, dq, arm.p())
         np.testing.assert_allclose(tau_f, d_visc * dq + f_c * np.tanh(dq / v_c), rtol=0, atol=1e-12)
 
 
@@ -143,25 +152,26 @@ def test_forward_kinematics(arm):
         pin.framesForwardKinematics(arm.pin, arm.data, q)
         oMf = arm.data.oMf[arm.frame]
         y, R = arm.fk(q)
-        assert np.max(np.abs(np.ravel(y) - oMf.translation)) < TOL
-        assert np.max(np.abs(np.array(R) - oMf.rotation)) < TOL
+        assert np.max(np.abs(y - oMf.translation)) < TOL
+        assert np.max(np.abs(R - oMf.rotation)) < TOL
 
 
 def test_jacobian_local_world_aligned(arm):
     for q, _ in arm.states():
         J_pin = pin.computeFrameJacobian(arm.pin, arm.data, q, arm.frame, LWA)
-        assert np.max(np.abs(np.array(arm.jac(q)) - J_pin)) < TOL
+        assert np.max(np.abs(arm.jac(q) - J_pin)) < TOL
 
 
 def test_jdot_dq_central_difference(arm):
     """J-dot dq by CasADi (jtimes of J dq) against (J(q + h dq) - J(q - h dq)) / (2h) dq.
 
-    Truncation error h^2/6 |d^3 J/dt^3 dq| ~ 1e-10 * |dq|^3 (lengths ~1 m, |dq| <= 2: ~1e-9);
-    rounding eps |J| / h ~ 2e-16 / 1e-5 = 2e-11: 1e-8 bounds both with margin."""
-    h = 1e-5
+    Truncation h^2/6 |d^3(J dq)/ds^3| with |dq_i| <= 2: measured ~40 h^2 (4e-7 at h = 1e-4,
+    4e-9 at 1e-5); rounding eps |J dq| / h ~ 2e-16 * 5 / h. At h = 3e-6 both are ~4e-10 (the
+    optimum; measured total 5e-10), so 5e-9 leaves a factor 10; a wrong J-dot dq is off by O(1)."""
+    h = 3e-6
     for q, dq in arm.states():
-        fd = (np.array(arm.jac(q + h * dq)) - np.array(arm.jac(q - h * dq))) / (2 * h) @ dq
-        assert np.max(np.abs(np.ravel(arm.jdot_dq(q, dq)) - fd)) < 1e-8
+        fd = (arm.jac(q + h * dq) - arm.jac(q - h * dq)) / (2 * h) @ dq
+        assert np.max(np.abs(arm.jdot_dq(q, dq) - fd)) < 5e-9
 
 
 def test_jdot_dq_is_classical_acceleration(arm):
@@ -170,7 +180,7 @@ def test_jdot_dq_is_classical_acceleration(arm):
     for q, dq in arm.states():
         pin.forwardKinematics(arm.pin, arm.data, q, dq, np.zeros(6))
         a = pin.getFrameClassicalAcceleration(arm.pin, arm.data, arm.frame, LWA)
-        assert np.max(np.abs(np.ravel(arm.jdot_dq(q, dq)) - a.vector)) < TOL
+        assert np.max(np.abs(arm.jdot_dq(q, dq) - a.vector)) < TOL
 
 
 def test_forward_dynamics_matches_aba(arm):
@@ -178,8 +188,9 @@ def test_forward_dynamics_matches_aba(arm):
     arm.set_gravity(9.81)
     for q, dq in arm.states():
         tau = rng.uniform(-20, 20, 6)
-        ddq = np.ravel(arm.ddq(q, dq, arm.p(), tau))
-        assert np.max(np.abs(ddq - pin.aba(arm.pin, arm.data, q, dq, tau))) < 1e-8  # cond(M) ~ 1e3
+        ddq = arm.ddq(q, dq, arm.p(), tau)
+        # cond(M) reaches ~2e4 (UR10, light wrist): measured <= 1e-10
+        assert np.max(np.abs(ddq - pin.aba(arm.pin, arm.data, q, dq, tau))) < 1e-8
 
 
 # -- synthetic arms: prismatic joints, the nominal configuration, locking, bad input -----------
@@ -224,16 +235,35 @@ def test_synthetic_arm_matches_pinocchio(tmp_path, variant):
     a.set_gravity(9.81)
     for q, dq in a.states():
         assert np.max(np.abs(a.mass(q, a.p()) - crba(a, q))) < TOL
-        assert np.max(np.abs(np.ravel(a.bias(q, dq, a.p())) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
-        assert np.max(np.abs(np.array(a.jac(q)) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
+        assert np.max(np.abs(a.bias(q, dq, a.p()) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
+        assert np.max(np.abs(a.jac(q) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
 
 
 def test_nominal_q_of_an_unknown_arm_is_regular_and_inside_the_limits(tmp_path):
     s = arm_model(serial_urdf(tmp_path), "flange")
     assert np.all(np.abs(s.nominal_q) <= 2.5 - 0.1 * 5.0)  # 10 % of the range away from the limits
-    J = ca.Function("J", [s.model.q], [s.model.J])
+    J = numeric(ca.Function("J", [s.model.q], [s.model.J]))
+    assert hadamard_ratio(J(np.zeros(6))) < 1e-2  # the midpoint is singular (stretched): an alternative
     assert hadamard_ratio(J(s.nominal_q)) >= 1e-2
     assert np.array_equal(s.nominal_q, arm_model(serial_urdf(tmp_path), "flange").nominal_q)  # deterministic
+
+
+def test_kinova_as_revolute_matches_pinocchio(tmp_path):
+    """The Kinova with its continuous joints rewritten as revolute (limits +-2 pi in the file):
+    a real arm with unknown joint names, so nominal_q comes from the clipped range midpoints."""
+    src = _robots_dir() / "kinova_description/robots/kinova.urdf"
+    if not src.is_file():
+        pytest.skip("example-robot-data has no kinova")
+    path = tmp_path / "kinova.urdf"
+    path.write_text(src.read_text().replace('type="continuous"', 'type="revolute"'))
+    a = Arm(path, "j2s6s200_end_effector")
+    np.testing.assert_allclose(a.spec.nominal_q, [0, np.pi / 2, np.pi / 2, 0, np.pi / 2, 0])
+    assert hadamard_ratio(a.jac(a.spec.nominal_q)) >= 1e-2
+    a.set_gravity(9.81)
+    for q, dq in a.states():
+        assert np.max(np.abs(a.mass(q, a.p()) - crba(a, q))) < TOL
+        assert np.max(np.abs(a.bias(q, dq, a.p()) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
+        assert np.max(np.abs(a.jac(q) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
 
 
 def test_locked_joint_is_frozen_at_zero():
@@ -249,8 +279,8 @@ def test_locked_joint_is_frozen_at_zero():
     a.set_gravity(9.81)
     for q, dq in a.states():
         assert np.max(np.abs(a.mass(q, a.p()) - crba(a, q))) < TOL
-        assert np.max(np.abs(np.ravel(a.bias(q, dq, a.p())) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
-        assert np.max(np.abs(np.array(a.jac(q)) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
+        assert np.max(np.abs(a.bias(q, dq, a.p()) - pin.nonLinearEffects(a.pin, a.data, q, dq))) < TOL
+        assert np.max(np.abs(a.jac(q) - pin.computeFrameJacobian(a.pin, a.data, q, a.frame, LWA))) < TOL
 
 
 def test_missing_file(tmp_path):
@@ -325,6 +355,12 @@ def test_joint_not_on_the_chain(tmp_path):
     with pytest.raises(URDFError, match=r"joint\(s\) pan not on the chain to 'flange' \(the chain has: j1, .*j6\)"):
         arm_model(serial_urdf(tmp_path, extra=branch), "flange", ["j1", "j2", "j3", "j4", "j5", "pan"])
     assert len(arm_model(serial_urdf(tmp_path, extra=branch), "flange").joints) == 6  # the branch is frozen
+
+
+def test_degenerate_arm_is_singular_everywhere(tmp_path):
+    links = LINKS[:4] + [("revolute", "1 0 0", "0.1 0 0"), LINKS[5]]  # three parallel x axes in a row
+    with pytest.raises(URDFError, match=r"J is singular .* at every tried configuration"):
+        arm_model(serial_urdf(tmp_path, links), "flange")
 
 
 def test_revolute_without_limits(tmp_path):

@@ -222,8 +222,11 @@ def _nominal_q(joints, jacobian, path) -> np.ndarray:
 
 def _with_urdf_defaults(root: ET.Element) -> str:
     """The URDF as a string with the defaults ADAM 0.5 does not fill in written out: a missing
-    joint or inertial <origin> is the identity, a missing joint <axis> is x (URDF spec)."""
+    joint or inertial <origin> is the identity, a missing joint <axis> is x (URDF spec).
+    <transmission> and <gazebo> are dropped: not dynamics, and urdf_parser_py warns on them."""
     root = copy.deepcopy(root)
+    for el in root.findall("transmission") + root.findall("gazebo"):
+        root.remove(el)
     for el in root.findall("joint") + root.findall("link/inertial"):
         if el.find("origin") is None:
             ET.SubElement(el, "origin", xyz="0 0 0", rpy="0 0 0")
