@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from pfcgen.codegen.functions import function
-from pfcgen.codegen.robots.urdf_arm import (BUNDLED, URDFError, _robots_dir, arm_model,
+from pfcgen.codegen.robots.urdf_arm import (BUNDLED, URDFError, example_robot_data_dir, arm_model,
                                             bundled_urdf, hadamard_ratio)
 
 N_STATES = 24
@@ -251,7 +251,7 @@ def test_nominal_q_of_an_unknown_arm_is_regular_and_inside_the_limits(tmp_path):
 def test_kinova_as_revolute_matches_pinocchio(tmp_path):
     """The Kinova with its continuous joints rewritten as revolute (limits +-2 pi in the file):
     a real arm with unknown joint names, so nominal_q comes from the clipped range midpoints."""
-    src = _robots_dir() / "kinova_description/robots/kinova.urdf"
+    src = example_robot_data_dir() / "kinova_description/robots/kinova.urdf"
     if not src.is_file():
         pytest.skip("example-robot-data has no kinova")
     path = tmp_path / "kinova.urdf"
@@ -268,7 +268,7 @@ def test_kinova_as_revolute_matches_pinocchio(tmp_path):
 
 def test_locked_joint_is_frozen_at_zero():
     """The 7-joint panda with joint 7 locked: Pinocchio's reduced model at q7 = 0 (fingers 0)."""
-    path = _robots_dir() / "panda_description/urdf/panda.urdf"
+    path = example_robot_data_dir() / "panda_description/urdf/panda.urdf"
     if not path.is_file():
         pytest.skip("example-robot-data has no panda")
     full = pin.buildModelFromUrdf(str(path))
@@ -321,7 +321,7 @@ def test_seven_joints_are_redundant(tmp_path):
 
 
 def test_panda_is_redundant():
-    path = _robots_dir() / "panda_description/urdf/panda.urdf"
+    path = example_robot_data_dir() / "panda_description/urdf/panda.urdf"
     if not path.is_file():
         pytest.skip("example-robot-data has no panda")
     with pytest.raises(URDFError, match=r"panda\.urdf: .* has 7 actuated joints .*redundant"):
@@ -342,7 +342,7 @@ def test_continuous_joints(tmp_path):
 
 
 def test_kinova_continuous_joints():
-    path = _robots_dir() / "kinova_description/robots/kinova.urdf"
+    path = example_robot_data_dir() / "kinova_description/robots/kinova.urdf"
     if not path.is_file():
         pytest.skip("example-robot-data has no kinova")
     with pytest.raises(URDFError, match=r"j2s6s200_joint_1, j2s6s200_joint_4, j2s6s200_joint_6 are 'continuous'"):
@@ -361,6 +361,19 @@ def test_degenerate_arm_is_singular_everywhere(tmp_path):
     links = LINKS[:4] + [("revolute", "1 0 0", "0.1 0 0"), LINKS[5]]  # three parallel x axes in a row
     with pytest.raises(URDFError, match=r"J is singular .* at every tried configuration"):
         arm_model(serial_urdf(tmp_path, links), "flange")
+
+
+def test_name_must_be_a_c_identifier(tmp_path):
+    with pytest.raises(URDFError, match=r"robot name 'arm-1' is not a C identifier"):
+        arm_model(serial_urdf(tmp_path), "flange", name="arm-1")
+    assert arm_model(serial_urdf(tmp_path), "flange", name="arm_1").model.name == "arm_1"
+
+
+def test_limit_not_a_number(tmp_path):
+    path = serial_urdf(tmp_path)
+    path.write_text(path.read_text().replace('upper="2.5"', 'upper="2.5rad"', 1))
+    with pytest.raises(URDFError, match=r"joint 'j1' has <limit upper='2.5rad'>, not a number"):
+        arm_model(path, "flange")
 
 
 def test_revolute_without_limits(tmp_path):

@@ -48,7 +48,7 @@ _KNOWN_NOMINAL = {_UR_JOINTS: (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -ma
 
 
 class URDFError(ValueError):
-    """A URDF (or a choice of tool and joints) that cannot give a 6-DOF arm model."""
+    """A URDF (or a choice of tool, joints or name) that cannot give a 6-DOF arm model."""
 
 
 @dataclass
@@ -104,7 +104,15 @@ def _joint_dict(el: ET.Element, where: str) -> dict:
     if name is None or jtype is None or parent is None or child is None:
         raise URDFError(f"{where}: a <joint> needs name, type, <parent link> and <child link>")
     lim = el.find("limit")
-    get = (lambda k: float(lim.get(k)) if lim is not None and lim.get(k) is not None else None)
+
+    def get(key):
+        if lim is None or lim.get(key) is None:
+            return None
+        try:
+            return float(lim.get(key))
+        except ValueError:
+            raise URDFError(f"{where}: joint {name!r} has <limit {key}={lim.get(key)!r}>, not a number") from None
+
     return {"name": name, "type": jtype, "parent": parent.get("link"), "child": child.get("link"),
             "lower": get("lower"), "upper": get("upper"), "velocity": get("velocity"),
             "effort": get("effort")}
@@ -174,6 +182,15 @@ def _actuated(path: Path, tool: str, chain, movable, joints):
     return [{k: j[k] for k in ("name", "type", "lower", "upper", "velocity", "effort")} for j in chosen]
 
 
+def _c_name(name, root: ET.Element, path: Path) -> str:
+    """The given name, which must be a C identifier, or the URDF's robot name made one."""
+    if name is None:
+        return _c_identifier(root.get("name") or path.stem)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise URDFError(f"robot name {name!r} is not a C identifier (letters, digits, _; no digit first)")
+    return name
+
+
 def _c_identifier(text: str) -> str:
     ident = re.sub(r"\W", "_", text.lower(), flags=re.ASCII)
     return ident if ident and not ident[0].isdigit() else "arm_" + ident
@@ -193,27 +210,25 @@ def _nominal_q(joints, jacobian, path) -> np.ndarray:
     lo = np.array([j["lower"] for j in joints])
     hi = np.array([j["upper"] for j in joints])
     margin = LIMIT_MARGIN * (hi - lo)
-    a, b = lo + margin, hi - margin
-    mid = np.clip(0.5 * (lo + hi), -np.pi / 2, np.pi / 2)
+    a, b = lo + margin, hi - margin  # every candidate stays in [a, b]
+    mid = np.clip(np.clip(0.5 * (lo + hi), -np.pi / 2, np.pi / 2), a, b)
     candidates = []
     known = _KNOWN_NOMINAL.get(tuple(j["name"] for j in joints))
-    if known is not None:
+    if known is not None and np.all(np.array(known) >= a) and np.all(np.array(known) <= b):
         candidates.append(np.array(known))
     candidates.append(mid)
     alternate = np.array([1.0, -1.0] * (len(joints) // 2) + [1.0] * (len(joints) % 2))
     for step in (0.5, -0.5, 1.0, -1.0):  # zig-zag bends: away from stretched/aligned axes
-        candidates.append(mid + step * alternate)
+        candidates.append(np.clip(mid + step * alternate, a, b))
     rng = np.random.default_rng(8)  # fixed seed: the same nominal_q on every run
-    candidates += [rng.uniform(np.maximum(a, -np.pi / 2), np.minimum(b, np.pi / 2)) for _ in range(8)]
-    best, best_ratio = None, -1.0
+    c, d = np.clip(-np.pi / 2, a, b), np.clip(np.pi / 2, a, b)
+    candidates += [rng.uniform(c, d) for _ in range(8)]
+    best_ratio = 0.0
     for q in candidates:
-        if np.any(q < a) or np.any(q > b):
-            continue
         ratio = hadamard_ratio(jacobian(q))
         if ratio >= HADAMARD_NOMINAL:
             return q
-        if ratio > best_ratio:
-            best, best_ratio = q, ratio
+        best_ratio = max(best_ratio, ratio)
     raise URDFError(f"{path}: J is singular (Hadamard ratio <= {best_ratio:.2g}) at every tried "
                     f"configuration: do the {len(joints)} joints move the tool in all 6 directions?")
 
@@ -269,6 +284,7 @@ def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
     path, root = _read(urdf)
     base, chain, movable = _chain(path, root, tool)
     arm_joints = _actuated(path, tool, chain, movable, joints)
+    name = _c_name(name, root, path)
     layout = robot_layout(arm_joints)
 
     q = ca.SX.sym("q", N_JOINTS)
@@ -287,9 +303,9 @@ def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
     # ADAM rebuilds the same link transforms for each quantity: merge them once
     h, R, J, D, n = ca.cse([T_tool[:3, 3], T_tool[:3, :3], J, D, bias + tau_f])
 
-    model = Model(name=name or _c_identifier(root.get("name") or path.stem), q=q, dq=dq, params=p,
-                  h=h, J=J, D=D, n=n, aux=ca.SX(0, 1), aux_value=ca.SX(0, 1),
-                  aux_rate=ca.SX(0, N_JOINTS), valid=ca.SX(1), m_t=M_T, R=R)
+    # no auxiliary symbols: the serial FK is explicit; h(q) exists everywhere (valid = 1)
+    model = Model(name=name, q=q, dq=dq, params=p, h=h, J=J, D=D, n=n, aux=ca.SX(0, 1),
+                  aux_value=ca.SX(0, 1), aux_rate=ca.SX(0, N_JOINTS), valid=ca.SX(1), m_t=M_T, R=R)
     jacobian = ca.Function("jacobian", [q], [J])
     return ArmSpec(name=model.name, model=model, params=layout, joints=arm_joints, tool=tool,
                    base=base, urdf=str(path), nominal_q=_nominal_q(arm_joints, jacobian, path))
@@ -297,7 +313,7 @@ def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
 
 # -- bundled arms ----------------------------------------------------------------------------
 
-def _robots_dir() -> Path:
+def example_robot_data_dir() -> Path:
     """example-robot-data's robots/ folder, found from the installed distribution's file list."""
     try:
         dist = metadata.distribution("example-robot-data")
@@ -315,6 +331,6 @@ def bundled_urdf(name: str) -> tuple[str, str, list[str]]:
     if name not in _BUNDLED:
         raise URDFError(f"unknown bundled arm {name!r}; known: {', '.join(BUNDLED)}")
     rel, tool = _BUNDLED[name]
-    path, root = _read(_robots_dir() / rel)
+    path, root = _read(example_robot_data_dir() / rel)
     _, chain, movable = _chain(path, root, tool)
     return str(path), tool, [j["name"] for j in _actuated(path, tool, chain, movable, None)]
