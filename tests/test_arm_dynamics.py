@@ -10,8 +10,8 @@ import pinocchio as pin
 import pytest
 
 from pfcgen.codegen.functions import function
-from pfcgen.codegen.robots.urdf_arm import (BUNDLED, URDFError, example_robot_data_dir, arm_model,
-                                            bundled_urdf, hadamard_ratio)
+from pfcgen.codegen.robots.urdf_arm import (BUNDLED, URDFError, arm_model, bundled_urdf,
+                                            example_robot_data_dir, hadamard_ratio)
 
 N_STATES = 24
 TOL = 1e-10  # ADAM and Pinocchio run the same recursions in double precision: ~1e-14 expected
@@ -354,7 +354,9 @@ def test_joint_not_on_the_chain(tmp_path):
               '<child link="camera"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
     with pytest.raises(URDFError, match=r"joint\(s\) pan not on the chain to 'flange' \(the chain has: j1, .*j6\)"):
         arm_model(serial_urdf(tmp_path, extra=branch), "flange", ["j1", "j2", "j3", "j4", "j5", "pan"])
-    assert len(arm_model(serial_urdf(tmp_path, extra=branch), "flange").joints) == 6  # the branch is frozen
+    # by default only the chain is actuated: the branch joint stays at 0
+    assert [j["name"] for j in arm_model(serial_urdf(tmp_path, extra=branch), "flange").joints] == \
+        ["j1", "j2", "j3", "j4", "j5", "j6"]
 
 
 def test_degenerate_arm_is_singular_everywhere(tmp_path):
