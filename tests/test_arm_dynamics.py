@@ -330,8 +330,10 @@ def test_panda_is_redundant():
 
 def test_five_joints_are_too_few():
     path, tool, joints = bundled_urdf("ur5")
-    with pytest.raises(URDFError, match=r"has 5 actuated joints \(shoulder_pan_joint, .*\); .* needs 6"):
+    with pytest.raises(URDFError, match=r"5 actuated joints given \(shoulder_pan_joint, .*\); .* needs 6"):
         arm_model(path, tool, joints[:5])
+    with pytest.raises(URDFError, match=r"joint\(s\) elbow_joint given more than once"):
+        arm_model(path, tool, joints[:5] + ["elbow_joint"])
 
 
 def test_continuous_joints(tmp_path):

@@ -152,6 +152,9 @@ def _actuated(path: Path, tool: str, chain, movable, joints):
             if name not in known:
                 raise URDFError(f"{path}: unknown joint {name!r}; the movable joints are: "
                                 f"{', '.join(j['name'] for j in movable)}")
+        twice = sorted({n for n in joints if list(joints).count(n) > 1})
+        if twice:
+            raise URDFError(f"{path}: joint(s) {', '.join(twice)} given more than once")
         names = {j["name"] for j in on_chain}
         off = [n for n in joints if n not in names]
         if off:
@@ -173,8 +176,9 @@ def _actuated(path: Path, tool: str, chain, movable, joints):
                     f"{N_JOINTS} with --joints")
         else:
             hint = f"a fully actuated arm with position and orientation needs {N_JOINTS}"
-        raise URDFError(f"{path}: the chain from the base to {tool!r} has {len(chosen)} actuated "
-                        f"joints ({names}); {hint}")
+        what = (f"the chain from the base to {tool!r} has {len(chosen)} actuated joints" if joints is None
+                else f"{len(chosen)} actuated joints given")
+        raise URDFError(f"{path}: {what} ({names}); {hint}")
     for j in chosen:
         if j["lower"] is None or j["upper"] is None or not j["lower"] < j["upper"]:
             raise URDFError(f"{path}: joint {j['name']!r} needs <limit lower=... upper=...> "
