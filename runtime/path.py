@@ -7,6 +7,12 @@ sigma'' = 0 at both ends and a continuous fourth derivative at the first interio
 knot (not-a-knot). Closed paths: periodic C^3, the knots midway between the taught
 points (well-posed for any number of points, see _solve_quartic_periodic). The table
 written here is the generated code's path input.
+
+Poses (Path.from_poses): the orientation sigma_R(theta) along the same parameter is the
+same quartic C^3 spline fitted component-wise to the sign-aligned unit quaternion keys
+[x, y, z, w] at the same knots, normalised where it is evaluated:
+sigma_R(theta) = R(q_s(theta) / |q_s(theta)|). It is C^3 wherever |q_s| > 0 (checked:
+min |q_s| > QUAT_NORM_MIN) and has no representation singularity (no Euler angles).
 """
 from __future__ import annotations
 
@@ -19,6 +25,10 @@ REGULARITY_MIN = 1e-3  # min ||sigma'|| (chord-length parametrisation gives abou
 MAX_COORDINATE = 1e6  # m: larger coordinates are rejected (overflow in the spline's powers)
 MIN_RADIUS = 1e-3  # m: a smaller radius of curvature is a cusp or kink (feasible neighbourhood alpha < 1 below 1 mm)
 _FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
+UNIT_TOL = 1e-6  # | |q| - 1 | above this: a taught quaternion is rejected, not silently normalised
+MAX_KEY_ANGLE = 120.0  # deg: larger rotations between consecutive taught poses are rejected
+QUAT_NORM_MIN = 0.5  # min |q_s(theta)| of the fitted quaternion spline (1 at the keys)
+SAME_POSE_ANGLE = 1e-6  # rad: a closed path's repeated last pose must repeat the first orientation
 
 
 class PathError(PfcgenError):
@@ -67,11 +77,12 @@ def _check_points(points, closed):
 
 
 def _solve_quartic_open(P, h):
-    """Open path: scaled coefficients b[s, j, axis] with sigma_s = sum_j b_j ((theta - theta_s) / h_s)^j."""
+    """Open path: scaled coefficients b[s, j, column] with sigma_s = sum_j b_j ((theta - theta_s) / h_s)^j.
+    P has one column per interpolated component (3 for positions, 4 for quaternions)."""
     n = len(h)  # segments
     N = 5 * n
     A = np.zeros((N, N))
-    rhs = np.zeros((N, 3))
+    rhs = np.zeros((N, P.shape[1]))
     row = 0
     col = lambda s, j: 5 * s + j
     for s in range(n):  # interpolation at both ends of every segment
@@ -102,16 +113,19 @@ def _solve_quartic_open(P, h):
     except np.linalg.LinAlgError:
         raise PathError("the spline through the path points has no unique solution (singular interpolation "
                         "system): check for points that are repeated or far out of scale") from None
-    return b.reshape(n, 5, 3)
+    return b.reshape(n, 5, P.shape[1])
 
 
-def _solve_quartic_periodic(P, chords):
+def _solve_quartic_periodic(P, chords, wrap_sign=1.0):
     """Closed path: a periodic quartic spline whose knots lie midway between the taught points,
     each point inside its own segment. Interpolating at the knots themselves is ill-posed for an
     even degree and an even number of points (a periodic alternating spline vanishes at every
     knot: 15 % radius error on an 8-point circle); midpoints make it well-posed for any count.
-    Returns (knots, coeffs[s, axis, j], theta of each point)."""
+    wrap_sign = -1 makes it anti-periodic, sigma(theta + period) = -sigma(theta): the quaternion
+    keys of a loop whose orientation closes on -q_0 (see _align_quaternions).
+    Returns (knots, coeffs[s, column, j], theta of each point)."""
     n = len(P)
+    d = P.shape[1]
     theta = np.concatenate([[0.0], np.cumsum(chords)])  # theta[n] = period
     period = theta[-1]
     prev = np.concatenate([[theta[n - 1] - period], theta[:n - 1]])
@@ -120,7 +134,7 @@ def _solve_quartic_periodic(P, chords):
     u = (theta[:n] - knots[:n]) / h  # each point's place inside its segment, in (0, 1)
     N = 5 * n
     A = np.zeros((N, N))
-    rhs = np.zeros((N, 3))
+    rhs = np.zeros((N, d))
     col = lambda s, j: 5 * s + j
     row = 0
     for s in range(n):
@@ -128,34 +142,124 @@ def _solve_quartic_periodic(P, chords):
         rhs[row] = P[s]
         row += 1
         t = (s + 1) % n
+        sign = wrap_sign if t == 0 else 1.0
         for k in range(4):  # C^0..C^3 at the knot between segment s and s + 1
             for j in range(k, 5):
                 A[row, col(s, j)] = _falling(j, k)
-            A[row, col(t, k)] = -_FACT[k] * (h[s] / h[t]) ** k
+            A[row, col(t, k)] = -_FACT[k] * (h[s] / h[t]) ** k * sign
             row += 1
     try:
-        b = np.linalg.solve(A, rhs).reshape(n, 5, 3)
+        b = np.linalg.solve(A, rhs).reshape(n, 5, d)
     except np.linalg.LinAlgError:
         raise PathError("the periodic spline through the path points has no unique solution (singular "
                         "interpolation system): check for points that are repeated or far out of scale") from None
-    coeffs = np.empty((n, 3, 5))
+    coeffs = np.empty((n, d, 5))
     for j in range(5):
         coeffs[:, :, j] = b[:, j, :] / h[:, None] ** j
     return knots, coeffs, theta[:n]
 
 
-class Path:
-    """A regular C^3 path sigma_t(theta) of l quartic segments (47)."""
+def _unscale(b, h):
+    """Scaled open-path coefficients b[s, j, column] to coeffs[s, column, j] of (theta - theta_s)^j."""
+    coeffs = np.empty((b.shape[0], b.shape[2], 5))
+    for j in range(5):
+        coeffs[:, :, j] = b[:, j, :] / h[:, None] ** j
+    return coeffs
 
-    def __init__(self, knots, coeffs, closed, points, point_theta=None):
+
+def _key_angle(a, b):
+    """Rotation angle (rad) between the rotations of unit quaternions a and b, sign-invariant."""
+    if np.dot(a, b) < 0:
+        b = -b
+    return 4.0 * np.arctan2(np.linalg.norm(a - b), np.linalg.norm(a + b))
+
+
+def _check_quaternions(quaternions, n_points, n_kept, closed):
+    """Shape (N, 4) matching the N points, finite, unit within UNIT_TOL; consecutive keys (and the
+    wrap of a closed path) at most MAX_KEY_ANGLE apart. Returns the keys normalised to rounding
+    (the deviation allowed is far below any teach-in accuracy), without a closed path's
+    repeated last pose when _check_points dropped its point."""
+    try:
+        Q = np.asarray(quaternions, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PathError(f"path quaternions must be numbers: {exc}") from None
+    if Q.ndim != 2 or Q.shape[1] != 4:
+        raise PathError(f"path quaternions must have shape (N, 4) as [x, y, z, w], got {Q.shape}")
+    if len(Q) != n_points:
+        raise PathError(f"path quaternions must have one row per point: {len(Q)} quaternions for {n_points} points")
+    bad = np.argwhere(~np.isfinite(Q))
+    if bad.size:
+        i, j = bad[0]
+        raise PathError(f"path quaternion {i} has a non-finite component {'xyzw'[j]} = {Q[i, j]}")
+    norms = np.linalg.norm(Q, axis=1)
+    for i, nrm in enumerate(norms):
+        if abs(nrm - 1.0) > UNIT_TOL:
+            raise PathError(f"path quaternion {i} is not a unit quaternion: |q| = {nrm:.9g} "
+                            f"(tolerance {UNIT_TOL:g}); normalise the taught orientations")
+    Q = Q / norms[:, None]
+    if n_kept < len(Q):  # closed path given with the first point again as the last
+        angle = _key_angle(Q[0], Q[-1])
+        if angle > SAME_POSE_ANGLE:
+            raise PathError(f"the closed path's last point repeats the first, but its orientation differs by "
+                            f"{np.degrees(angle):.3g} deg: a closed path must come back to the first pose")
+        Q = Q[:n_kept]
+    pairs = [(i, i + 1) for i in range(len(Q) - 1)] + ([(len(Q) - 1, 0)] if closed else [])
+    for i, j in pairs:
+        angle = np.degrees(_key_angle(Q[i], Q[j]))
+        if angle > MAX_KEY_ANGLE:
+            raise PathError(f"path poses {i} and {j} are {angle:.1f} deg of rotation apart, more than "
+                            f"{MAX_KEY_ANGLE:g} deg: teach intermediate poses between them")
+    return Q
+
+
+def _align_quaternions(Q, closed):
+    """Sign-align the keys (q and -q are the same rotation): flip key i where its dot with key i-1
+    is negative, so that the spline interpolates the shorter way. Returns (keys, wrap_sign).
+
+    A closed path may end with the last key close to -q_0 instead of q_0: this happens when
+    the loop's orientation turns by an odd multiple of 360 deg (e.g. the tool turns once
+    about a vertical axis along a circle), since a 360 deg rotation is the quaternion -1.
+    No choice of signs then makes every consecutive pair, wrap included, agree. The spline is
+    made anti-periodic instead, q_s(theta + period) = -q_s(theta): the quaternion changes sign
+    over one lap, the rotation R(q_s) is periodic and C^3 across the wrap (wrap_sign = -1)."""
+    Q = Q.copy()
+    for i in range(1, len(Q)):
+        if np.dot(Q[i], Q[i - 1]) < 0:
+            Q[i] = -Q[i]
+    wrap_sign = -1.0 if closed and np.dot(Q[-1], Q[0]) < 0 else 1.0
+    return Q, wrap_sign
+
+
+def quat_to_matrix(q):
+    """Rotation matrices (..., 3, 3) of quaternions (..., 4) [x, y, z, w], normalised here."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
+
+
+class Path:
+    """A regular C^3 path sigma_t(theta) of l quartic segments (47), optionally with an
+    orientation sigma_R(theta) (quaternion spline at the same knots, see from_poses)."""
+
+    def __init__(self, knots, coeffs, closed, points, point_theta=None, quat_coeffs=None, quaternions=None):
         self.knots = np.asarray(knots, dtype=float)  # (l+1,)
         self.coeffs = np.asarray(coeffs, dtype=float)  # (l, 3, 5): [segment, axis, power]
         self.closed = bool(closed)
         self.points = np.asarray(points, dtype=float)
         # path parameter of each taught point (the knots of an open path)
         self.point_theta = self.knots[: len(self.points)] if point_theta is None else np.asarray(point_theta)
+        # orientation: (l, 4, 5) [segment, component x y z w, power]; the sign-aligned keys (N, 4)
+        self.quat_coeffs = None if quat_coeffs is None else np.asarray(quat_coeffs, dtype=float)
+        self.quaternions = None if quaternions is None else np.asarray(quaternions, dtype=float)
         self.arclen = self._arc_lengths()
         self._check_regular()
+        if self.has_orientation:
+            self._check_orientation()
 
     @classmethod
     def from_points(cls, points, closed: bool = False) -> "Path":
@@ -175,7 +279,27 @@ class Path:
             coeffs[:, :, j] = b[:, j, :] / chords[:, None] ** j
         return cls(knots, coeffs, False, P)
 
+    @classmethod
+    def from_poses(cls, points, quaternions, closed: bool = False) -> "Path":
+        """Taught poses: points (N, 3) and unit quaternions (N, 4) as [x, y, z, w] (SciPy, ROS).
+        The position spline is exactly that of from_points (same knots, same theta); the
+        sign-aligned quaternion keys are interpolated by the same quartic C^3 spline at the
+        same knots (anti-periodic for a loop that closes on -q_0, see _align_quaternions)."""
+        base = cls.from_points(points, closed)
+        P, chords = _check_points(points, closed)  # the chords from_points used
+        Q = _check_quaternions(quaternions, len(np.asarray(points)), len(P), closed)
+        Q, wrap_sign = _align_quaternions(Q, closed)
+        if closed:
+            _, quat_coeffs, _ = _solve_quartic_periodic(Q, chords, wrap_sign)
+        else:
+            quat_coeffs = _unscale(_solve_quartic_open(Q, chords), chords)
+        return cls(base.knots, base.coeffs, closed, base.points, base.point_theta, quat_coeffs, Q)
+
     # -- evaluation (numpy, for plots, checks and the Python side) -------------------------
+    @property
+    def has_orientation(self) -> bool:
+        return self.quat_coeffs is not None
+
     @property
     def n_seg(self) -> int:
         return len(self.coeffs)
@@ -251,6 +375,53 @@ class Path:
                 raise PathError(f"the path is not regular: radius of curvature {radius[i]:.3g} m < {MIN_RADIUS} m "
                                 f"at theta = {th[i]:.4g} {between}; a cusp or a reversal of direction")
 
+    def _check_orientation(self, samples=257):
+        if self.quat_coeffs.shape != (self.n_seg, 4, 5):
+            raise PathError(f"quaternion coefficients must have shape ({self.n_seg}, 4, 5), got {self.quat_coeffs.shape}")
+        for s in range(self.n_seg):
+            t = np.linspace(0.0, self.knots[s + 1] - self.knots[s], samples)
+            nrm = np.linalg.norm(self._quat_segment_eval(s, t, 0), axis=1)
+            if not np.all(np.isfinite(nrm)):
+                raise PathError(f"segment {s} of the orientation has non-finite coefficients")
+            i = int(np.argmin(nrm))
+            if nrm[i] < QUAT_NORM_MIN:
+                between = (f"in segment {s} (around pose {s})" if self.closed
+                           else f"in segment {s} (between poses {s} and {s + 1})")
+                raise PathError(f"the orientation spline is degenerate: |q_s| = {nrm[i]:.3g} < {QUAT_NORM_MIN} "
+                                f"at theta = {self.knots[s] + t[i]:.4g} {between}; the rotation between the "
+                                f"poses is too large for their spacing: teach intermediate poses")
+
+    def _quat_segment_eval(self, s, t, der):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(t.shape + (4,))
+        for j in range(der, 5):
+            out += (_falling(j, der) * t ** (j - der))[..., None] * self.quat_coeffs[s, :, j]
+        return out
+
+    def quaternion_spline(self, theta, der: int = 0) -> np.ndarray:
+        """der-th derivative of the raw (not normalised) quaternion spline q_s(theta); (..., 4)."""
+        if not self.has_orientation:
+            raise PathError("the path has no orientation: build it with Path.from_poses")
+        s, th = self.segment_of(theta)
+        t = th - self.knots[s]
+        out = np.zeros(np.shape(th) + (4,))
+        for j in range(der, 5):
+            out += (_falling(j, der) * t ** (j - der))[..., None] * self.quat_coeffs[s, :, j]
+        return out
+
+    def orientation(self, theta, as_quat: bool = False) -> np.ndarray:
+        """sigma_R(theta): rotation matrices (..., 3, 3), or the unit quaternions (..., 4)
+        [x, y, z, w] of q_s / |q_s| (its sign may change at the wrap of a closed path)."""
+        q = self.quaternion_spline(theta)
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        return q if as_quat else quat_to_matrix(q)
+
+    def sample_poses(self, n=400, as_quat: bool = False):
+        """n poses evenly spread in theta: (theta (n,), positions (n, 3), rotations (n, 3, 3) or
+        quaternions (n, 4))."""
+        th = np.linspace(self.theta_0, self.theta_end, n)
+        return th, self.evaluate(th), self.orientation(th, as_quat)
+
     def sample(self, n=400):
         th = np.linspace(self.theta_0, self.theta_end, n)
         return th, self.evaluate(th)
@@ -277,4 +448,9 @@ class Path:
         coeffs = np.zeros(15 * nmax)
         coeffs[: 15 * self.n_seg] = self.coeffs.reshape(-1)  # [15 s + 5 axis + j]
         info = np.array([self.n_seg, 1.0 if self.closed else 0.0, self.theta_0, self.theta_end, self.length])
-        return {"path_knots": knots, "path_arclen": arclen, "path_coeffs": coeffs, "path_info": info}
+        out = {"path_knots": knots, "path_arclen": arclen, "path_coeffs": coeffs, "path_info": info}
+        if self.has_orientation:
+            quat = np.zeros(20 * nmax)
+            quat[: 20 * self.n_seg] = self.quat_coeffs.reshape(-1)  # [20 s + 5 component + j]
+            out["path_quat"] = quat
+        return out
