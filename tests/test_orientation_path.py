@@ -121,7 +121,7 @@ def test_spline_interpolates_every_key_and_keeps_the_position_spline(name, pts, 
     assert np.array_equal(p.knots, ref.knots) and np.array_equal(p.coeffs, ref.coeffs)
     assert np.array_equal(p.point_theta, ref.point_theta)
     err = np.abs(p.orientation(p.point_theta) - Rotation.from_quat(quats).as_matrix()).max()
-    assert err < 1e-12  # measured 1e-15 ... 2e-15
+    assert err < 1e-12  # measured 6e-16 ... 1.5e-15
     # the generated code's way (wrap, lookup, sigma_R, omega_sigma) agrees with the numpy side and
     # with the primitives on numpy-selected segments, also outside one lap of a closed path
     x = np.concatenate([p.point_theta, np.linspace(p.theta_0 - 0.3, p.theta_end + 0.3, 7)])
@@ -154,7 +154,7 @@ def test_normalised_quaternion_is_c3_at_every_knot(name, pts, quats, closed, sig
         R0, w0 = orientation_at(p, [p.theta_0])
         R1, w1 = orientation_at(p, [p.theta_end - 1e-12])
         assert np.abs(R0 - R1).max() < 1e-9 and np.abs(w0 - w1).max() < 1e-8 * max(1, np.abs(w0).max())
-    assert worst < 1e-9  # measured <= 3e-13
+    assert worst < 1e-9  # measured <= 1.3e-15
 
 
 @pytest.mark.parametrize("closed", [False, True])
@@ -181,18 +181,18 @@ def test_gimbal_lock_and_yaw_wrap_path_is_smooth():
     speed = np.linalg.norm(w, axis=1)
     keys = Rotation.from_quat(quats)
     key_rate = np.max((keys[1:] * keys[:-1].inv()).magnitude() / np.diff(p.knots))
-    assert speed.max() < 2 * key_rate  # measured 1.2 times the largest key-to-key rate
+    assert speed.max() < 1.5 * key_rate  # measured 1.01 times the largest key-to-key rate
     step = (Rotation.from_matrix(R[1:]) * Rotation.from_matrix(R[:-1]).inv()).magnitude()
     assert step.max() <= 1.01 * speed.max() * (th[1] - th[0])
-    assert np.abs(np.diff(w, axis=0)).max() < 1e-2 * speed.max()
+    assert np.abs(np.diff(w, axis=0)).max() < 1e-3 * speed.max()  # measured 1e-4
     # omega_sigma (CasADi) against central differences of the numpy orientation
     h = 1e-6
     x = np.linspace(p.theta_0 + 1e-3, p.theta_end - 1e-3, 97)
     fd = (Rotation.from_matrix(p.orientation(x + h)) * Rotation.from_matrix(p.orientation(x - h)).inv()).as_rotvec() / (2 * h)
     _, wx = orientation_at(p, x)
-    assert np.abs(fd - wx).max() < 1e-6 * speed.max()
+    assert np.abs(fd - wx).max() < 1e-8 * speed.max()  # measured 5e-11
     qn = np.linalg.norm(p.quaternion_spline(th), axis=1)
-    assert qn.min() > 0.95  # measured 0.998
+    assert qn.min() > 0.95  # measured 0.9980
 
 
 @pytest.mark.parametrize("turns, sign", LOOPS)
@@ -207,10 +207,10 @@ def test_closed_loop_turning_about_the_tangent_is_smooth(turns, sign):
     period = p.theta_end - p.theta_0
     chords = np.diff(p.point_theta, append=p.point_theta[0] + period)
     key_rate = (keys[np.r_[1:len(keys), 0]] * keys.inv()).magnitude() / chords
-    assert 0.5 * key_rate.min() < speed.min() and speed.max() < 2 * key_rate.max()  # measured 0.8 .. 1.05
+    assert 0.5 * key_rate.min() < speed.min() and speed.max() < 1.5 * key_rate.max()  # measured 0.80 .. 1.05
     step = (Rotation.from_matrix(R[1:]) * Rotation.from_matrix(R[:-1]).inv()).magnitude()
     assert step.max() <= 1.01 * speed.max() * (th[1] - th[0])
-    assert np.abs(np.diff(w, axis=0)).max() < 1e-2 * speed.max()
+    assert np.abs(np.diff(w, axis=0)).max() < 5e-3 * speed.max()  # measured 8e-4
     # the total rotation about the tangent over one lap: the twist angle of the key frames
     x = p.point_theta
     R_keys, _ = orientation_at(p, x)
@@ -218,7 +218,7 @@ def test_closed_loop_turning_about_the_tangent_is_smooth(turns, sign):
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     assert np.allclose(R_keys[:, :, 0], t, atol=1e-12)
     qs = p.quaternion_spline(th)
-    assert np.linalg.norm(qs, axis=1).min() > 0.95  # measured 0.9995 ... 0.99997
+    assert np.linalg.norm(qs, axis=1).min() > 0.95  # measured 0.9971 ... 0.9996
     # anti-periodic where the loop closes on -q_0
     q_end, q_start = p.quaternion_spline(p.theta_end - 1e-12), p.quaternion_spline(p.theta_0)
     assert np.abs(q_end - sign * q_start).max() < 1e-9
@@ -260,7 +260,7 @@ def test_quat_vec_derivative_is_the_quaternion_kinematics(rng):
         lhs = J @ dR.T.ravel()  # vec is column-major
         rhs = 0.5 * (eta * np.eye(3) - _skew(e)) @ w
         worst = max(worst, np.abs(lhs - rhs).max() / np.linalg.norm(w))
-    assert worst < 1e-10  # measured ~1e-12 (1/eta^2 amplifies rounding near 179 deg)
+    assert worst < 1e-10  # measured 3e-11 near 179 deg, where 1/eta^2 amplifies rounding
 
 
 def test_omega_sigma_is_the_angular_velocity_per_theta(rng):
