@@ -285,20 +285,24 @@ def test_omega_sigma_is_the_angular_velocity_per_theta(rng):
 
 
 # -- input errors ---------------------------------------------------------------------------------
+def _yaw_keys(deg):
+    return Rotation.from_euler("z", np.radians(deg)[:, None]).as_quat()
+
+
 def _errors():
     pts, quats = gimbal_path()
     non_unit = quats.copy()
     non_unit[4] *= 1.001
     nan = quats.copy()
     nan[2, 1] = np.nan
-    far = quats.copy()
-    far[6:] = (Rotation.from_rotvec([0, 0, np.radians(125)]) * Rotation.from_quat(quats[6:])).as_quat()
+    line = np.stack([np.linspace(0, 0.15, 4), np.zeros(4), np.full(4, 0.3)], axis=1)
     return [
         (pts, non_unit, False, r"quaternion 4 is not a unit quaternion: \|q\| = 1.001"),
         (pts, nan, False, "quaternion 2 has a non-finite component y"),
         (pts, quats[:, :3], False, r"shape \(N, 4\)"),
         (pts, quats[:-1], False, "10 quaternions for 11 points"),
-        (pts, far, False, "poses 5 and 6 are 1[0-9][0-9].[0-9] deg of rotation apart.*intermediate poses"),
+        (line, _yaw_keys([0, 60, 185, 200]), False,
+         "poses 1 and 2 are 125.0 deg of rotation apart, more than 120 deg: teach intermediate poses"),
         (np.vstack([_closed_points(), _closed_points()[:1]]),
          np.vstack([tangent_twist_loop(1)[1], (Rotation.from_quat(tangent_twist_loop(1)[1][0])
                                                * Rotation.from_rotvec([0.1, 0, 0])).as_quat()]), True,
@@ -310,6 +314,13 @@ def _errors():
 def test_bad_orientations_are_rejected_with_a_clear_error(pts, quats, closed, message):
     with pytest.raises(PathError, match=message):
         Path.from_poses(pts, quats, closed=closed)
+
+
+def test_rotation_just_below_the_bound_between_poses_is_accepted():
+    line = np.stack([np.linspace(0, 0.15, 4), np.zeros(4), np.full(4, 0.3)], axis=1)
+    p = Path.from_poses(line, _yaw_keys([0, 60, 179, 200]))
+    th = np.linspace(p.theta_0, p.theta_end, 4001)
+    assert np.linalg.norm(p.quaternion_spline(th), axis=1).min() > 0.85  # measured 0.91
 
 
 def test_closed_path_repeating_its_first_pose_is_accepted():
