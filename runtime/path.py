@@ -206,7 +206,7 @@ def _check_quaternions(quaternions, n_points, n_kept, closed):
     pairs = [(i, i + 1) for i in range(len(Q) - 1)] + ([(len(Q) - 1, 0)] if closed else [])
     for i, j in pairs:
         angle = np.degrees(_key_angle(Q[i], Q[j]))
-        if angle > MAX_KEY_ANGLE:
+        if angle > MAX_KEY_ANGLE * (1 + 1e-9):  # 120 deg itself, up to rounding, is allowed
             raise PathError(f"path poses {i} and {j} are {angle:.1f} deg of rotation apart, more than "
                             f"{MAX_KEY_ANGLE:g} deg: teach intermediate poses between them")
     return Q

@@ -224,6 +224,22 @@ def test_closed_loop_turning_about_the_tangent_is_smooth(turns, sign):
     assert np.abs(q_end - sign * q_start).max() < 1e-9
 
 
+@pytest.mark.parametrize("n", [4, 8, 9, 12, 16, 17])
+def test_anti_periodic_spline_is_accurate_for_even_and_odd_pose_counts(n):
+    """A tool that turns with the tangent of a circle (yaw = polar angle) closes on -q_0: the
+    anti-periodic quaternion spline is well-posed for even and odd counts (midpoint knots) and
+    converges to the exact yaw like the position spline does to the circle."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.stack([0.05 * np.cos(a), 0.05 * np.sin(a), 0.1 + 0 * a], axis=1)
+    p = Path.from_poses(pts, Rotation.from_euler("z", a[:, None]).as_quat(), closed=True)
+    th = np.linspace(p.theta_0, p.theta_end, 4000)
+    R, pos = p.orientation(th), p.evaluate(th)
+    err = np.abs(np.angle(np.exp(1j * (np.arctan2(R[:, 1, 0], R[:, 0, 0]) - np.arctan2(pos[:, 1], pos[:, 0]))))).max()
+    bound = {4: 1e-2, 8: 2e-4, 9: 1e-4, 12: 2e-5, 16: 5e-6, 17: 5e-6}[n]  # measured 4.3e-3 ... 1.4e-6 rad
+    assert err < bound
+    assert np.abs(p.quaternion_spline(p.theta_end - 1e-12) + p.quaternion_spline(p.theta_0)).max() < 1e-9
+
+
 # -- rotational error primitives ------------------------------------------------------------------
 def _random_rotations(rng, n, max_deg=179.0):
     axis = rng.normal(size=(n, 3))
