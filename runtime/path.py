@@ -392,6 +392,7 @@ class Path:
                                 f"poses is too large for their spacing: teach intermediate poses")
 
     def _quat_segment_eval(self, s, t, der):
+        """der-th derivative of the quaternion polynomial of segment(s) s at local coordinates t."""
         t = np.asarray(t, dtype=float)
         out = np.zeros(t.shape + (4,))
         for j in range(der, 5):
@@ -403,11 +404,7 @@ class Path:
         if not self.has_orientation:
             raise PathError("the path has no orientation: build it with Path.from_poses")
         s, th = self.segment_of(theta)
-        t = th - self.knots[s]
-        out = np.zeros(np.shape(th) + (4,))
-        for j in range(der, 5):
-            out += (_falling(j, der) * t ** (j - der))[..., None] * self.quat_coeffs[s, :, j]
-        return out
+        return self._quat_segment_eval(s, th - self.knots[s], der)
 
     def orientation(self, theta, as_quat: bool = False) -> np.ndarray:
         """sigma_R(theta): rotation matrices (..., 3, 3), or the unit quaternions (..., 4)

@@ -77,9 +77,9 @@ def _lookup_function():
     th = ca.MX.sym("theta")
     knots, _, coeffs, info = sp.table_symbols()
     pq = op.quat_table_symbol()
-    idx, _, ths = sp.lookup_segment(sp.wrap_theta(th, info), knots, coeffs, info)
-    c_r = op.lookup_quat(idx, pq)
     thw = sp.wrap_theta(th, info)
+    idx, _, ths = sp.lookup_segment(thw, knots, coeffs, info)
+    c_r = op.lookup_quat(idx, pq)
     return ca.Function("lookup", [th, knots, coeffs, info, pq], [op.sigma_R(c_r, ths, thw), op.omega_sigma(c_r, ths, thw)])
 
 
@@ -176,7 +176,7 @@ def test_gimbal_lock_and_yaw_wrap_path_is_smooth():
     # the samples really cross the ZYX representation's singularities: its angles jump
     eul = np.degrees(Rotation.from_matrix(R).as_euler("ZYX"))
     assert np.abs(np.diff(eul, axis=0)).max() > 170
-    assert np.abs(eul[:, 1]).max() > 89.9
+    assert eul[:, 1].max() > 89.9 and eul[:, 1].min() < -89.9
     # the path does not: bounded rate, no jumps in R or omega over dense samples
     speed = np.linalg.norm(w, axis=1)
     keys = Rotation.from_quat(quats)
@@ -385,6 +385,9 @@ def test_quaternion_table_layout():
     s = int(np.searchsorted(p.knots, x) - 1)
     q = op.segment_quaternion(ca.DM(t["path_quat"][20 * s: 20 * s + 20]), p.knots[s], x)
     assert np.allclose(np.array(ca.evalf(q)).ravel(), p.quaternion_spline(x), rtol=0, atol=1e-15)
+    h = 1e-6  # the numpy derivative of the raw spline against a central difference
+    fd = (p.quaternion_spline(x + h) - p.quaternion_spline(x - h)) / (2 * h)
+    assert np.abs(fd - p.quaternion_spline(x, 1)).max() < 1e-7
     _, pos, R = p.sample_poses(5)
     assert pos.shape == (5, 3) and R.shape == (5, 3, 3)
 
