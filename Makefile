@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PFCGEN := $(VENV)/bin/pfcgen
 OUT    ?= out
-ROBOTS ?= delta
+ROBOTS ?= delta ur5
 ROBOT_ARGS := $(foreach r,$(ROBOTS),--robot $(r))
 LIBS   := $(foreach r,$(ROBOTS),generated/$(r)/libpfcgen_$(r).so)
 

@@ -5,6 +5,7 @@ import casadi as ca
 
 from .frame import e_perp_prime
 from .model import Model
+from .orientation_path import quat_vec, rotation_angle, sigma_R
 from .projection import theta_star_dot
 from .transversal import path_coordinates
 
@@ -15,32 +16,73 @@ def J_hat_of(model: Model, E):
     return L @ model.J
 
 
-def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext):
+def rotational_output(model: Model, c_r, theta_s, theta_star):
+    """(21') zeta1 = 2 eps(sigma_R(theta*)^T R_e(q)): the local orientation error of the tool
+    against the path's orientation at theta*, the vector part of the quaternion of R_de
+    (about the rotation angle times its axis for small errors, in the path frame sigma_R).
+    It replaces the minimal y_r of (21): no representation singularity below 180 degrees of
+    error, whatever the taught orientation. A function of q (theta* = theta*(q) by (9))."""
+    R_de = sigma_R(c_r, theta_s, theta_star).T @ model.R
+    return 2 * quat_vec(R_de), rotation_angle(R_de)
+
+
+def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=None):
     """(30): tau = n - tau_ext + D J_hat^-1 (v - J_hat-dot dq).
 
     theta_star and e_perp are symbols; J_hat-dot dq is the time derivative of
     J_hat(q, theta*, e_perp) dq along the motion with ddq = 0, through q (dq),
     theta* (theta-dot* of (14)) and e_perp (e_perp-dot = e_perp' theta-dot*, (7)),
     all by CasADi's jtimes.
+
+    With a tool rotation (model.R, m_r = 3) the rotational rows are zeta2 = zeta1-dot (22'),
+    the time derivative of (21') through q and theta* (theta-dot* of (14)); J_hat (25') is
+    then d(J_hat dq)/d(dq), square since theta-dot* is linear in dq.
     """
     y_t = model.h[: model.m_t]
     coords = path_coordinates(y_t, c, theta_s, theta_star, e_perp)
-    J_hat = J_hat_of(model, coords["E"])
-    Jhat_dq = J_hat @ model.dq  # = [eta2, xi2, xi4, dy_r] by (16), (19), (20), (22)
     dy_t = (model.J @ model.dq)[: model.m_t]
     dtheta = theta_star_dot(y_t, dy_t, c, theta_s, theta_star)  # (14)
     de_perp = e_perp_prime(e_perp, c, theta_s, theta_star) * dtheta  # (7)
+    rot = {}
+    if model.R is None:
+        J_hat = J_hat_of(model, coords["E"])
+        Jhat_dq = J_hat @ model.dq  # = [eta2, xi2, xi4, dy_r] by (16), (19), (20), (22)
+    else:
+        zeta, angle = rotational_output(model, c_r, theta_s, theta_star)  # (21')
+        dzeta = model.time_derivative(zeta, extra=[(theta_star, dtheta)])  # (22')
+        Jhat_dq = ca.vertcat(coords["E"] @ dy_t, dzeta)  # [eta2, xi2, xi4, zeta2]
+        J_hat = ca.jacobian(Jhat_dq, model.dq)  # (25')
+        rot = {"zeta": zeta, "rot_error": angle}
     Jhat_dot_dq = model.time_derivative(Jhat_dq, extra=[(theta_star, dtheta), (e_perp, de_perp)])
     tau = model.n - tau_ext + model.D @ ca.solve(J_hat, v - Jhat_dot_dq)  # (30)
     return {
         "tau": tau, "J_hat": J_hat, "Jhat_dq": Jhat_dq, "Jhat_dot_dq": Jhat_dot_dq,
-        "theta_dot": dtheta, "de_perp": de_perp, **coords,
+        "theta_dot": dtheta, "de_perp": de_perp, **coords, **rot,
     }
 
 
 def hadamard_ratio(A):
     """|det A| / prod of row norms: 1 for orthogonal rows, 0 for a singular matrix."""
+    if A.shape[0] > 3:
+        return hadamard_ratio_gram_schmidt(A)
     prod = 1
     for i in range(A.shape[0]):
         prod = prod * ca.norm_2(A[i, :].T)
     return ca.fabs(ca.det(A)) / ca.fmax(prod, 1e-300)
+
+
+def hadamard_ratio_gram_schmidt(A):
+    """The same ratio for larger matrices without a cofactor determinant (n! terms): |det A| is
+    the product of the norms of the rows after Gram-Schmidt, so the ratio is the product of
+    ||r_i^perp|| / ||r_i|| over the rows, each factor in [0, 1]. O(n^3) operations."""
+    basis, ratio = [], 1
+    for i in range(A.shape[0]):
+        r = A[i, :].T
+        nrm = ca.norm_2(r)
+        u = r / ca.fmax(nrm, 1e-300)  # scale-free: rows may carry other units (m/s, rad/s)
+        for b in basis:
+            u = u - ca.dot(b, u) * b
+        k = ca.norm_2(u)
+        ratio = ratio * k
+        basis.append(u / ca.fmax(k, 1e-300))
+    return ratio

@@ -24,6 +24,7 @@ from . import plant, reference, step
 from .frame import e_perp_prime
 from .layout import CASADI_INT, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS, STATUS_BITS, fault_mask
 from .robots import RobotSpec, get_robot
+from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .spline_path import N_COEF, lookup_segment, sigma_derivatives, table_symbols
 from .feedback_law import feedback_law
 
@@ -58,14 +59,25 @@ def path_functions(model, prefix=""):
                             ["sigma", "dsigma", "ddsigma", "dddsigma"])
     e_perp = ca.SX.sym("e_perp", 3)
     v0 = ca.SX.zeros(model.m)
-    law = feedback_law(model, c_s, ths_s, th_s, e_perp, v0, ca.SX.zeros(model.m))
+    rot = model.R is not None
+    c_r = ca.SX.sym("c_r", N_COEF_R)
+    law = feedback_law(model, c_s, ths_s, th_s, e_perp, v0, ca.SX.zeros(model.m), c_r if rot else None)
     de = e_perp_prime(e_perp, c_s, ths_s, th_s)
-    jseg = function("pfc_jhat_segment", [model.q, model.dq, th_s, e_perp, c_s, ths_s],
+    seg_in = [model.q, model.dq, th_s, e_perp, c_s, ths_s] + ([c_r] if rot else [])
+    jseg = function("pfc_jhat_segment", seg_in,
                        [model.resolve(law[k]) for k in ("J_hat", "Jhat_dq", "Jhat_dot_dq", "theta_dot")] + [de])
     q, dq, e_p = ca.MX.sym("q", model.m), ca.MX.sym("dq", model.m), ca.MX.sym("e_perp", 3)
-    outs = jseg(q, dq, theta, e_p, c, ths)
-    jhat = function(prefix + "pfc_jhat", [q, dq, theta, e_p, knots, coeffs, p_info], outs,
-                       ["q", "dq", "theta", "e_perp", "path_knots", "path_coeffs", "path_info"],
+    ins = [q, dq, theta, e_p, knots, coeffs, p_info]
+    names = ["q", "dq", "theta", "e_perp", "path_knots", "path_coeffs", "path_info"]
+    args = [q, dq, theta, e_p, c, ths]
+    if rot:
+        path_quat = quat_table_symbol(ca.MX)
+        idx, _, _ = lookup_segment(theta, knots, coeffs, p_info)
+        args.append(lookup_quat(idx, path_quat))
+        ins.append(path_quat)
+        names.append("path_quat")
+    outs = jseg(*args)
+    jhat = function(prefix + "pfc_jhat", ins, outs, names,
                        ["J_hat", "Jhat_dq", "Jhat_dot_dq", "theta_dot", "de_perp_dtheta"])
     return [path_eval, jhat]
 
@@ -181,7 +193,32 @@ ARG_DOC = {
     "e_perp": ("-", "first normal of the frame (46)"), "J_hat": ("-", "J_hat = L J (25), column-major"),
     "Jhat_dq": ("m/s", "J_hat dq"), "Jhat_dot_dq": ("m/s^2", "dJ_hat/dt dq"),
     "theta_dot": ("m/s", "d theta* / dt"), "de_perp_dtheta": ("1/m", "d e_perp / d theta (46)"),
+    "R": ("-", "tool rotation (world <- tool), column-major"),
+    "path_quat": ("-", "orientation table, see above (m_r = 3)"),
 }
+
+
+def robot_arg_doc(spec: RobotSpec) -> dict:
+    """ARG_DOC with the robot's own units and words for the joint-space arguments."""
+    u = spec.units
+    doc = dict(ARG_DOC)
+    if spec.family != "delta":
+        doc.update({
+            "q": (u["q"], "joint positions (in the order of the meta's joints)"), "dq": (u["dq"], "joint velocities"),
+            "tau": (u["tau"], "joint torques"), "ddq": (u["dq"] + "/s", "joint accelerations (1a)"),
+            "f_meas": ("N, N m", "force/torque sensor reading [f; mu] in the sensor (tool) frame"),
+            "f_ext": ("N, N m", "external wrench [f; mu] at the tool origin, world axes"),
+            "f_sensor": ("N, N m", "sensor reading (low-pass state), sensor frame"),
+            "f_sensor_next": ("N, N m", "f_sensor after dt"), "f_noise": ("N, N m", "sensor noise added during dt"),
+            "f_contact": ("N, N m", "contact wrench of the plate at the tool origin, world axes"),
+            "y": ("m", "tool position"), "J": ("-", "Jacobian [linear; angular] in world axes, column-major"),
+            "D": ("kg m^2", "mass matrix M(q) (1a), column-major"),
+            "n": ("N m", "Coriolis, centrifugal, gravity and friction torques (1a)"),
+            "Jdot_dq": ("m/s^2, rad/s^2", "dJ/dt dq"), "J_hat": ("-", "J_hat (25'), column-major"),
+            "Jhat_dq": ("-", "J_hat dq = [eta2, xi2, xi4, zeta2]"), "Jhat_dot_dq": ("-", "dJ_hat/dt dq"),
+            "p_contact": ("-", "plate, tool face, payload and sensor, layout p_contact (PFC_CONTACT_*)"),
+        })
+    return doc
 
 
 def header(spec: RobotSpec, functions):
@@ -197,7 +234,7 @@ def header(spec: RobotSpec, functions):
         for kind, n, names, s1, s2 in (("in ", f.n_in(), f.name_in, f.size1_in, f.size2_in),
                                        ("out", f.n_out(), f.name_out, f.size1_out, f.size2_out)):
             for i in range(n):
-                unit, what = ARG_DOC.get(names(i), ("", ""))
+                unit, what = robot_arg_doc(spec).get(names(i), ("", ""))
                 arg = f"{names(i)} [{s1(i)}x{s2(i)}]"
                 fun_doc.append(f" *     {kind} {arg:22s} {unit:7s} {what}".rstrip())
         fun_doc.append(" * )")
@@ -229,6 +266,10 @@ def header(spec: RobotSpec, functions):
         f" *   path_arclen [{P}NSEG_MAX+1]  arc length from theta_0 to each knot",
         f" *   path_coeffs [15*{P}NSEG_MAX] path_coeffs[15*s + 5*axis + j] = coefficient of",
         " *                                 (theta - theta_s)^j of axis (x, y, z) in segment s (47b)",
+        *([f" *   path_quat   [20*{P}NSEG_MAX] path_quat[20*s + 5*c + j] = coefficient of (theta - theta_s)^j",
+           " *                                 of quaternion component c (x, y, z, w) in segment s; sigma_R is",
+           " *                                 the rotation of the normalised quaternion (m_r = 3)"]
+          if spec.model.R is not None else []),
         " *",
         " * Vector layouts (offsets are also #defined below):",
         *doc,

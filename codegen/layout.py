@@ -130,7 +130,7 @@ def reference_layout(m_r: int = 0) -> Layout:
     return Layout("ref", entries)
 
 
-def control_layout(m_r: int = 0) -> Layout:
+def control_layout(m_r: int = 0, tau_max=400.0) -> Layout:
     """Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults."""
     entries = [
         Entry("Ts", 1, 1e-3, "s", "sampling time"),
@@ -141,7 +141,8 @@ def control_layout(m_r: int = 0) -> Layout:
         Entry("d_d", 3, (300.0, 122.47448713915891, 122.47448713915891), "N s/m",
               "d^d = 2 zeta sqrt(m k) with zeta = 5, Table II"),
         Entry("k_d", 3, (3000.0, 500.0, 500.0), "N/m", "k_par^d, k_perp^d, k_perp2^d, Table II"),
-        Entry("tau_max", 1, 400.0, "N", "drive force limit; the output is saturated to +-tau_max"),
+        Entry("tau_max", len(tau_max) if isinstance(tau_max, tuple) else 1, tau_max, "N (N m)",
+              "drive force (torque) limit, one or one per drive; the output is saturated to +-tau_max"),
         Entry("alpha_max", 1, 0.9, "-", "feasible neighbourhood alpha < alpha_max < 1 (12)"),
         Entry("newton_tol", 1, 1e-10, "path parameter", "Newton (37) converged when |step| < newton_tol"),
         Entry("theta_step_max", 1, 0.02, "path parameter", "largest Newton step per iteration"),
@@ -250,6 +251,7 @@ class Layouts:
     """Every vector layout of one robot's generated code, sized from m_t = 3 and m_r."""
 
     m_r: int = 0
+    tau_max: tuple[float, ...] | float = 400.0  # one limit, or one per drive (an arm's URDF efforts)
     state: Layout = field(init=False)
     ref: Layout = field(init=False)
     ctrl: Layout = field(init=False)
@@ -259,6 +261,6 @@ class Layouts:
     def __post_init__(self):
         self.state = state_layout(self.m_r)
         self.ref = reference_layout(self.m_r)
-        self.ctrl = control_layout(self.m_r)
+        self.ctrl = control_layout(self.m_r, self.tau_max)
         self.diag = diag_layout(self.m_r)
         self.path_info = PATH_INFO

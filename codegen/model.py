@@ -37,6 +37,8 @@ class Model:
     valid: ca.SX  # >= 0 where h(q) is defined (e.g. a discriminant)
     m_t: int = 3
     R: ca.SX | None = None  # tool rotation (world <- tool), m_r = 3 only
+    g: ca.SX | None = None  # gravity magnitude (an entry of params), for the sensor's payload weight
+    layouts: object = None  # the robot's Layouts (set by its RobotSpec; sized from m_r otherwise)
 
     @property
     def m(self) -> int:

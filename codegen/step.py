@@ -12,12 +12,13 @@ import casadi as ca
 
 from .functions import function
 
-from . import frame, impedance
+from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
 from .layout import (ARC_GAUSS_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
                      NEWTON_ITERS, NSEG_MAX, Layouts, status_bit)
 from .model import Model
+from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
 from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_derivatives,
                           table_symbols, wrap_theta)
@@ -31,6 +32,11 @@ def is_finite(x):
     for i in range(x.numel()):
         ok = ca.logic_and(ok, ca.fabs(x[i]) <= BIG)
     return ok
+
+
+def layouts_of(model: Model) -> Layouts:
+    """The model's layouts (its RobotSpec sets them, e.g. per-joint torque limits), else by m_r."""
+    return model.layouts if model.layouts is not None else Layouts(model.m_r)
 
 
 def f_size(model: Model) -> int:
@@ -49,7 +55,7 @@ def _bit(cond, name):
 
 def step_inputs(kind, model: Model):
     """The measured and carried inputs of a control step: q, dq, f_meas, x, ref, p_ctrl, p_robot."""
-    L = Layouts(model.m_r)
+    L = layouts_of(model)
     STATE, REFERENCE, CONTROL = L.state, L.ref, L.ctrl
     return (kind.sym("q", model.m), kind.sym("dq", model.m), kind.sym("f_meas", f_size(model)),
             kind.sym("x", STATE.size), kind.sym("ref", REFERENCE.size), kind.sym("p_ctrl", CONTROL.size),
@@ -58,7 +64,7 @@ def step_inputs(kind, model: Model):
 
 def sanitize_function(model: Model):
     """Replace non-finite inputs by safe values and report which ones were bad."""
-    L = Layouts(model.m_r)
+    L = layouts_of(model)
     STATE, REFERENCE, CONTROL = L.state, L.ref, L.ctrl
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.SX, model)
     q_nom, p_ctrl_nom, p_robot_nom = ca.SX.sym("q_nom", model.m), ca.DM(CONTROL.nominal()), ca.SX.sym("p_robot_nom", model.params.numel())
@@ -95,16 +101,17 @@ def newton_function():
 def law_function(model: Model, frenet: bool = False):
     """pfc_law: everything after theta* is known, as one SX function. frenet=True builds the
     baseline with the Frenet-Serret normal instead of the parallel transport frame (Sec. I)."""
-    L = Layouts(model.m_r)
+    L = layouts_of(model)
     STATE, REFERENCE, CONTROL, DIAG = L.state, L.ref, L.ctrl, L.diag
     q, dq, p_robot = model.q, model.dq, model.params
     m, mt = model.m, model.m_t
-    f_meas = ca.SX.sym("f_meas", mt)
+    f_meas = ca.SX.sym("f_meas", f_size(model))
     x = ca.SX.sym("x", STATE.size)
     ref = ca.SX.sym("ref", REFERENCE.size)
     p = ca.SX.sym("p_ctrl", CONTROL.size)
     theta = ca.SX.sym("theta_star")
     c = ca.SX.sym("c", N_COEF)
+    c_r = ca.SX.sym("c_r", N_COEF_R)  # the orientation's segment (m_r = 3 only)
     ths = ca.SX.sym("theta_s")
     s_prev, s_k = ca.SX.sym("s_prev"), ca.SX.sym("s_k")  # (13) at theta*_{k-1} and theta*_k, from the table
     _, _, _, p_info = table_symbols(ca.SX)
@@ -127,8 +134,14 @@ def law_function(model: Model, frenet: bool = False):
     # feedback law (30) with e_perp and v as symbols (differentiation needs e_perp free)
     e_perp_sym = ca.SX.sym("e_perp", 3)
     v_sym = ca.SX.sym("v", m)
-    tau_ext = model.J[:mt, :].T @ f_meas  # tau_ext = J^T tau_y
-    law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext)
+    rot = model.R is not None
+    if rot:  # wrench sensor at the tool: (30) takes the whole measured wrench, (35) the contact's
+        w_raw, w_contact = rotational.sensor_wrench(model.R, f_meas, P("payload_mass"), P("payload_com"),
+                                                    model.g)
+        tau_ext, tau_ext_contact = model.J.T @ w_raw, model.J.T @ w_contact
+    else:
+        tau_ext = model.J[:mt, :].T @ f_meas  # tau_ext = J^T tau_y
+    law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext, c_r if rot else None)
 
     # (38) with the exact increment: the rectangle rule (theta*_k - theta*_{k-1}) ||sigma_t'(theta*_k)||
     # drifts against the arc length; s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta]
@@ -141,8 +154,12 @@ def law_function(model: Model, frenet: bool = False):
 
     y_hat = ca.vertcat(eta1, law["xi1"], law["xi3"])
     dy_hat = law["Jhat_dq"][:3]  # eta2 (16), xi2 (19), xi4 (20)
-    f_proj = ca.vertcat(ca.dot(law["e_par"], f_meas) / law["beta"],  # (34) E^-T tau_y
-                        ca.dot(e_perp_sym, f_meas), ca.dot(law["e_perp2"], f_meas))
+    if rot:  # (34) J_hat^-T tau_ext of the contact wrench: forces along the frame, torques tau_r
+        f_all = ca.solve(law["J_hat"].T, tau_ext_contact)
+        f_proj, tau_r = f_all[:3], f_all[3:]
+    else:
+        f_proj = ca.vertcat(ca.dot(law["e_par"], f_meas) / law["beta"],  # (34) E^-T tau_y
+                            ca.dot(e_perp_sym, f_meas), ca.dot(law["e_perp2"], f_meas))
 
     # impedance (35): w = inner-loop reference minus desired motion, per channel
     m_d, d_d, k_d = P("m_d"), P("d_d"), P("k_d")
@@ -168,7 +185,13 @@ def law_function(model: Model, frenet: bool = False):
     inner_i = P("inner_integral") > 0.5
     v_comp = inner_loop(e, de, ddy_p, a1, a2) - ca.if_else(inner_i, a0 * z, ca.DM.zeros(3))
     v = ca.if_else(compliant, v_comp, v_pos)
-    if m > mt:  # orientation part: hold y_r (ready for m_r > 0, not used by the DELTA robot)
+    if rot:  # rotational rows of (49) / (35d) + (36) on zeta1 (21'), zeta2 (22')
+        R_ = lambda name: ca.vertcat(*[ref[REFERENCE.index(name) + i] for i in range(3)])
+        rr = rotational.rotational_rows(law["zeta"], law["Jhat_dq"][mt:], R_("zeta"), R_("dzeta"), R_("ddzeta"),
+                                        blk(x, STATE, "z_r"), blk(x, STATE, "w_r"), blk(x, STATE, "dw_r"),
+                                        tau_r, P, Ts, compliant, P("inner_integral") > 0.5)
+        v = ca.vertcat(v, rr["v_r"])
+    elif m > mt:  # minimal orientation y_r (m_r = 1, 2): hold it (the generated step serves m_r = 0, 3)
         v = ca.vertcat(v, -law["Jhat_dq"][mt:] * a2[1] - a1[1] * model.h[mt:])
 
     J_hat, alpha, e_perp2 = law["J_hat"], law["alpha"], law["e_perp2"]
@@ -196,11 +219,13 @@ def law_function(model: Model, frenet: bool = False):
     tau_safe = ca.if_else(g_ok, g_q, ca.DM.zeros(m)) - P("d_safe") * dq
     tau_cmd = ca.if_else(fault, tau_safe, tau_raw)
     tmax = P("tau_max")
+    if tmax.numel() == 1:
+        tmax = ca.repmat(tmax, m, 1)
     # NaN -> 0, beyond +-BIG -> +-tau_max, then saturation
-    tau_cmd = ca.vertcat(*[ca.if_else(ca.fabs(t) <= BIG, t, ca.if_else(t > 0, tmax, ca.if_else(t < 0, -tmax, 0.0)))
-                           for t in ca.vertsplit(tau_cmd)])
+    tau_cmd = ca.vertcat(*[ca.if_else(ca.fabs(t) <= BIG, t, ca.if_else(t > 0, tm, ca.if_else(t < 0, -tm, 0.0)))
+                           for t, tm in zip(ca.vertsplit(tau_cmd), ca.vertsplit(tmax))])
     tau = ca.fmin(ca.fmax(tau_cmd, -tmax), tmax)
-    saturated = ca.mmax(ca.fabs(tau_cmd)) > tmax
+    saturated = ca.mmax(ca.fabs(tau_cmd) - tmax) > 0
 
     th0, th1 = info(p_info, "theta_0"), info(p_info, "theta_end")
     at_end = ca.logic_and(info(p_info, "closed") < 0.5,
@@ -225,6 +250,14 @@ def law_function(model: Model, frenet: bool = False):
     hold_path = lambda new, name: ca.if_else(pos_bad, blk(x, STATE, name), new)
     x_next = ca.vertcat(hold_path(theta, "theta_star"), hold_path(e_perp, "e_perp"), hold_path(eta1, "eta1"),
                         z_next, w_next, dw_next)
+    if rot:  # the rotational integrators and impedance under the same policy as the translational
+        z_r_prev, w_r, dw_r = blk(x, STATE, "z_r"), rr["w"], rr["dw"]
+        wr_next, dwr_next = rotational.impedance_next(w_r, dw_r, tau_r, P, Ts)
+        wr_next = ca.if_else(compliant, wr_next, ca.DM.zeros(3))
+        dwr_next = ca.if_else(compliant, dwr_next, ca.DM.zeros(3))
+        zr_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
+                             ca.if_else(hold, z_r_prev, rr["z"]))
+        x_next = ca.vertcat(x_next, zr_next, ca.if_else(fault, w_r, wr_next), ca.if_else(fault, dw_r, dwr_next))
     x_next = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
 
     status = (flags_in + _bit(ca.logic_not(fk_ok), "FK_NO_SOLUTION") + _bit(singular, "SINGULAR")
@@ -238,6 +271,9 @@ def law_function(model: Model, frenet: bool = False):
         "e_perp2": e_perp2, "hadamard": had, "newton_step": newton_step, "status": status,
         "e_perp": e_perp_sym, "de_perp": de_perp,
     }
+    if rot:
+        diag.update({"zeta": law["zeta"], "dzeta": law["Jhat_dq"][mt:], "zeta_p": rr["zeta_p"], "f_proj_r": tau_r,
+                     "v_r": rr["v_r"], "rot_error": law["rot_error"]})
     diag_vec = ca.vertcat(*[diag[n] for n in DIAG.names()])
     diag_vec = ca.vertcat(*[ca.if_else(ca.fabs(diag_vec[i]) <= BIG, diag_vec[i], 0.0) for i in range(DIAG.size)])
     assert diag_vec.numel() == DIAG.size
@@ -249,6 +285,8 @@ def law_function(model: Model, frenet: bool = False):
     ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
              "s_prev", "s_k", "path_info", "newton_step", "flags_in"]
+    if rot:
+        ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
                     ["tau", "x_next", "diag"])
 
@@ -256,7 +294,7 @@ def law_function(model: Model, frenet: bool = False):
 def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
     """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
     separate entry point so that the production step does not evaluate the baseline)."""
-    L = Layouts(model.m_r)
+    L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
     sanitize = sanitize_function(model)
     output = output_function(model)
@@ -264,6 +302,8 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
     law = law_function(model, frenet)
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    rot = model.R is not None
+    path_quat = quat_table_symbol(ca.MX) if rot else None
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
     y_t, _ = output(qs)
@@ -279,13 +319,17 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
         theta, step = newton(y_t, c, ths, theta, p_info, step_max)
     idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s_k = arc(c, ths, arclen[idx], theta)
-    tau, x_next, diag = law(qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags)
-    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"),
-                    [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info],
-                       [tau, x_next, diag],
-                       ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen",
-                        "path_coeffs", "path_info"],
-                       ["tau", "x_next", "diag"])
+    law_args = [qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags]
+    ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
+    names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
+             "path_info"]
+    if rot:  # the orientation's segment: same knots, same index as the position's
+        law_args.append(lookup_quat(idx, path_quat))
+        ins.append(path_quat)
+        names.append("path_quat")
+    tau, x_next, diag = law(*law_args)
+    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, [tau, x_next, diag], names,
+                    ["tau", "x_next", "diag"])
 
 
 def _gauss_legendre(n):
@@ -315,7 +359,7 @@ def arc_length_function():
 def init_function(model: Model, prefix: str = ""):
     """pfc_init: global projection by evenly spread samples (V-B 1), Newton refinement,
     initial e_perp from e_ref (39), eta1 from the arc-length table; returns x_0."""
-    L = Layouts(model.m_r)
+    L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
     # global search: a serial loop over the segments (mapaccum), samples inside each
     acc = ca.SX.sym("acc", 2)  # (best squared distance, best theta)

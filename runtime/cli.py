@@ -59,12 +59,44 @@ def _cmd_build(args):
     return 0
 
 
+def _arm_info(args):
+    from .robot import load_robot
+
+    robot = load_robot(args.robot)
+    m = robot.meta
+    info = {
+        "robot": args.robot, "family": robot.family, "description": m["description"],
+        "m": m["robot"]["m"], "m_t": m["robot"]["m_t"], "m_r": m["robot"]["m_r"], "units": m["robot"]["units"],
+        "urdf": m["urdf"], "base": m["base"], "tool": m["tool"],
+        "joints": m["joints"], "nominal_q": m["robot"]["nominal_q"],
+        "parameters": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in robot.layout.as_dict(robot.p).items()},
+        "parameter_units": {e: robot.layout.entries[e]["unit"] for e in robot.layout.names()},
+        "workspace": robot.workspace(),
+        "nseg_max": m["nseg_max"], "newton_iters": m["newton_iters"], "casadi_version": m["casadi_version"],
+        "functions": sorted(m["functions"]),
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{args.robot}: {info['description']}; m = {info['m']} (m_t = 3, m_r = {info['m_r']})")
+    print(f"tool frame {info['tool']}, base {info['base']}")
+    for j in info["joints"]:
+        print(f"  {j['name']:24s} {j['type']:10s} [{j['lower']:8.4f}, {j['upper']:8.4f}]  "
+              f"velocity {j.get('velocity', float('nan')):g}, effort {j.get('effort', float('nan')):g}")
+    ws = info["workspace"]
+    print(f"workspace (sampled, {ws['samples']} configurations): tool at {ws['distance_from_base'][0]:.3f}-"
+          f"{ws['distance_from_base'][1]:.3f} m from the base, z in [{ws['z'][0]:.3f}, {ws['z'][1]:.3f}] m")
+    return 0
+
+
 def _cmd_info(args):
-    from .library import meta
+    from .library import load, meta
     from .robot import DeltaRobot
 
-    robot = DeltaRobot()
-    m = meta()
+    if load(args.robot).family != "delta":
+        return _arm_info(args)
+    robot = DeltaRobot(args.robot)
+    m = meta(args.robot)
     info = {
         "robot": "DELTA robot with three linear drives (Sec. V-A)",
         "geometry": {k: v["value"] for k, v in m["geometry"].items()},
@@ -96,7 +128,7 @@ def _cmd_simulate(args):
     from .simulate import EXPERIMENTS, Simulation, summary
 
     cfg = cfgmod.load(args.config) if args.config else {}
-    sim = Simulation(cfg, args.experiment, progress=not args.quiet)
+    sim = Simulation(cfg, args.experiment, progress=not args.quiet, robot=args.robot)
     log = sim.run()
     if args.out:
         out = FsPath(args.out)
@@ -108,7 +140,7 @@ def _cmd_simulate(args):
 
         files = plots.figures(args.experiment, log, args.plot)
     s = summary(log)
-    s.update({"experiment": args.experiment, "log": args.out, "plots": [str(f) for f in files]})
+    s.update({"robot": args.robot, "experiment": args.experiment, "log": args.out, "plots": [str(f) for f in files]})
     if args.json:
         print(json.dumps(s, indent=2))
     else:
@@ -122,7 +154,8 @@ def _cmd_simulate(args):
 
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pfcgen", description="CasADi-generated path following and compliance "
-                                 "control (Bischof, Glueck, Kugi) for a DELTA robot with linear drives")
+                                 "control (Bischof, Glueck, Kugi) for fully actuated robots: the paper's DELTA "
+                                 "robot and serial arms from URDF")
     sub = ap.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="derive everything with CasADi and write C into generated/")
     g.add_argument("--out", help="output folder (default: $PFCGEN_GENERATED, a checkout's generated/, "
@@ -140,6 +173,7 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_build)
     i = sub.add_parser("info", help="robot parameters and workspace")
     i.add_argument("--json", action="store_true", help="print JSON")
+    i.add_argument("--robot", default="delta", help="a generated robot (default: delta)")
     i.set_defaults(func=_cmd_info)
     s = sub.add_parser("simulate", help="run one of the paper's experiments in closed loop")
     s.add_argument("experiment", choices=["free-space", "compliance"])
@@ -148,6 +182,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--robot", default="delta", help="a generated robot (default: delta; e.g. ur5)")
     s.set_defaults(func=_cmd_simulate)
     for module in PLUGIN_COMMANDS:  # further subcommands, each module defines add_parser(sub)
         try:

@@ -71,17 +71,41 @@ def _nonneg(v):
 
 _nonneg.__doc__ = "a non-negative number"
 
+
+def _quats(v):
+    return isinstance(v, list) and all(_vec(4)(p) for p in v)
+
+
+_quats.__doc__ = "a list of [x, y, z, w] unit quaternions (scalar last)"
+
+
+def _engine(v):
+    return v in ("generated", "mujoco")
+
+
+_engine.__doc__ = '"generated" or "mujoco"'
+
+
+def _num_or_vec(v):
+    return _num(v) or (isinstance(v, list) and len(v) > 0 and all(_num(x) for x in v))
+
+
+_num_or_vec.__doc__ = "a number or a list of numbers (one per joint)"
+
 SCHEMA = {
-    "path": {"points": _points, "closed": _bool},
+    "path": {"points": _points, "closed": _bool, "orientations": _quats},
     "reference": {"start": _number, "end": _number, "v_max": _positive, "t_acc": _positive, "t_start": _nonneg},
-    "initial": {"offset": _vec(3), "velocity": _nonneg},
-    "gains": {"a_eta": _vec(3), "a_xi": _vec(3)},
-    "plant": {"mass_error": _number, "stiction": _bool},
+    "initial": {"offset": _vec(3), "velocity": _nonneg, "rotation_offset": _vec(3)},
+    "gains": {"a_eta": _vec(3), "a_xi": _vec(3), "a_r": _vec(3)},
+    "plant": {"mass_error": _number, "stiction": _bool, "engine": _engine, "d_visc": _num_or_vec,
+              "f_coulomb": _num_or_vec},
     "simulation": {"duration": _positive, "Ts": _positive},
-    "control": {"mode": _mode, "tau_max": _positive, "alpha_max": _positive, "frame": _frame},
-    "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3)},
+    "control": {"mode": _mode, "tau_max": _num_or_vec, "alpha_max": _positive, "frame": _frame},
+    "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3),
+                  "m_r": _vec(3), "k_r": _vec(3), "d_r": _vec(3), "zeta_r": _positive},
     "workpiece": {"displacement": _vec(3), "r_ball": _positive, "r_groove": _positive, "k_shell": _positive,
-                  "d_shell": _nonneg, "mu": _nonneg},
+                  "d_shell": _nonneg, "mu": _nonneg, "tilt": _vec(3), "r_disc": _positive},
+    "payload": {"mass": _nonneg, "com": _vec(3), "compensate": _bool},
     "sensor": {"noise": _nonneg, "cutoff": _positive, "seed": _nonneg},
 }
 

@@ -35,21 +35,25 @@ class ControllerFaultWarning(UserWarning):
     pass
 
 
-def describe_status(word) -> str:
+def describe_status(word, robot=None) -> str:
     """'NAME (what it means), ...' for every bit set in a status word."""
-    bits = meta()["status_bits"]
-    return ", ".join(f"{n} ({bits[n]['doc']})" for n in status_names(word)) or "no status bit"
+    bits = meta(robot)["status_bits"]
+    return ", ".join(f"{n} ({bits[n]['doc']})" for n in status_names(word, robot)) or "no status bit"
 
 
 def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
     """Reject gains for which (49) or (36) is not exponentially stable, and bad impedances."""
-    for name in ("a_eta", "a_xi"):
+    for name in ("a_eta", "a_xi", "a_r"):
+        if name not in layout.entries:
+            continue
         a0, a1, a2 = p_ctrl[layout.slice(name)]
         # s^3 + a2 s^2 + a1 s + a0 is Hurwitz iff all a > 0 and a2 a1 > a0 (Routh)
         if not (a0 > 0 and a1 > 0 and a2 > 0 and a2 * a1 > a0):
             raise ControllerError(f"gains {name} = ({a0:g}, {a1:g}, {a2:g}) make (49) unstable: need all "
                                   f"{name}_j > 0 and {name}_2 * {name}_1 > {name}_0")
-    for name in ("m_d", "d_d", "k_d"):
+    for name in ("m_d", "d_d", "k_d", "m_r_d", "d_r_d", "k_r_d"):
+        if name not in layout.entries:
+            continue
         vals = p_ctrl[layout.slice(name)]
         if not np.all(vals > 0):
             raise ControllerError(f"impedance parameters {name} = {vals.tolist()} must all be positive (35)")
@@ -65,8 +69,10 @@ def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
     for name, ok, need in (("tau_max", lambda v: v > 0, "positive"), ("d_safe", lambda v: v >= 0, "non-negative"),
                            ("newton_tol", lambda v: v > 0, "positive"), ("theta_step_max", lambda v: v > 0, "positive"),
                            ("hadamard_min", lambda v: 0 <= v < 1, "in [0, 1)")):
-        if name in layout.entries and not ok(p_ctrl[layout.index(name)]):
-            raise ControllerError(f"controller parameter {name} = {p_ctrl[layout.index(name)]:g} must be {need}")
+        if name in layout.entries and not np.all(ok(p_ctrl[layout.slice(name)])):
+            vals = p_ctrl[layout.slice(name)]
+            shown = f"{vals[0]:g}" if vals.size == 1 else str(vals.tolist())
+            raise ControllerError(f"controller parameter {name} = {shown} must be {need}")
     if np.linalg.norm(p_ctrl[layout.slice("e_ref")]) == 0:
         raise ControllerError("controller parameter e_ref = [0, 0, 0] must be a non-zero direction (39)")
 
@@ -97,11 +103,12 @@ class Controller:
         self._in_fault = False
         self.steps = 0
 
-        self._init = CFunction("pfc_init")
-        self.layout = Layout("p_ctrl")
-        self.state_layout = Layout("x")
-        self.diag_layout = Layout("diag")
-        self.ref_layout = Layout("ref")
+        lib = self.lib = robot.lib
+        self._init = CFunction("pfc_init", lib)
+        self.layout = Layout("p_ctrl", lib)
+        self.state_layout = Layout("x", lib)
+        self.diag_layout = Layout("diag", lib)
+        self.ref_layout = Layout("ref", lib)
         params = dict(params)
         if "mode" in params:
             if params["mode"] not in MODES:
@@ -111,7 +118,7 @@ class Controller:
         if frame not in FRAMES:
             raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {frame!r}")
         self.frame = frame
-        self._step = CFunction(FRAMES[frame])
+        self._step = CFunction(FRAMES[frame], lib)
         try:
             p = self.layout.vector(params, "controller parameter")
         except PfcgenError as exc:
@@ -121,6 +128,12 @@ class Controller:
         s = self._step
         s.input("p_ctrl")[:] = p
         s.input("p_robot")[:] = robot.p
+        if lib.m_r and not path.has_orientation:
+            raise ControllerError(f"robot {lib.name} controls the orientation too (m_r = {lib.m_r}): "
+                                  "its path needs orientations (Path.from_poses, [path] orientations)")
+        if not lib.m_r and path.has_orientation:
+            raise ControllerError(f"robot {lib.name} has no orientation output (m_r = 0): use a path of points "
+                                  "(Path.from_points); its orientations would be ignored")
         for name, arr in path.table().items():
             s.input(name)[:] = arr
             if name in self._init.input_names:
@@ -130,7 +143,7 @@ class Controller:
         self._x, self._ref = s.input("x"), s.input("ref")
         self._tau, self._x_next, self._diag = s.output("tau"), s.output("x_next"), s.output("diag")
         self._status_i = self.diag_layout.index("status")
-        self._fault = fault_mask()
+        self._fault = lib.fault_mask
 
     @property
     def Ts(self) -> float:
@@ -143,13 +156,14 @@ class Controller:
     def reset(self, q) -> np.ndarray:
         """Global initialisation (V-B 1) at configuration q: theta*_0, e_perp_0, eta1_0."""
         q = np.asarray(q, dtype=float)
-        if q.shape != (3,) or not np.all(np.isfinite(q)):
-            raise ControllerError(f"reset needs a finite configuration q of 3 values, got {q.tolist()}")
+        if q.shape != (self.lib.m,) or not np.all(np.isfinite(q)):
+            raise ControllerError(f"reset needs a finite configuration q of {self.lib.m} values, got {q.tolist()}")
         self._init.input("q")[:] = q
         self._init()
         status = int(self._init.output("status")[0])
         if status:
-            raise ControllerError(f"initialisation failed at q = {q.tolist()}: {', '.join(status_names(status))}")
+            raise ControllerError(f"initialisation failed at q = {q.tolist()}: "
+                                  f"{', '.join(status_names(status, self.lib))}")
         self._x[:] = self._init.output("x0")
         self._diag[:] = 0.0
         return self._x
@@ -174,7 +188,7 @@ class Controller:
         if status & self._fault:
             if not self._in_fault or self.on_fault == "raise":
                 self._in_fault = True
-                self.fault_reason = f"step {self.steps}: {describe_status(status & self._fault)}"
+                self.fault_reason = f"step {self.steps}: {describe_status(status & self._fault, self.lib)}"
                 if self.on_fault == "raise":
                     raise ControllerFault(f"controller fault at {self.fault_reason}; the output is the safe "
                                           "output (gravity compensation minus damping)", status)
@@ -191,7 +205,7 @@ class Controller:
 
     def diagnostics(self) -> dict:
         d = self.diag_layout.as_dict(self._diag)
-        d["status_names"] = status_names(d["status"])
+        d["status_names"] = status_names(d["status"], self.lib)
         return d
 
     @property

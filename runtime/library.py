@@ -133,6 +133,14 @@ def load(robot: "str | RobotLibrary | None" = None) -> RobotLibrary:
     return _LOADED[key]
 
 
+def nseg_max() -> int:
+    """The compiled path-table size (the same for every robot): from any generated robot's meta."""
+    robots = generated_robots()
+    if not robots:
+        raise LibraryMissing(f"no generated robot in {generated_dir()}: run `pfcgen generate` first")
+    return int(load(DEFAULT_ROBOT if DEFAULT_ROBOT in robots else robots[0]).meta["nseg_max"])
+
+
 def meta(robot=None) -> dict:
     return load(robot).meta
 

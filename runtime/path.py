@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .library import PfcgenError, meta
+from .library import PfcgenError, nseg_max
 
 NEARLY_REPEATED = 1e-4  # consecutive points closer than this times the median chord are rejected
 REGULARITY_MIN = 1e-3  # min ||sigma'|| (chord-length parametrisation gives about 1)
@@ -265,7 +265,7 @@ class Path:
     def from_points(cls, points, closed: bool = False) -> "Path":
         P, chords = _check_points(points, closed)
         n = len(chords)
-        nmax = meta()["nseg_max"]
+        nmax = nseg_max()
         if n > nmax:
             raise PathError(f"the path has {n} segments, more than the compiled maximum of {nmax} "
                             f"(PFC_NSEG_MAX): use fewer points or regenerate with a larger NSEG_MAX")
@@ -435,7 +435,7 @@ class Path:
 
     # -- the generated code's input ----------------------------------------------------------
     def table(self) -> dict[str, np.ndarray]:
-        nmax = meta()["nseg_max"]
+        nmax = nseg_max()
         knots = np.empty(nmax + 1)
         knots[: self.n_seg + 1] = self.knots
         pad = np.arange(1, nmax - self.n_seg + 1, dtype=float)

@@ -125,6 +125,122 @@ def compliance_figures(log: dict, outdir) -> list[FsPath]:
 
 
 def figures(experiment: str, log: dict, outdir) -> list[FsPath]:
+    if "rot_error" in log:  # an arm with orientation
+        return (arm_free_space_figures if experiment == "free-space" else arm_compliance_figures)(log, outdir)
     if experiment == "free-space":
         return free_space_figures(log, outdir)
     return compliance_figures(log, outdir)
+
+
+# -- arms with orientation ------------------------------------------------------------------------
+
+def _tool_frames(ax, positions, rotations, scale, every=1, alpha=1.0, label=None):
+    """Tool frames (x red, y green, z blue) at positions with rotations."""
+    for k, (p, R) in enumerate(zip(positions[::every], rotations[::every])):
+        for i, col in enumerate(("C3", "C2", "C0")):
+            a = p + scale * R[:, i]
+            ax.plot([p[0], a[0]], [p[1], a[1]], [p[2], a[2]], color=col, lw=1.2, alpha=alpha,
+                    label=(label if (k == 0 and i == 2) else None))
+
+
+def _arm_path3d(log, title, extra=None):
+    P, Rs = log["path_samples"], log["path_rotations"]
+    size = float(np.max(P.max(axis=0) - P.min(axis=0)))
+
+    def frames(ax):
+        _tool_frames(ax, P, Rs, 0.08 * size, every=max(1, len(P) // 12), label=r"taught frames $\sigma_R$")
+        q_rows = log["tool_R"]
+        idx = np.linspace(0, len(log["y"]) - 1, len(q_rows)).astype(int)
+        _tool_frames(ax, log["y"][idx][:: 4], q_rows[:: 4], 0.05 * size, alpha=0.45, label="tool frames")
+        if extra is not None:
+            extra(ax)
+    return _path3d(log, title, extra=frames)
+
+
+def _rotational_panels(ax_err, ax_zeta, t, log):
+    ax_err.plot(t, np.degrees(log["rot_error"]), label=r"angle of $\sigma_R(\theta^*)^T R_e$")
+    ax_err.set_ylabel("rotation error / deg")
+    for i, lab in enumerate(("x", "y", "z")):
+        ax_zeta.plot(t, np.degrees(log["zeta"][:, i]), label=rf"$\zeta_{{1,{lab}}}$")
+    ax_zeta.set_ylabel(r"$\zeta_1$ / deg")
+
+
+def arm_free_space_figures(log: dict, outdir) -> list[FsPath]:
+    out = FsPath(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = _arm_path3d(log, f"Pose path following in free space, {log['robot']} (cf. Fig. 4)")
+    files = [out / "fig4_path_3d.png"]
+    fig.savefig(files[-1], dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    t = log["t"]
+    fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+    ax[0, 0].plot(t, log["eta1"], label=r"$\eta_1$")
+    ax[0, 0].plot(t, log["eta1_ref"], "--", label=r"$\eta_1^p$")
+    ax[0, 0].set_ylabel("m")
+    ax[1, 0].plot(t, 1e3 * log["xi1"], label=r"$\xi_1$")
+    ax[1, 0].plot(t, 1e3 * log["xi3"], label=r"$\xi_3$")
+    ax[1, 0].set_ylabel("mm")
+    _rotational_panels(ax[2, 0], ax[3, 0], t, log)
+    m = log["q"].shape[1]
+    for i in range(m):
+        ax[0, 1].plot(t, log["q"][:, i], label=f"$q_{i + 1}$")
+        ax[1, 1].plot(t, log["dq"][:, i], label=rf"$\dot q_{i + 1}$")
+        ax[2, 1].plot(t, log["tau"][:, i], label=rf"$\tau_{i + 1}$")
+    for i, lab in enumerate((r"$v_{r,x}$", r"$v_{r,y}$", r"$v_{r,z}$")):
+        ax[3, 1].plot(t, log["v_r"][:, i], label=lab)
+    ax[0, 1].set_ylabel("rad")
+    ax[1, 1].set_ylabel("rad/s")
+    ax[2, 1].set_ylabel("N m")
+    ax[3, 1].set_ylabel(r"rad/s$^2$")
+    files.append(_save_signals(fig, ax, f"Pose path following in free space, {log['robot']} (cf. Fig. 5)",
+                               out / "fig5_signals.png"))
+    return files
+
+
+def arm_compliance_figures(log: dict, outdir) -> list[FsPath]:
+    out = FsPath(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    n, p0 = log["plate_normal"] / np.linalg.norm(log["plate_normal"]), log["plate_point"]
+
+    def plate(ax):
+        P = log["path_samples"]
+        u = P[-1] - P[0]
+        u = u - (u @ n) * n
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        L, W = 0.6 * np.linalg.norm(P[-1] - P[0]), 0.05
+        c = p0
+        corners = np.array([c + a * L * u + b * W * w for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1))])
+        ax.plot(corners[:, 0], corners[:, 1], corners[:, 2], color="C2", lw=2, alpha=0.7,
+                label="plate (displaced, tilted)")
+
+    fig = _arm_path3d(log, f"Compliant pose path following on a plate, {log['robot']} (cf. Fig. 6)", extra=plate)
+    files = [out / "fig6_path_3d.png"]
+    fig.savefig(files[-1], dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    t = log["t"]
+    fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
+    ax[0, 0].plot(t, log["eta1_d"], "--", label=r"$\eta_1^d$")
+    ax[0, 0].plot(t, log["eta1"], label=r"$\eta_1$")
+    ax[0, 0].set_ylabel("m")
+    ax[1, 0].plot(t, 1e3 * log["xi1"], label=r"$\xi_1$")
+    ax[1, 0].plot(t, 1e3 * log["xi1_p"], "--", label=r"$\xi_1^p$")
+    ax[1, 0].plot(t, 1e3 * log["xi3"], label=r"$\xi_3$")
+    ax[1, 0].plot(t, 1e3 * log["xi3_p"], "--", label=r"$\xi_3^p$")
+    ax[1, 0].set_ylabel("mm")
+    _rotational_panels(ax[2, 0], ax[3, 0], t, log)
+    for i, lab in enumerate(("x", "y", "z")):
+        ax[3, 0].plot(t, np.degrees(log["zeta_p"][:, i]), "--", label=rf"$\zeta^p_{{1,{lab}}}$")
+    ax[0, 1].plot(t, np.linalg.norm(log["f_contact"][:, :3], axis=1), label=r"$|f_{contact}|$")
+    ax[0, 1].set_ylabel("contact force / N")
+    ax[1, 1].plot(t, np.linalg.norm(log["f_contact"][:, 3:], axis=1), label=r"$|\mu_{contact}|$ at the tool")
+    ax[1, 1].set_ylabel("contact torque / N m")
+    for i, lab in enumerate((r"$\tau_\parallel$", r"$\tau_\perp$", r"$\tau_{\perp 2}$")):
+        ax[2, 1].plot(t, log["f_proj"][:, i], label=lab)
+    ax[2, 1].set_ylabel("projected force / N")
+    for i, lab in enumerate(("x", "y", "z")):
+        ax[3, 1].plot(t, log["f_proj_r"][:, i], label=rf"$\tau_{{r,{lab}}}$")
+    ax[3, 1].set_ylabel("projected torque / N m")
+    files.append(_save_signals(fig, ax, f"Compliant pose path following, {log['robot']} (cf. Fig. 7)",
+                               out / "fig7_signals.png"))
+    return files

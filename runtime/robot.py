@@ -1,9 +1,13 @@
-"""The DELTA robot through its generated functions: kinematics, dynamics, workspace."""
+"""Robots through their generated functions: kinematics, dynamics, workspace.
+
+One class per family (the meta's `family`): DeltaRobot (Sec. V-A) and ArmRobot (serial arms
+from URDF, with a tool rotation). `load_robot(name)` picks the class. A robot object holds its
+library handle (`lib`) and its parameter vector `p`; several robots live in one process."""
 from __future__ import annotations
 
 import numpy as np
 
-from .library import CFunction, Layout, PfcgenError, meta
+from .library import CFunction, Layout, PfcgenError, load
 
 WORKSPACE_COND_MAX = 15.0
 _WORKSPACE_CACHE: dict = {}  # the workspace depends on the compiled geometry only
@@ -16,22 +20,23 @@ class WorkspaceError(PfcgenError):
 class DeltaRobot:
     """Nominal DELTA robot (Sec. V-A). `params` may override entries of p_robot by name."""
 
-    def __init__(self, **params):
-        self.layout = Layout("p_robot")
+    family = "delta"
+
+    def __init__(self, robot: str = "delta", **params):
+        self.lib = load(robot)
+        self.name = self.lib.name
+        self.m = self.lib.m
+        self.layout = Layout("p_robot", self.lib)
         self.p = self.layout.vector(params, "robot parameter")
-        self.geometry = {k: v["value"] for k, v in meta()["geometry"].items()}
-        self._fk = CFunction("fk")
-        self._ik = CFunction("ik")
-        self._J = CFunction("jacobian")
-        self._Jd = CFunction("Jdot_dq")
-        self._D = CFunction("mass_matrix")
-        self._n = CFunction("bias")
-        self._ddq = CFunction("ddq")
+        self.geometry = {k: v["value"] for k, v in self.lib.meta["geometry"].items()}
+        fn = lambda role: CFunction(role, self.lib)
+        self._fk, self._ik, self._J, self._Jd = fn("fk"), fn("ik"), fn("jacobian"), fn("Jdot_dq")
+        self._D, self._n, self._ddq = fn("mass_matrix"), fn("bias"), fn("ddq")
 
     def with_params(self, **params) -> "DeltaRobot":
         merged = self.layout.as_dict(self.p)
         merged.update(params)
-        return DeltaRobot(**merged)
+        return type(self)(self.name, **merged)
 
     def fk(self, q) -> np.ndarray:
         y, valid = self._fk.evaluate(q)
@@ -133,3 +138,169 @@ class DeltaRobot:
             ok, why = self.reachable(p)
             if not ok:
                 raise WorkspaceError(f"the path at theta = {t:.4f} ({np.round(p, 4).tolist()}) is not reachable: {why}")
+
+
+# -- serial arms ------------------------------------------------------------------------------
+
+IK_ITERS = 200  # damped least squares iterations of ArmRobot.ik (initial states only, not the loop)
+ARM_COND_MAX = 200.0  # cond(J) of the 6x6 Jacobian beyond which a pose counts as near a singularity
+
+
+def rotation_log(R) -> np.ndarray:
+    """Rotation vector of a rotation matrix (numpy; for errors in IK and logs)."""
+    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.linalg.norm(w)
+    angle = np.arctan2(s, c)
+    if s < 1e-12:
+        if c > 0:
+            return w
+        # 180 degrees: the axis from the symmetric part
+        B = (R + np.eye(3)) / 2
+        axis = B[:, np.argmax(np.diag(B))]
+        return np.pi * axis / np.linalg.norm(axis)
+    return angle * w / s
+
+
+class ArmRobot:
+    """A serial arm from URDF (family urdf_arm): q in joint space, the tool pose (y, R)."""
+
+    family = "urdf_arm"
+
+    def __init__(self, robot: str = "ur5", **params):
+        self.lib = load(robot)
+        if self.lib.family != "urdf_arm":
+            raise PfcgenError(f"robot {robot!r} is a {self.lib.family} robot, not a URDF arm")
+        self.name = self.lib.name
+        self.m = self.lib.m
+        self.meta = self.lib.meta
+        self.joints = self.meta["joints"]
+        self.tool = self.meta["tool"]
+        self.lower = np.array([j["lower"] for j in self.joints], dtype=float)
+        self.upper = np.array([j["upper"] for j in self.joints], dtype=float)
+        self.nominal_q = np.array(self.meta["robot"]["nominal_q"])
+        self.layout = Layout("p_robot", self.lib)
+        self.p = self.layout.vector(params, "robot parameter")
+        fn = lambda role: CFunction(role, self.lib)
+        self._fk, self._J, self._Jd = fn("fk"), fn("jacobian"), fn("Jdot_dq")
+        self._D, self._n, self._ddq = fn("mass_matrix"), fn("bias"), fn("ddq")
+
+    def with_params(self, **params) -> "ArmRobot":
+        merged = self.layout.as_dict(self.p)
+        merged.update(params)
+        return ArmRobot(self.name, **merged)
+
+    def _q(self, q, what="q") -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.m,) or not np.all(np.isfinite(q)):
+            raise PfcgenError(f"{what} must be {self.m} finite joint values, got {np.asarray(q).tolist()}")
+        return q
+
+    def pose(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Tool position y and rotation R (world <- tool) at q."""
+        y, R = self._fk.evaluate(self._q(q))
+        return y, R.reshape(3, 3, order="F")
+
+    def fk(self, q) -> np.ndarray:
+        return self.pose(q)[0]
+
+    def jacobian(self, q) -> np.ndarray:
+        """6 x m: [linear; angular] velocity of the tool in world axes."""
+        return self._J.evaluate(self._q(q))[0].reshape(6, self.m, order="F")
+
+    def jdot_dq(self, q, dq) -> np.ndarray:
+        return self._Jd.evaluate(self._q(q), self._q(dq, "dq"))[0]
+
+    def mass_matrix(self, q) -> np.ndarray:
+        return self._D.evaluate(self._q(q), self.p)[0].reshape(self.m, self.m, order="F")
+
+    def bias(self, q, dq) -> np.ndarray:
+        return self._n.evaluate(self._q(q), self._q(dq, "dq"), self.p)[0]
+
+    def ddq(self, q, dq, tau, f_ext=None) -> np.ndarray:
+        f_ext = np.zeros(6) if f_ext is None else f_ext
+        return self._ddq.evaluate(q, dq, tau, f_ext, self.p)[0]
+
+    def ik(self, y, R, q0=None, tol: float = 1e-12) -> np.ndarray:
+        """Joint values for the tool pose (y, R) near q0 (default: the nominal configuration):
+        damped least squares on the generated FK and Jacobian, within the joint limits.
+        Raises WorkspaceError when the pose is not reached."""
+        q = self.nominal_q.copy() if q0 is None else self._q(q0, "q0").copy()
+        y, R = np.asarray(y, dtype=float), np.asarray(R, dtype=float)
+        err = np.inf
+        for _ in range(IK_ITERS):
+            p, Rq = self.pose(q)
+            e = np.concatenate([y - p, Rq @ rotation_log(Rq.T @ R)])
+            err = np.linalg.norm(e)
+            if err < tol:
+                break
+            J = self.jacobian(q)
+            lam = 1e-6 + min(err, 0.1) ** 2
+            q = q + J.T @ np.linalg.solve(J @ J.T + lam * np.eye(6), e)
+        if not err < 1e-9:
+            raise WorkspaceError(f"the tool pose at {np.round(y, 4).tolist()} is not reachable from q = "
+                                 f"{np.round(q0 if q0 is not None else self.nominal_q, 3).tolist()} "
+                                 f"(residual {err:.2g})")
+        return q
+
+    def reachable(self, q) -> tuple[bool, str]:
+        bad = np.flatnonzero((q < self.lower) | (q > self.upper))
+        if bad.size:
+            j = self.joints[bad[0]]
+            return False, (f"joint {j['name']} = {q[bad[0]]:.4f} outside its limits "
+                           f"[{j['lower']:.4f}, {j['upper']:.4f}]")
+        c = np.linalg.cond(self.jacobian(q))
+        if not c < ARM_COND_MAX:
+            return False, f"near a singularity (cond(J) = {c:.0f} >= {ARM_COND_MAX:.0f})"
+        return True, ""
+
+    def path_joints(self, path, samples: int = 200, q0=None) -> tuple[np.ndarray, np.ndarray]:
+        """IK along the path's poses by continuation from q0: (theta, q) per sample."""
+        if not path.has_orientation:
+            raise WorkspaceError(f"robot {self.name} has m_r = 3: its path needs orientations "
+                                 "(Path.from_poses, [path] orientations)")
+        th, pts, Rs = path.sample_poses(samples)
+        q = self.ik(pts[0], Rs[0], q0)
+        out = []
+        for p, R in zip(pts, Rs):
+            q = self.ik(p, R, q)
+            out.append(q)
+        return th, np.array(out)
+
+    def check_path(self, path, samples: int = 200, q0=None) -> None:
+        """Raise WorkspaceError naming the first pose of the path that is not reachable within the
+        joint limits and away from singularities (IK by continuation along the path)."""
+        th, qs = self.path_joints(path, samples, q0)
+        for t, q in zip(th, qs):
+            ok, why = self.reachable(q)
+            if not ok:
+                raise WorkspaceError(f"the path at theta = {t:.4f} is not reachable: {why}")
+
+    def workspace(self, samples: int = 20000, seed: int = 0) -> dict:
+        """A reachable workspace estimate: tool positions of random configurations within the
+        joint limits (seeded), as a shell about the first joint's axis: radius range from the
+        z axis through the base, height range, and the share of samples near a singularity."""
+        key = (self.name, samples, seed)
+        if key not in _WORKSPACE_CACHE:
+            rng = np.random.default_rng(seed)
+            lo, hi = np.maximum(self.lower, -np.pi), np.minimum(self.upper, np.pi)
+            Q = rng.uniform(lo, hi, (samples, self.m))
+            P = np.array([self.fk(q) for q in Q])
+            r = np.hypot(P[:, 0], P[:, 1])
+            d = np.linalg.norm(P, axis=1)
+            _WORKSPACE_CACHE[key] = {
+                "type": "sampled", "samples": samples, "seed": seed,
+                "radius_xy": [round(float(r.min()), 4), round(float(r.max()), 4)],
+                "distance_from_base": [round(float(d.min()), 4), round(float(d.max()), 4)],
+                "z": [round(float(P[:, 2].min()), 4), round(float(P[:, 2].max()), 4)],
+            }
+        return dict(_WORKSPACE_CACHE[key])
+
+
+FAMILIES = {"delta": DeltaRobot, "urdf_arm": ArmRobot}
+
+
+def load_robot(robot: str = "delta", **params):
+    """The runtime robot of a generated robot, its class chosen by the meta's family."""
+    lib = load(robot)
+    return FAMILIES[lib.family](robot, **params)

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import config as cfgmod
 from .controller import Controller, ControllerFault
-from .library import CFunction, Layout, PfcgenError, meta
+from .library import CFunction, Layout, PfcgenError, load
 from .path import Path
 from .robot import DeltaRobot
 
@@ -93,7 +93,7 @@ def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
     for name in ("m_slide", "m_plate"):
         p[lay.index(name)] *= 1 + e
     if plant_cfg.get("stiction", False):
-        for name, value in meta()["stiction"].items():
+        for name, value in robot.lib.meta["stiction"].items():
             p[lay.index(name)] = value
     return p
 
@@ -106,7 +106,15 @@ class Simulation:
     CLI print it). on_fault="hold" runs to the end on the controller's safe output.
     """
 
-    def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop"):
+    def __new__(cls, cfg: dict = None, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop",
+                robot: str = "delta"):
+        if cls is Simulation and load(robot).family == "urdf_arm":  # an arm: its own experiments and plant
+            from .simulate_arm import ArmSimulation
+            return ArmSimulation(cfg or {}, experiment, robot=robot, progress=progress, on_fault=on_fault)
+        return super().__new__(cls)
+
+    def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop",
+                 robot: str = "delta"):
         if on_fault not in ("stop", "hold"):
             raise PfcgenError(f"on_fault must be 'stop' or 'hold', got {on_fault!r}")
         self.on_fault = on_fault
@@ -115,7 +123,8 @@ class Simulation:
         self.experiment = experiment
         self.progress = progress
         c = self.cfg
-        self.robot = DeltaRobot()
+        self.robot = DeltaRobot(robot)
+        lib = self.robot.lib
         self.path = Path.from_points(c["path"]["points"], c["path"].get("closed", False))
         self._check_path_in_workspace()
         ctrl_params = {"Ts": c["simulation"].get("Ts", 1e-3), **{k: tuple(v) for k, v in c.get("gains", {}).items()}}
@@ -129,9 +138,9 @@ class Simulation:
         self.Ts = self.ctrl.Ts
         self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
         self.p_contact = self.contact_parameters()
-        self.plant = CFunction("plant_step")
-        self.reference = CFunction("pfc_reference")
-        pref = Layout("p_ref")
+        self.plant = CFunction("plant_step", lib)
+        self.reference = CFunction("pfc_reference", lib)
+        pref = Layout("p_ref", lib)
         p = pref.nominal()
         for k, v in c["reference"].items():
             p[pref.index(k)] = v
@@ -141,7 +150,7 @@ class Simulation:
         self.t_end_motion = float(self.reference.output("t_end")[0])
 
     def contact_parameters(self) -> np.ndarray:
-        lay = Layout("p_contact")
+        lay = Layout("p_contact", self.robot.lib)
         p = lay.nominal()
         wp = self.cfg.get("workpiece")
         p[lay.index("enabled")] = 1.0 if wp is not None else 0.0
@@ -165,7 +174,7 @@ class Simulation:
         if "d" in imp:
             out["d_d"] = tuple(imp["d"])
         elif "zeta" in imp or "m" in imp or "k" in imp:
-            lay = Layout("p_ctrl")
+            lay = Layout("p_ctrl", self.robot.lib)
             nom = lay.nominal()
             m = np.array(out.get("m_d", nom[lay.slice("m_d")]))
             k = np.array(out.get("k_d", nom[lay.slice("k_d")]))
@@ -229,7 +238,7 @@ class Simulation:
         noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 3))
                  if noise_std > 0 else None)
         t_in, eta_ref = ref.input("t"), ref.output("eta1_ref")
-        ref_vec = np.zeros(Layout("ref").size)
+        ref_vec = np.zeros(Layout("ref", self.robot.lib).size)
         dl = ctrl.diag_layout
         log = {
             "t": np.arange(n) * Ts, "q": np.zeros((n, 3)), "dq": np.zeros((n, 3)), "tau": np.zeros((n, 3)),
@@ -274,12 +283,20 @@ class Simulation:
         log["eta1_d"] = log["eta1_ref"]
         log["path_samples"] = self.path.sample(400)[1]
         log["path_points"] = self.path.points
-        log["displacement"] = self.p_contact[Layout("p_contact").slice("displacement")]
-        log["contact_enabled"] = np.array(self.p_contact[Layout("p_contact").index("enabled")])
+        log["displacement"] = self.p_contact[Layout("p_contact", self.robot.lib).slice("displacement")]
+        log["contact_enabled"] = np.array(self.p_contact[Layout("p_contact", self.robot.lib).index("enabled")])
         return log
 
 
 def summary(log: dict, t_settle: float = 0.5) -> dict:
+    """The run's numbers (the README's results): tracking after settling, contact forces."""
+    if "rot_error" in log:
+        from .simulate_arm import summary as arm_summary
+        return arm_summary(log, t_settle)
+    return translational_summary(log, t_settle)
+
+
+def translational_summary(log: dict, t_settle: float = 0.5) -> dict:
     late = log["t"] >= min(t_settle, log["t"][-1] / 2)
     out = {
         "steps": int(len(log["t"])),

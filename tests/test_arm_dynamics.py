@@ -97,7 +97,7 @@ def test_spec_fields(arm):
     assert s.family == "urdf_arm" and s.m_r == 3 and s.model.m_t == 3 and s.model.m_r == 3
     assert s.name in ("ur5", "ur10") and s.base == "world" and s.tool == "tool0"
     assert s.model.h.shape == (3, 1) and s.model.R.shape == (3, 3) and s.model.J.shape == (6, 6)
-    assert s.params.names() == ["g", "d_visc", "f_coulomb", "v_coulomb"] and s.params.size == 14
+    assert s.params.names() == ["g", "d_visc", "f_coulomb", "v_coulomb", "mass_scale"] and s.params.size == 15
     assert s.joints[2] == {"name": "elbow_joint", "type": "revolute", "lower": -3.14159265359,
                            "upper": 3.14159265359, "velocity": 3.15, "effort": s.joints[2]["effort"]}
     np.testing.assert_allclose(s.nominal_q, [0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0])
@@ -136,6 +136,23 @@ def test_gravity_is_the_runtime_parameter(arm):
         assert np.max(np.abs(n[g] - pin.computeGeneralizedGravity(arm.pin, arm.data, q))) < TOL
     assert np.max(np.abs(n[9.81] - n[3.7])) > 5.0
     np.testing.assert_allclose(n[9.81] / 9.81, n[3.7] / 3.7, rtol=0, atol=1e-12)  # linear in g
+
+
+def test_mass_scale_scales_every_inertial_parameter(arm):
+    """mass_scale s (the plant's mass error): M and the rigid-body bias scale by s exactly, the
+    friction does not (Pinocchio at s times every link's mass and inertia as the oracle)."""
+    scaled = arm.pin.copy()
+    scaled.gravity.linear = np.array([0.0, 0.0, -9.81])  # arm.p() below is at g = 9.81
+    for i in range(1, scaled.njoints):
+        I = scaled.inertias[i]
+        scaled.inertias[i] = pin.Inertia(1.3 * I.mass, I.lever, 1.3 * I.inertia)
+    data = scaled.createData()
+    for q, dq in arm.states():
+        M = pin.crba(scaled, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        assert np.max(np.abs(arm.mass(q, arm.p(mass_scale=1.3)) - M)) < TOL
+        nle = pin.nonLinearEffects(scaled, data, q, dq)
+        assert np.max(np.abs(arm.bias(q, dq, arm.p(mass_scale=1.3)) - nle)) < TOL
 
 
 def test_friction_term(arm):

@@ -49,7 +49,10 @@ class RobotSpec:
         if m.params.numel() != self.params.size or len(self.nominal_q) != m.m:
             raise RobotError(f"{self.name}: p_robot has {m.params.numel()} symbols, its layout {self.params.size}; "
                              f"nominal_q has {len(self.nominal_q)} entries for m = {m.m}")
-        self.layouts = Layouts(m.m_r)
+        efforts = [j.get("effort") for j in self.info.get("joints", [])]
+        per_joint = m.R is not None and len(efforts) == m.m and all(e and e > 0 for e in efforts)
+        self.layouts = Layouts(m.m_r, tuple(float(e) for e in efforts) if per_joint else 400.0)
+        m.layouts = self.layouts
 
     @property
     def prefix(self) -> str:
@@ -63,7 +66,8 @@ def _delta(**_):
 
 def _bundled_arm(bundled):
     def make(name=None, **_):
-        from .urdf_arm import bundled_urdf, export_robot
+        from .arm import export_robot
+        from .urdf_arm import bundled_urdf
         urdf, tool, joints = bundled_urdf(bundled)
         return export_robot(urdf, tool, joints, name=name or bundled)
     return make
@@ -79,7 +83,7 @@ def get_robot(robot: str = "delta", tool: str | None = None, joints: list[str] |
               name: str | None = None) -> RobotSpec:
     """A bundled robot by name, or any arm from a URDF file (`robot` ends in .urdf)."""
     if robot.endswith(".urdf") or Path(robot).suffix == ".urdf":
-        from .urdf_arm import export_robot
+        from .arm import export_robot
         if not tool:
             raise RobotError(f"{robot}: a URDF robot needs its tool frame (--tool FRAME)")
         return export_robot(robot, tool, joints, name=name)

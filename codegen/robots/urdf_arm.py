@@ -71,9 +71,13 @@ def robot_layout(joints) -> Layout:
     order = ", ".join(j["name"] for j in joints)
     return Layout("p_robot", [
         Entry("g", 1, 9.81, "m/s^2", "gravity along -z of the base (root link)"),
-        Entry("d_visc", n, 1.0, "N m s/rad (N s/m)", f"viscous friction per joint ({order})"),
-        Entry("f_coulomb", n, 0.5, "N m (N)", "Coulomb friction per joint"),
-        Entry("v_coulomb", 1, 0.01, "rad/s (m/s)", "smoothing velocity of tanh in the Coulomb term"),
+        # nominal friction mild enough for the plant's 0.1 ms RK4 sub-steps on light wrist links:
+        # h (d_visc + f_coulomb / v_coulomb) / M_ii stays below 0.5 on the UR5 and UR10
+        Entry("d_visc", n, 0.5, "N m s/rad (N s/m)", f"viscous friction per joint ({order})"),
+        Entry("f_coulomb", n, 0.2, "N m (N)", "Coulomb friction per joint"),
+        Entry("v_coulomb", 1, 0.1, "rad/s (m/s)", "smoothing velocity of tanh in the Coulomb term"),
+        Entry("mass_scale", 1, 1.0, "-", "scale of every link's mass and inertia (a plant's mass error; exact, "
+              "since M and the rigid-body bias are linear in the inertial parameters)"),
     ])
 
 
@@ -305,11 +309,12 @@ def arm_model(urdf, tool, joints=None, name=None) -> ArmSpec:
     tau_f = friction(dq, p[layout.slice("d_visc")], p[layout.slice("f_coulomb")],
                      p[layout.index("v_coulomb")])
     # ADAM rebuilds the same link transforms for each quantity: merge them once
-    h, R, J, D, n = ca.cse([T_tool[:3, 3], T_tool[:3, :3], J, D, bias + tau_f])
+    s = p[layout.index("mass_scale")]
+    h, R, J, D, n = ca.cse([T_tool[:3, 3], T_tool[:3, :3], J, s * D, s * bias + tau_f])
 
     # no auxiliary symbols: the serial FK is explicit; h(q) exists everywhere (valid = 1)
     model = Model(name=name, q=q, dq=dq, params=p, h=h, J=J, D=D, n=n, aux=ca.SX(0, 1),
-                  aux_value=ca.SX(0, 1), aux_rate=ca.SX(0, N_JOINTS), valid=ca.SX(1), m_t=M_T, R=R)
+                  aux_value=ca.SX(0, 1), aux_rate=ca.SX(0, N_JOINTS), valid=ca.SX(1), m_t=M_T, R=R, g=p[layout.index("g")])
     jacobian = ca.Function("jacobian", [q], [J])
     return ArmSpec(name=model.name, model=model, params=layout, joints=arm_joints, tool=tool,
                    base=base, urdf=str(path), nominal_q=_nominal_q(arm_joints, jacobian, path))

@@ -1,0 +1,35 @@
+"""The URDF arm family as registry entries: the model of urdf_arm.py, its own functions beside
+the step (kinematics, dynamics, the plate plant) and the constant data the runtime reads."""
+from __future__ import annotations
+
+import casadi as ca
+
+from ..functions import function
+from .. import plate_plant, plant
+from . import RobotSpec
+from .urdf_arm import arm_model
+
+
+def robot_functions(spec: RobotSpec):
+    model, pre = spec.model, spec.prefix
+    q, dq, p = model.q, model.dq, model.params
+    return [
+        plate_plant.plant_step_function(model, pre),
+        plant.forward_dynamics_function(model, pre),
+        function(f"{pre}fk", [q], [model.h, model.R], ["q"], ["y", "R"]),
+        function(f"{pre}jacobian", [q], [model.J], ["q"], ["J"]),
+        function(f"{pre}Jdot_dq", [q, dq], [model.Jdot_dq()], ["q", "dq"], ["Jdot_dq"]),
+        function(f"{pre}mass_matrix", [q, p], [model.D], ["q", "p_robot"], ["D"]),
+        function(f"{pre}bias", [q, dq, p], [model.n], ["q", "dq", "p_robot"], ["n"]),
+    ]
+
+
+def export_robot(urdf, tool, joints=None, name=None) -> RobotSpec:
+    arm = arm_model(urdf, tool, joints, name)
+    units = "rad" if all(j["type"] != "prismatic" for j in arm.joints) else "rad or m"
+    return RobotSpec(
+        name=arm.name, family="urdf_arm", model=arm.model, params=arm.params, nominal_q=arm.nominal_q,
+        functions=robot_functions,
+        info={"description": f"serial arm from {arm.urdf} (tool frame {arm.tool})", "joints": arm.joints,
+              "tool": arm.tool, "base": arm.base, "urdf": arm.urdf, "contact": plate_plant.PLATE},
+        units={"q": units, "dq": units + "/s", "tau": "N m", "f_meas": "N, N m (sensor frame)"}, f_size=6)
