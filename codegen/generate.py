@@ -24,7 +24,7 @@ from . import plant, reference, step
 from .frame import e_perp_prime
 from .layout import CASADI_INT, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS, STATUS_BITS, fault_mask
 from .robots import RobotSpec, get_robot
-from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
+from .orientation_path import N_COEF_R, lookup_quat, omega_sigma, quat_table_symbol, sigma_R
 from .spline_path import N_COEF, lookup_segment, sigma_derivatives, table_symbols
 from .feedback_law import feedback_law
 
@@ -52,11 +52,21 @@ def path_functions(model, prefix=""):
     theta = ca.MX.sym("theta")
     c_s, ths_s, th_s = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("theta")
     seg = function("path_segment", [c_s, ths_s, th_s], list(sigma_derivatives(c_s, ths_s, th_s)))
-    _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
     s0, s1, s2, s3 = seg(c, ths, theta)
-    path_eval = function(prefix + "path_eval", [theta, knots, coeffs, p_info], [s0, s1, s2, s3],
-                            ["theta", "path_knots", "path_coeffs", "path_info"],
-                            ["sigma", "dsigma", "ddsigma", "dddsigma"])
+    if model.R is None:
+        path_eval = function(prefix + "path_eval", [theta, knots, coeffs, p_info], [s0, s1, s2, s3],
+                             ["theta", "path_knots", "path_coeffs", "path_info"],
+                             ["sigma", "dsigma", "ddsigma", "dddsigma"])
+    else:  # and the orientation: sigma_R(theta) and its rate per unit theta (CasADi's derivative)
+        quat = quat_table_symbol(ca.MX)
+        c_r = lookup_quat(idx, quat)
+        c_rs = ca.SX.sym("c_r", N_COEF_R)
+        rot = function("path_rotation", [c_rs, ths_s, th_s], [sigma_R(c_rs, ths_s, th_s), omega_sigma(c_rs, ths_s, th_s)])
+        R_d, w_d = rot(c_r, ths, theta)
+        path_eval = function(prefix + "path_eval", [theta, knots, coeffs, p_info, quat], [s0, s1, s2, s3, R_d, w_d],
+                             ["theta", "path_knots", "path_coeffs", "path_info", "path_quat"],
+                             ["sigma", "dsigma", "ddsigma", "dddsigma", "sigma_R", "omega_sigma"])
     e_perp = ca.SX.sym("e_perp", 3)
     v0 = ca.SX.zeros(model.m)
     rot = model.R is not None
@@ -194,6 +204,8 @@ ARG_DOC = {
     "Jhat_dq": ("m/s", "J_hat dq"), "Jhat_dot_dq": ("m/s^2", "dJ_hat/dt dq"),
     "theta_dot": ("m/s", "d theta* / dt"), "de_perp_dtheta": ("1/m", "d e_perp / d theta (46)"),
     "R": ("-", "tool rotation (world <- tool), column-major"),
+    "sigma_R": ("-", "path orientation sigma_R(theta), column-major"),
+    "omega_sigma": ("rad/m", "angular velocity of sigma_R per unit theta, world axes"),
     "path_quat": ("-", "orientation table, see above (m_r = 3)"),
 }
 

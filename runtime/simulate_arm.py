@@ -224,7 +224,17 @@ class ArmSimulation:
             edge = r * np.linalg.norm(np.cross(n, R0[:, 2]))  # the lowest rim point below the centre
             y0 = y0 + (0.001 + edge - gap) * n
         q0 = self.robot.ik(y0, R0)
-        return q0, np.zeros(self.robot.m)
+        v0 = float(c["initial"].get("velocity", 0.0))
+        if not v0:
+            return q0, np.zeros(self.robot.m)
+        # moving along the path at v0 with the path's turn rate: twist [v0 e_par; omega_sigma theta-dot]
+        peval = CFunction("path_eval", self.robot.lib)
+        tab = self.path.table()
+        outs = peval.evaluate(*[[theta0] if n == "theta" else tab[n] for n in peval.input_names])
+        s1, w_sigma = outs[1], outs[5]
+        dtheta = v0 / np.linalg.norm(s1)
+        twist = np.concatenate([v0 * s1 / np.linalg.norm(s1), w_sigma * dtheta])
+        return q0, np.linalg.solve(self.robot.jacobian(q0), twist)
 
     def run(self) -> dict:
         from .simulate import Progress

@@ -111,6 +111,7 @@ def test_arm_law_linearises_exactly(mode, arm, oracle, rng):
         err = np.max(np.abs(acc - v)) / max(1.0, np.max(np.abs(v)))
         worst = max(worst, err)
         assert err < TOL, f"|y_hat-ddot - v| / |v| = {err:.3g}: {acc - v}"
+    print(f"mode {mode:g}: worst |y_hat-ddot - v| / max(1, |v|) = {worst:.2g} over 10 states")
     assert worst < TOL
 
 
