@@ -598,6 +598,11 @@ def table(result: dict) -> str:
                          f"{num(e['compliance'], 'callgrind_instructions', '.0f'):>9s}"
                          f"   sx_ops {e['free_space']['sx_ops']}, generate {e['generate_s']:.2f} s, "
                          f"C {e['c_bytes'] / 1e3:.0f} kB")
+    if "sweep" in result:  # pfcgen bench --sweep
+        sw = result["sweep"]
+        lines += ["", f"sweep throughput ({sw['runs']} runs of {FsPath(sw['study']).name}): " +
+                  ", ".join(f"{sw['runs_per_s'][n]:.2f} runs/s with {n} worker{'s' if n != '1' else ''}"
+                            for n in sw["runs_per_s"])]
     lines += ["", "targets:"]
     for t in result["targets"]:
         status = "met" if t["met"] else f"MISSED by {t['missed_by']}"
@@ -608,6 +613,11 @@ def table(result: dict) -> str:
 
 def _cmd_bench(args):
     result = run(quick=args.quick, log=(lambda *a: print(*a, file=sys.stderr, flush=True)))
+    if args.sweep:
+        from .sweep import throughput
+
+        print("bench: sweep throughput with 1 and 2 workers ...", file=sys.stderr, flush=True)
+        result["sweep"] = throughput(runs=20 if args.quick else 60)
     if args.json:
         print(json.dumps(result, indent=1, default=_json_default))
     else:
@@ -631,4 +641,6 @@ def add_parser(sub) -> None:
     b.add_argument("--json", action="store_true", help="print the results as JSON on stdout (progress on stderr)")
     b.add_argument("--quick", action="store_true", help="fewer calls, no -O1/-O3 or cse comparison (a smoke run)")
     b.add_argument("--out", help="also write the JSON to this file")
+    b.add_argument("--sweep", action="store_true", help="also the sweep's throughput (runs/s) on a local Dask "
+                   "cluster of 1 and 2 workers (pfcgen sweep; about a minute)")
     b.set_defaults(func=_cmd_bench)

@@ -1,0 +1,371 @@
+"""pfcgen sweep on real local Dask clusters (127.0.0.1 only): the same table with two workers as
+with one, a killed worker loses no run and duplicates none, a restart skips done runs, bad studies
+fail before any run, a run that raises or faults is a failed row. Workers append every run and
+build to a trace file (PFCGEN_SWEEP_TRACE), which is how the runs executed are counted here.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pfcgen.runtime import cli, sweep
+from pfcgen.runtime.library import generated_dir
+
+DASK = str(Path(sys.executable).with_name("dask"))
+pytestmark = pytest.mark.skipif(not Path(DASK).exists(), reason="dask[distributed] is not installed")
+
+FREE_SPACE_SHORT = """
+[study]
+experiment = "free-space"
+metrics = ["max_abs_xi_after_settle", "eta1_final_error"]
+[base.simulation]
+duration = {duration}
+[[axis]]
+key = "plant.stiction"
+values = [false, true]
+[[axis]]
+key = "plant.mass_error"
+distribution = "uniform"
+low = -0.3
+high = 0.3
+samples = {samples}
+seed = 7
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Cluster:
+    """`dask scheduler` and N `dask worker` processes (no nanny: a killed worker stays dead)."""
+
+    def __init__(self, tmp: Path, n: int, generated: Path | None = None):
+        self.port = _free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.trace = tmp / "trace.txt"
+        self.trace.touch()
+        env = {**os.environ, sweep.TRACE_ENV: str(self.trace)}
+        if generated is not None:
+            env["PFCGEN_GENERATED"] = str(generated)
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+        self.scheduler = subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(self.port),
+                                           "--no-dashboard"], env=env, **quiet)
+        self.workers = [subprocess.Popen([DASK, "worker", self.address, "--nthreads", "1", "--no-nanny",
+                                          "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"], env=env, **quiet)
+                        for i in range(n)]
+        from dask.distributed import Client
+
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(self.address, timeout=2) as c:
+                    c.wait_for_workers(n, timeout=max(1.0, deadline - time.monotonic()))
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise
+
+    def runs(self) -> list[tuple[str, int]]:
+        """(hash, pid) of every run started so far."""
+        out = []
+        for line in self.trace.read_text().splitlines():
+            parts = line.split()
+            if parts[0] == "run":
+                out.append((parts[1], int(parts[2])))
+        return out
+
+    def builds(self) -> list[str]:
+        return [line for line in self.trace.read_text().splitlines() if line.startswith("build")]
+
+    def close(self):
+        for p in [*self.workers, self.scheduler]:
+            if p.poll() is None:
+                p.terminate()
+        for p in [*self.workers, self.scheduler]:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """Two workers whose generated folder starts empty: they must generate and build it themselves."""
+    tmp = tmp_path_factory.mktemp("cluster")
+    c = Cluster(tmp, 2, generated=tmp / "generated")
+    yield c
+    c.close()
+
+
+def _study(tmp: Path, text: str, name: str = "study.toml") -> sweep.Study:
+    f = tmp / name
+    f.write_text(text)
+    return sweep.load_study(f)
+
+
+def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
+    return df.drop(columns=["seconds"]).reset_index(drop=True)
+
+
+def test_two_workers_give_the_table_of_one_and_build_the_library_once(cluster, tmp_path):
+    study = _study(tmp_path, FREE_SPACE_SHORT.format(duration=0.6, samples=4))
+    two = sweep.sweep(study, tmp_path / "two", scheduler=cluster.address, progress=False)
+    assert two["workers"] == 2 and two["executed"] == 8 and two["failed"] == 0
+    # the workers' generated folder was empty: exactly one of the two built it, under the file lock
+    assert len(cluster.builds()) == 1, cluster.builds()
+    assert (cluster.trace.parent / "generated" / "libpfcgen.so").exists()
+    one = sweep.sweep(study, tmp_path / "one", workers=1, progress=False)
+    assert one["workers"] == 1 and one["executed"] == 8
+    a, b = pd.read_parquet(two["table"]), pd.read_parquet(one["table"])
+    assert len(a) == 8 and a["hash"].is_unique and list(a["run"]) == list(range(8))
+    pd.testing.assert_frame_equal(_deterministic(a), _deterministic(b), check_exact=True)
+    # the CSV holds the same table
+    c = pd.read_csv(two["csv"])
+    assert list(c["hash"]) == list(a["hash"])
+    assert (c["max_abs_xi_after_settle"] - a["max_abs_xi_after_settle"]).abs().max() <= 1e-15
+    # stiction raises the tracking error by orders of magnitude: the metric is a real number per run
+    xi = a.groupby("plant.stiction")["max_abs_xi_after_settle"].median()
+    assert xi[True] > 10 * xi[False]
+    from pfcgen.runtime import sweep_plots
+
+    files = sweep_plots.figures(study, a, tmp_path / "fig")
+    assert [f.name for f in files] == ["histograms.png", "scatter.png"] and all(f.stat().st_size > 5000 for f in files)
+
+
+def test_a_run_that_raises_or_faults_is_a_failed_row_and_the_sweep_goes_on(cluster, tmp_path):
+    study = _study(tmp_path, """
+[study]
+experiment = "free-space"
+[base.simulation]
+duration = 0.4
+[[axis]]
+key = "reference.end"
+values = [0.2, 5.0]          # 5 m is beyond the 0.33 m path: Simulation raises
+[[axis]]
+key = "control.alpha_max"
+values = [0.9, 0.05]         # alpha >= 0.05 at the 14 mm start offset: a controller fault
+""")
+    res = sweep.sweep(study, tmp_path / "out", scheduler=cluster.address, progress=False)
+    df = pd.read_parquet(res["table"]).set_index(["reference.end", "control.alpha_max"])
+    assert res["executed"] == 4 and res["failed"] == 3 and len(df) == 4
+    ok = df.loc[(0.2, 0.9)]
+    assert ok["status"] == "ok" and ok["reason"] == "" and math.isnan(ok["first_fault_time"])
+    fault = df.loc[(0.2, 0.05)]
+    assert fault["status"] == "failed" and fault["reason"].startswith("controller fault at t = ")
+    assert "OUTSIDE_NEIGHBOURHOOD" in fault["reason"] and 0 <= fault["first_fault_time"] < 0.4
+    assert fault["status_bits"] & (1 << 3)
+    for alpha in (0.9, 0.05):
+        raised = df.loc[(5.0, alpha)]
+        assert raised["status"] == "failed" and "outside the open path" in raised["reason"]
+        assert math.isnan(raised["max_abs_tau"])
+
+
+def test_a_restarted_sweep_skips_the_runs_in_its_table(cluster, tmp_path):
+    text = FREE_SPACE_SHORT.format(duration=4.5, samples=20)  # 40 runs of ~0.2 s on two workers
+    f = tmp_path / "study.toml"
+    f.write_text(text)
+    study = sweep.load_study(f)
+    hashes = {r.hash for r in study.runs}
+    out = tmp_path / "out"
+    # a sweep stopped hard (its client killed) once some results are in the journal
+    proc = subprocess.Popen([sys.executable, "-m", "pfcgen.runtime.cli", "sweep", str(f), "--out", str(out),
+                             "--scheduler", cluster.address, "--no-figures", "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not list((out / "runs").glob("part-*.parquet")):
+        assert proc.poll() is None and time.monotonic() < deadline, "no journal part was written"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    while True:  # until the tasks the dead client left running have ended
+        n = len(cluster.runs())
+        time.sleep(1.0)
+        if len(cluster.runs()) == n:
+            break
+    journal = pd.concat([pd.read_parquet(p) for p in (out / "runs").glob("part-*.parquet")])
+    assert 0 < len(journal) < 40, len(journal)
+    before = len(cluster.runs())
+    res = sweep.sweep(study, out, scheduler=cluster.address, progress=False)
+    restarted = cluster.runs()[before:]
+    assert res["skipped"] == len(journal) and res["executed"] == 40 - len(journal)
+    assert len(restarted) == res["executed"] and {h for h, _ in restarted} == hashes - set(journal["hash"])
+    table = pd.read_parquet(res["table"])
+    assert len(table) == 40 and table["hash"].is_unique and set(table["hash"]) == hashes
+    # once more: nothing left to run; a new axis value runs only its own 20 runs
+    before = len(cluster.runs())
+    assert sweep.sweep(study, out, scheduler=cluster.address, progress=False)["executed"] == 0
+    assert len(cluster.runs()) == before
+    f.write_text(text.replace("values = [false, true]", "values = [false, true]\nlabel = \"stiction\"")
+                 .replace("duration = 4.5", "duration = 4.5\n[base.plant]\nmass_error = 0.0"))
+    assert sweep.sweep(sweep.load_study(f), out, scheduler=cluster.address, progress=False)["executed"] == 0
+
+
+def test_a_worker_killed_mid_sweep_has_its_runs_redone_elsewhere(tmp_path):
+    c = Cluster(tmp_path, 2)
+    try:
+        study = _study(tmp_path, FREE_SPACE_SHORT.format(duration=4.5, samples=10))  # 20 runs of ~0.2 s
+        result = {}
+        th = threading.Thread(target=lambda: result.update(
+            sweep.sweep(study, tmp_path / "out", scheduler=c.address, progress=False)))
+        th.start()
+        victim = c.workers[1]
+        deadline = time.monotonic() + 60
+        while sum(pid == victim.pid for _, pid in c.runs()) < 2:  # its second run has just started
+            assert th.is_alive() and time.monotonic() < deadline, "the worker ran fewer than two runs"
+            time.sleep(0.005)
+        victim.send_signal(signal.SIGKILL)
+        killed_in = [h for h, pid in c.runs() if pid == victim.pid][-1]
+        th.join(timeout=120)
+        assert not th.is_alive()
+        assert victim.wait(timeout=10) == -signal.SIGKILL
+        table = pd.read_parquet(result["table"])
+        assert len(table) == 20 and table["hash"].is_unique
+        assert set(table["hash"]) == {r.hash for r in study.runs} and (table["status"] == "ok").all()
+        # the run the worker died in was started again on the other worker
+        pids = collections.defaultdict(set)
+        for h, pid in c.runs():
+            pids[h].add(pid)
+        assert pids[killed_in] - {victim.pid}, f"{killed_in} was not redone"
+    finally:
+        c.close()
+
+
+def _fails(tmp_path, capsys, text: str, *extra: str) -> str:
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    code = cli.main(["sweep", str(f), "--out", str(tmp_path / "out"), "--no-figures", *extra])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert err.startswith("pfcgen: error: ") and err.count("\n") == 1, err
+    assert not (tmp_path / "out" / "results.parquet").exists()  # nothing ran
+    return err
+
+
+GOOD_AXIS = '[[axis]]\nkey = "plant.mass_error"\nvalues = [0.0, 0.1]\n'
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.masserror"\nvalues = [0.1]\n',
+     "unknown key 'masserror' in [plant]"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "robot.mass"\nvalues = [0.1]\n', "unknown section [robot]"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.mass_error"\nvalues = []\n',
+     "values must be a non-empty list"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.mass_error"\nlinspace = [0, 1, 0]\n',
+     "linspace has no values"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.stiction"\nvalues = [false, 1]\n',
+     "[plant] stiction = 1 must be true or false"),
+    ('[study]\nexperiment = "compliance"\n[[axis]]\nkey = "workpiece.displacement[1]"\nvalues = [0.0, "x"]\n',
+     "[workpiece] displacement = [-0.0025, 'x', 0.0] must be a list of 3 finite numbers"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "impedance.k[1]"\nvalues = [100.0]\n',
+     "no list [impedance] k to index into"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "initial.offset[3]"\nvalues = [0.0]\n',
+     "index 3 is outside [initial] offset"),
+    ('[study]\nexperiment = "free-space"\nmetrics = ["peak_force"]\n' + GOOD_AXIS, "unknown metric 'peak_force'"),
+    ('[study]\nexperiment = "free space"\n' + GOOD_AXIS, "experiment = 'free space' must be one of"),
+    ('[study]\nexperiment = "free-space"\n', "a study needs at least one [[axis]]"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.mass_error"\ndistribution = "uniform"\n'
+     'low = 0.0\nhigh = 0.1\nsamples = 3\n[[axis]]\nkey = "sensor.noise"\ndistribution = "uniform"\n'
+     'low = 0.0\nhigh = 0.1\nsamples = 4\n', "the random axes must share one samples = N"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "plant.mass_error"\ndistribution = "lognormal"\n'
+     'samples = 3\n', "distribution = 'lognormal' must be one of"),
+    ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "sensor.noise"\ndistribution = "normal"\nmean = 0.1\n'
+     'std = 0.1\nsamples = 50\n', "[sensor] noise = -"),  # a negative draw: the schema refuses it
+    ('[study]\nexperiment = "free-space"\n[base.plant]\nfriction = 1.0\n' + GOOD_AXIS, "unknown key 'friction'"),
+])
+def test_bad_studies_fail_before_any_run_with_one_line(tmp_path, capsys, text, message):
+    assert message in _fails(tmp_path, capsys, text)
+
+
+def test_an_unreachable_scheduler_fails_fast(tmp_path, capsys):
+    t0 = time.monotonic()
+    err = _fails(tmp_path, capsys, '[study]\nexperiment = "free-space"\n' + GOOD_AXIS,
+                 "--scheduler", f"tcp://127.0.0.1:{_free_port()}", "--timeout", "1")
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:" in err and time.monotonic() - t0 < 15
+
+
+def test_usage_errors_exit_2(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[study]\nexperiment = "free-space"\n' + GOOD_AXIS)
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", str(f), "--out", str(tmp_path / "o"), "--workers", "0"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", str(f)])  # --out is required
+    assert e.value.code == 2
+
+
+def test_design_grid_times_shared_samples_and_stable_hashes(tmp_path):
+    study = _study(tmp_path, """
+[study]
+experiment = "compliance"
+[base.impedance]
+k = [3000.0, 500.0, 500.0]
+[[axis]]
+key = "impedance.k[1,2]"
+values = [250.0, 1000.0]
+[[axis]]
+key = "workpiece.displacement[0]"
+linspace = [-0.008, 0.008, 3]
+[[axis]]
+key = "plant.mass_error"
+distribution = "normal"
+mean = 0.0
+std = 0.1
+low = -0.15
+high = 0.15
+samples = 5
+[[axis]]
+key = "sensor.seed"
+distribution = "integers"
+low = 0
+high = 9
+samples = 5
+""")
+    assert len(study.runs) == 2 * 3 * 5
+    first = study.runs[0]
+    assert first.cfg["impedance"]["k"] == [3000.0, 250.0, 250.0]
+    assert first.cfg["workpiece"]["displacement"] == [-0.008, 0.0055, 0.0]
+    # every grid point runs the same draws (common random numbers), sample s of every random axis
+    draws = collections.defaultdict(set)
+    for r in study.runs:
+        draws[r.sample].add((r.inputs["plant.mass_error"], r.inputs["sensor.seed"]))
+    assert all(len(v) == 1 for v in draws.values()) and len(draws) == 5
+    me = [next(iter(v))[0] for v in draws.values()]
+    assert all(-0.15 <= x <= 0.15 for x in me) and len(set(me)) == 5
+    assert all(isinstance(next(iter(v))[1], int) for v in draws.values())
+    # the hash is of the full merged config, whatever the order of its keys
+    cfg = json.loads(json.dumps(first.cfg))
+    shuffled = {k: dict(reversed(list(v.items()))) for k, v in reversed(list(cfg.items()))}
+    assert sweep.run_hash("compliance", shuffled) == first.hash
+    cfg["plant"]["mass_error"] += 1e-12
+    assert sweep.run_hash("compliance", cfg) != first.hash
+    assert sweep.load_study(tmp_path / "study.toml").runs[7].hash == study.runs[7].hash  # same seed: same runs
+
+
+def test_shipped_studies_load_with_their_sizes():
+    configs = Path(sweep.__file__).parent / "configs"
+    notch = sweep.load_study(configs / "study_notch_displacement.toml")
+    assert len(notch.runs) == 9 * 9 * 3 and notch.experiment == "compliance"
+    xs = sorted({r.cfg["workpiece"]["displacement"][0] for r in notch.runs})
+    assert xs[0] == pytest.approx(-0.008) and xs[-1] == pytest.approx(0.008) and len(xs) == 9
+    mc = sweep.load_study(configs / "study_free_space_monte_carlo.toml")
+    assert len(mc.runs) >= 500 and mc.experiment == "free-space"
+    me = [r.cfg["plant"]["mass_error"] for r in mc.runs]
+    assert -0.3 <= min(me) < -0.25 and 0.25 < max(me) <= 0.3
+    assert generated_dir().exists()
