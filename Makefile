@@ -90,3 +90,13 @@ fuzz: $(VENV)/.installed
 
 soak: $(VENV)/.installed
 	$(PY) -m pfcgen.runtime.harness soak --steps $(SOAK_STEPS)
+
+# Studies at scale (runtime/sweep.py): the two shipped studies on a local Dask cluster, tables and
+# figures in $(OUT)/sweeps/<study>/; `make sweep-figures` copies their figures to the README's.
+STUDIES := notch_displacement free_space_monte_carlo
+.PHONY: sweep sweep-figures
+sweep: build
+	for s in $(STUDIES); do $(PFCGEN) sweep runtime/configs/study_$$s.toml --out $(OUT)/sweeps/$$s || exit 1; done
+
+sweep-figures: sweep
+	for s in $(STUDIES); do mkdir -p $(FIGURES)/sweeps/$$s && cp $(OUT)/sweeps/$$s/figures/*.png $(FIGURES)/sweeps/$$s/; done
