@@ -500,6 +500,22 @@ class Table:
             self.write_table()
         self.last_flush = time.monotonic()
 
+    def compact(self) -> None:
+        """Many parts into one per set of columns: the merged parts are written first (a later name
+        wins), then the old parts go; a crash in between leaves duplicates the later part resolves."""
+        old = sorted(self.parts.glob("part-*.parquet"))
+        if len(old) < 2:
+            return
+        by_columns: dict[tuple, list] = {}
+        for row in self.rows.values():
+            by_columns.setdefault(tuple(row), []).append(row)
+        for rows in by_columns.values():
+            df = self.pd.DataFrame(rows)
+            part = self.parts / f"part-{time.time_ns()}-{os.getpid()}.parquet"
+            _atomic(part, lambda tmp: df.to_parquet(tmp, index=False))
+        for f in old:
+            f.unlink()
+
     def frame(self):
         """The study's runs in design order: run, sample, the axes, hash, metrics, status, reason, seconds."""
         cols = ["run", "sample", *(a.key for a in self.study.axes), "hash", *self.study.metrics,
@@ -628,6 +644,7 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
             bar.update(False, final=True)
         finally:
             table.flush()
+            table.compact()
             client.close()
             if cluster is not None:
                 cluster.close()
@@ -672,9 +689,9 @@ def _cmd_sweep(args) -> int:
     result = sweep(study, args.out, args.scheduler, args.workers, args.timeout, args.redo_failed,
                    progress=not args.quiet)
     if not args.no_figures:
-        from . import sweep_plots
-
         import pandas as pd
+
+        from . import sweep_plots
 
         files = sweep_plots.figures(study, pd.read_parquet(result["table"]), FsPath(args.out) / "figures")
         result["figures"] = [str(f) for f in files]

@@ -369,3 +369,19 @@ def test_shipped_studies_load_with_their_sizes():
     me = [r.cfg["plant"]["mass_error"] for r in mc.runs]
     assert -0.3 <= min(me) < -0.25 and 0.25 < max(me) <= 0.3
     assert generated_dir().exists()
+
+
+def test_figures_for_one_two_and_three_grid_axes(tmp_path):
+    from pfcgen.runtime import sweep_plots
+
+    axes = ['[[axis]]\nkey = "workpiece.displacement[0]"\nlinspace = [-0.004, 0.004, 3]\nscale = 1000.0\n',
+            '[[axis]]\nkey = "workpiece.displacement[1]"\nvalues = [0.002, -0.002]\n',
+            '[[axis]]\nkey = "impedance.k[1,2]"\nvalues = [250.0, 1000.0]\n']
+    expected = {1: ["over_axis.png"], 2: ["heatmap_peak_contact_force.png"], 3: ["heatmap_peak_contact_force.png"]}
+    for n in (1, 2, 3):
+        study = _study(tmp_path, '[study]\nexperiment = "compliance"\nmetrics = ["peak_contact_force"]\n'
+                       '[base.impedance]\nk = [3000.0, 500.0, 500.0]\n' + "".join(axes[:n]), f"s{n}.toml")
+        rows = [{"run": r.index, "sample": r.sample, **r.inputs, "hash": r.hash, "peak_contact_force": float(r.index),
+                 "status": "failed" if r.index == 1 else "ok"} for r in study.runs]
+        files = sweep_plots.figures(study, pd.DataFrame(rows), tmp_path / f"fig{n}")
+        assert [f.name for f in files] == expected[n] and all(f.stat().st_size > 5000 for f in files)
