@@ -40,15 +40,14 @@ Runs are keyed by the hash of their experiment and full merged config (stable JS
 one Dask task `run_one(experiment, cfg, metrics) -> row`; results are journalled in Parquet parts
 (DIR/runs/part-*.parquet, each written to a temporary name and renamed) as they arrive, and the
 study's table is rewritten the same way (DIR/results.parquet, DIR/results.csv). A restarted sweep
-skips every run whose hash is in the journal (`--redo-failed`: except the failed ones). Tasks of
+skips every run whose hash is in the journal (with `--redo-failed`, every ok run). Tasks of
 a worker that dies are rescheduled by Dask's scheduler on the other workers; a task that kills
 its worker `distributed.scheduler.allowed-failures` times, a run that raises and a run that stops
-on a controller fault are rows with status "failed" and the reason. The table and the results do
-not depend on the code version: after changing the controller or plant, use a new DIR.
+on a controller fault are rows with status "failed" and the reason. The hash does not cover the
+code: after changing the controller or the plant, use a new DIR.
 """
 from __future__ import annotations
 
-import argparse
 import fcntl
 import hashlib
 import itertools
@@ -67,11 +66,9 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from . import config as cfgmod
-from .library import PfcgenError
-
-# The one place where the sweep touches the simulation and the generated library.
-from .library import LibraryMissing, generated_dir  # noqa: E402
-from .simulate import EXPERIMENTS, Simulation, summary  # noqa: E402
+# the one place where the sweep touches the simulation and the generated library
+from .library import LibraryMissing, PfcgenError, generated_dir
+from .simulate import EXPERIMENTS, Simulation, summary
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "integers": ("low", "high")}
 AXIS_KEYS = {"key", "values", "linspace", "distribution", "low", "high", "mean", "std", "samples", "seed",
