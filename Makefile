@@ -40,12 +40,18 @@ demo: build
 	$(PFCGEN) simulate compliance --out $(OUT)/compliance.npz --plot $(OUT)/compliance
 	$(PFCGEN) simulate compliance --config runtime/configs/compliance_position_mode.toml \
 	    --out $(OUT)/compliance_position_mode.npz --plot $(OUT)/compliance_position_mode
+	$(PFCGEN) simulate free-space --robot ur5 --out $(OUT)/ur5_free_space.npz --plot $(OUT)/ur5_free_space
+	$(PFCGEN) simulate compliance --robot ur5 --out $(OUT)/ur5_compliance.npz --plot $(OUT)/ur5_compliance
+	$(PFCGEN) simulate compliance --robot ur5 --config runtime/configs/ur5_compliance_position_mode.toml \
+	    --out $(OUT)/ur5_compliance_position_mode.npz --plot $(OUT)/ur5_compliance_position_mode
 
 # the pictures in the README (committed): the two experiments' figures
 FIGURES := runtime/figures
 figures: build
 	$(PFCGEN) simulate free-space --quiet --plot $(FIGURES)/free_space
 	$(PFCGEN) simulate compliance --quiet --plot $(FIGURES)/compliance
+	$(PFCGEN) simulate free-space --robot ur5 --quiet --plot $(FIGURES)/ur5_free_space
+	$(PFCGEN) simulate compliance --robot ur5 --quiet --plot $(FIGURES)/ur5_compliance
 	$(PY) -m pfcgen.runtime.frames_compare --plot $(FIGURES)/frames
 
 clean:
