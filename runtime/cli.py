@@ -17,7 +17,7 @@ import numpy as np
 
 from .library import PfcgenError
 
-PLUGIN_COMMANDS = ("embed", "bench")  # runtime/embed.py, runtime/bench.py
+PLUGIN_COMMANDS = ("embed", "bench", "fmu")  # runtime/embed.py, runtime/bench.py, runtime/fmu.py
 
 
 def _cmd_generate(args):

@@ -1,0 +1,555 @@
+/* pfc_fmu.c - the core of pfcgen's co-simulation FMUs (see pfc_fmu.h).
+ *
+ * Controller (PFC_FMU_PLANT == 0): per internal step of PFC_FMU_TS the loop core of
+ * Simulation.run / pfc_loop.c: reference (pfc_reference at t = k Ts, or the inputs
+ * eta1_ref, eta1_ref_dot, eta1_ref_ddot), control step (pfc_step) on the inputs q, dq, f_meas
+ * held over the communication step, x = x_next.
+ * Plant (PFC_FMU_PLANT == 1): per internal step plant_step over dt = PFC_FMU_TS (its RK4
+ * sub-steps, zero-order hold on tau), the sensor value of the step's end as f_meas.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pfc_fmu.h"
+#include "fmu_vars.h"
+
+#define COUNT(a) (sizeof(a) / sizeof((a)[0]))
+
+/* The order of inputs and outputs this file relies on; checked against the generated names
+ * at instantiate (the same lists as pfc_loop.c). */
+static const char *const STEP_IN[] = {"q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot",
+                                      "path_knots", "path_arclen", "path_coeffs", "path_info"};
+static const char *const STEP_OUT[] = {"tau", "x_next", "diag"};
+static const char *const INIT_IN[] = {"q", "p_ctrl", "path_knots", "path_arclen", "path_coeffs", "path_info"};
+static const char *const INIT_OUT[] = {"x0", "status"};
+static const char *const REF_IN[] = {"t", "p_ref"};
+static const char *const REF_OUT[] = {"eta1_ref", "t_end"};
+static const char *const PLANT_IN[] = {"q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots",
+                                       "path_coeffs", "path_info", "theta_c", "f_sensor", "f_noise", "dt"};
+static const char *const PLANT_OUT[] = {"q_next", "dq_next", "theta_c_next", "f_sensor_next", "f_contact"};
+
+typedef const char *(*name_fn)(casadi_int);
+typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+
+static int same_names(name_fn name, casadi_int n, const char *const *expected, size_t n_expected) {
+  casadi_int i;
+  if (n != (casadi_int)n_expected) return 0;
+  for (i = 0; i < n; ++i) {
+    const char *s = name(i);
+    if (s == 0 || strcmp(s, expected[i]) != 0) return 0;
+  }
+  return 1;
+}
+
+#define SIGNATURE_OK(F, IN, OUT) \
+  (same_names(F##_name_in, F##_n_in(), IN, COUNT(IN)) && same_names(F##_name_out, F##_n_out(), OUT, COUNT(OUT)))
+
+void pfc_fmu_log(struct pfc_fmu *F, int status, const char *category, const char *fmt, ...) {
+  va_list ap;
+  if (F == 0 || F->emit == 0) return;
+  if (status == PFC_FMU_OK && !F->logging) return;
+  va_start(ap, fmt);
+  vsnprintf(F->message, sizeof F->message, fmt, ap);
+  va_end(ap);
+  F->emit(F, status, category, F->message);
+}
+
+int pfc_fmu_fail(struct pfc_fmu *F, const char *what) {
+  static const char *const STATES[] = {"instantiated", "initialization mode", "step mode", "terminated", "error"};
+  pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "%s is not allowed in %s", what, STATES[F->state]);
+  return PFC_FMU_ERROR;
+}
+
+/* -- buffers ------------------------------------------------------------------------------ */
+
+static int wire(struct pfc_fmu *F, struct pfc_fmu_fn *fn, work_fn work, const char *name) {
+  casadi_int a, r, i, w;
+  if (work(&a, &r, &i, &w) != 0) {
+    pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "%s_work failed", name);
+    return 0;
+  }
+  fn->arg = (const double **)F->alloc((size_t)PFC_FMU_BUF(a), sizeof(double *));
+  fn->res = (double **)F->alloc((size_t)PFC_FMU_BUF(r), sizeof(double *));
+  fn->iw = (casadi_int *)F->alloc((size_t)PFC_FMU_BUF(i), sizeof(casadi_int));
+  fn->w = (double *)F->alloc((size_t)PFC_FMU_BUF(w), sizeof(double));
+  if (!fn->arg || !fn->res || !fn->iw || !fn->w) {
+    pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "out of memory for the buffers of %s", name);
+    return 0;
+  }
+  return 1;
+}
+
+static void unwire(struct pfc_fmu *F, struct pfc_fmu_fn *fn) {
+  if (fn->arg) F->release((void *)fn->arg);
+  if (fn->res) F->release(fn->res);
+  if (fn->iw) F->release(fn->iw);
+  if (fn->w) F->release(fn->w);
+  memset(fn, 0, sizeof *fn);
+}
+
+static void connect(struct pfc_fmu *F) {
+  const double **a;
+  double **r;
+  a = F->step.arg, r = F->step.res;
+  a[0] = F->q, a[1] = F->dq, a[2] = F->f_meas, a[3] = F->x, a[4] = F->ref, a[5] = F->p_ctrl;
+  a[6] = F->p_robot, a[7] = F->path_knots, a[8] = F->path_arclen, a[9] = F->path_coeffs, a[10] = F->path_info;
+  r[0] = F->tau, r[1] = F->x_next, r[2] = F->diag;
+  a = F->init.arg, r = F->init.res;
+  a[0] = F->q, a[1] = F->p_ctrl, a[2] = F->path_knots, a[3] = F->path_arclen, a[4] = F->path_coeffs;
+  a[5] = F->path_info;
+  r[0] = F->x0, r[1] = &F->init_status;
+  a = F->reference.arg, r = F->reference.res;
+  a[0] = &F->t_ref, a[1] = F->p_ref;
+  r[0] = F->eta1_ref, r[1] = &F->t_end;
+  a = F->plant.arg, r = F->plant.res;
+  a[0] = F->q, a[1] = F->dq, a[2] = F->tau_used, a[3] = F->f_ext_used, a[4] = F->p_robot, a[5] = F->p_contact;
+  a[6] = F->path_knots, a[7] = F->path_coeffs, a[8] = F->path_info, a[9] = &F->theta_c, a[10] = F->f_meas;
+  a[11] = F->f_noise_used, a[12] = &F->dt;
+  r[0] = F->q_next, r[1] = F->dq_next, r[2] = &F->theta_c_next, r[3] = F->f_sensor_next, r[4] = F->f_contact_next;
+}
+
+/* -- path resource -------------------------------------------------------------------------- */
+
+static int read_table(FILE *f, const char *name, double *dst, int size) {
+  char key[64];
+  int n, i;
+  if (fscanf(f, "%63s %d", key, &n) != 2 || strcmp(key, name) != 0 || n != size) return 0;
+  for (i = 0; i < n; ++i) {
+    char num[64];
+    char *end;
+    if (fscanf(f, "%63s", num) != 1) return 0;
+    dst[i] = strtod(num, &end);  /* C99 strtod reads the exact hex floats */
+    if (*end != '\0' || !isfinite(dst[i])) return 0;
+  }
+  return 1;
+}
+
+static int load_path(struct pfc_fmu *F) {
+  char file[sizeof F->resources + 16];
+  char line[256];
+  FILE *f;
+  int ok;
+  snprintf(file, sizeof file, "%s%s", F->resources, PFC_FMU_PATH_FILE);
+  f = fopen(file, "r");
+  if (f == 0) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "cannot open the path table %s", file);
+    return 0;
+  }
+  if (fgets(line, sizeof line, f) == 0 || strncmp(line, "# pfcgen path table", 19) != 0) {
+    fclose(f);
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "%s is not a pfcgen path table", file);
+    return 0;
+  }
+  ok = read_table(f, "path_knots", F->path_knots, PFC_NSEG_MAX + 1) &&
+       read_table(f, "path_arclen", F->path_arclen, PFC_NSEG_MAX + 1) &&
+       read_table(f, "path_coeffs", F->path_coeffs, PFC_FMU_NCOEF * PFC_NSEG_MAX) &&
+       read_table(f, "path_info", F->path_info, PFC_PATH_INFO_SIZE);
+  fclose(f);
+  if (!ok) pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "%s: malformed path table (sizes of this build: "
+                       "%d knots, %d coefficients)", file, PFC_NSEG_MAX + 1, PFC_FMU_NCOEF * PFC_NSEG_MAX);
+  return ok;
+}
+
+/* -- variables ------------------------------------------------------------------------------ */
+
+static double *block(struct pfc_fmu *F, int b) {
+  switch (b) {
+    case PFC_B_TIME: return &F->time;
+    case PFC_B_P_CTRL: return F->p_ctrl;
+    case PFC_B_P_ROBOT: return F->p_robot;
+    case PFC_B_P_REF: return F->p_ref;
+    case PFC_B_P_CONTACT: return F->p_contact;
+    case PFC_B_Q: return F->q;
+    case PFC_B_DQ: return F->dq;
+    case PFC_B_F_MEAS: return F->f_meas;
+    case PFC_B_REF_IN: return F->ref_in;
+    case PFC_B_TAU: return F->tau;
+    case PFC_B_DIAG: return F->diag;
+    case PFC_B_STATUS: return &F->status;
+    case PFC_B_REF_SOURCE: return &F->ref_source;
+    case PFC_B_Q0: return F->q0;
+    case PFC_B_DQ0: return F->dq0;
+    case PFC_B_F_EXT: return F->f_ext;
+    case PFC_B_F_NOISE: return F->f_noise;
+    case PFC_B_F_CONTACT: return F->f_contact;
+    case PFC_B_PATH_KNOTS: return F->path_knots;
+    case PFC_B_PATH_ARCLEN: return F->path_arclen;
+    case PFC_B_PATH_COEFFS: return F->path_coeffs;
+    case PFC_B_PATH_INFO: return F->path_info;
+    default: return 0;
+  }
+}
+
+static void start_values(struct pfc_fmu *F) {
+  memcpy(F->p_ctrl, pfc_fmu_start_p_ctrl, sizeof F->p_ctrl);
+  memcpy(F->p_robot, pfc_fmu_start_p_robot, sizeof F->p_robot);
+  memcpy(F->p_ref, pfc_fmu_start_p_ref, sizeof F->p_ref);
+  memcpy(F->p_contact, pfc_fmu_start_p_contact, sizeof F->p_contact);
+  memcpy(F->q, pfc_fmu_start_q, sizeof F->q);
+  memcpy(F->dq, pfc_fmu_start_dq, sizeof F->dq);
+  memcpy(F->q0, pfc_fmu_start_q, sizeof F->q0);
+  memcpy(F->dq0, pfc_fmu_start_dq, sizeof F->dq0);
+  memset(F->f_meas, 0, sizeof F->f_meas);
+  memset(F->ref_in, 0, sizeof F->ref_in);
+  memset(F->tau, 0, sizeof F->tau);
+  memset(F->diag, 0, sizeof F->diag);
+  memset(F->f_ext, 0, sizeof F->f_ext);
+  memset(F->f_noise, 0, sizeof F->f_noise);
+  memset(F->f_contact, 0, sizeof F->f_contact);
+  memset(F->x, 0, sizeof F->x);
+  memset(F->ref, 0, sizeof F->ref);
+  F->status = 0.0;
+  F->ref_source = PFC_FMU_START_REF_SOURCE;
+  F->time = F->t_start = 0.0;
+  F->ticks = 0;
+  F->dt = PFC_FMU_TS;
+}
+
+size_t pfc_fmu_count(const struct pfc_fmu *F, unsigned int vr) {
+  (void)F;
+  return vr < PFC_FMU_NVARS ? pfc_fmu_vars[vr].count : 0;
+}
+
+static int all_finite(const double *v, int n) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+/* The parameter checks of Controller/check_gains (runtime/controller.py) and Simulation. */
+static const char *check_parameters(struct pfc_fmu *F) {
+  const double *p = F->p_ctrl;
+  int i;
+  (void)p, (void)i;
+  if (!all_finite(F->p_robot, PFC_ROBOT_SIZE)) return "a robot parameter is not finite";
+#if PFC_FMU_PLANT
+  if (!all_finite(F->p_contact, PFC_CONTACT_SIZE)) return "a contact parameter is not finite";
+  if (!all_finite(F->q0, PFC_FMU_NQ) || !all_finite(F->dq0, PFC_FMU_NQ)) return "q0 or dq0 is not finite";
+  if (!(F->p_contact[PFC_CONTACT_R_GROOVE] > F->p_contact[PFC_CONTACT_R_BALL]))
+    return "contact.r_groove must be larger than contact.r_ball";
+  if (!(F->p_robot[PFC_ROBOT_M_SLIDE] > 0 && F->p_robot[PFC_ROBOT_M_PLATE] > 0)) return "the masses must be positive";
+#else
+  if (!all_finite(p, PFC_P_SIZE)) return "a controller parameter is not finite";
+  if (!all_finite(F->p_ref, PFC_PREF_SIZE)) return "a reference parameter is not finite";
+  if (p[PFC_P_MODE] != 0.0 && p[PFC_P_MODE] != 1.0) return "mode must be 0 (position) or 1 (compliance)";
+  if (F->ref_source != 0.0 && F->ref_source != 1.0) return "reference_source must be 0 (internal) or 1 (inputs)";
+#if PFC_FMU_P_A_ETA_N == 3 && PFC_FMU_P_A_XI_N == 3
+  /* s^3 + a2 s^2 + a1 s + a0 is Hurwitz iff all a > 0 and a2 a1 > a0 (Routh) */
+  for (i = 0; i < 2; ++i) {
+    const double *a = p + (i ? PFC_P_A_XI : PFC_P_A_ETA);
+    if (!(a[0] > 0 && a[1] > 0 && a[2] > 0 && a[2] * a[1] > a[0]))
+      return i ? "gains a_xi make (49) unstable: need all a_xi > 0 and a_xi[3] a_xi[2] > a_xi[1]"
+               : "gains a_eta make (49) unstable: need all a_eta > 0 and a_eta[3] a_eta[2] > a_eta[1]";
+  }
+#endif
+  for (i = 0; i < PFC_FMU_P_M_D_N; ++i)
+    if (!(p[PFC_P_M_D + i] > 0)) return "the impedance masses m_d must be positive (35)";
+  for (i = 0; i < PFC_FMU_P_D_D_N; ++i)
+    if (!(p[PFC_P_D_D + i] > 0)) return "the impedance dampings d_d must be positive (35)";
+  for (i = 0; i < PFC_FMU_P_K_D_N; ++i)
+    if (!(p[PFC_P_K_D + i] > 0)) return "the impedance stiffnesses k_d must be positive (35)";
+  if (!(p[PFC_P_TAU_MAX] > 0)) return "tau_max must be positive";
+  if (!(p[PFC_P_ALPHA_MAX] > 0 && p[PFC_P_ALPHA_MAX] < 1)) return "alpha_max must be in (0, 1) (12)";
+  if (!(p[PFC_P_D_SAFE] >= 0)) return "d_safe must be non-negative";
+  if (!(p[PFC_P_NEWTON_TOL] > 0)) return "newton_tol must be positive";
+  if (!(p[PFC_P_THETA_STEP_MAX] > 0)) return "theta_step_max must be positive";
+  if (!(p[PFC_P_HADAMARD_MIN] >= 0 && p[PFC_P_HADAMARD_MIN] < 1)) return "hadamard_min must be in [0, 1)";
+  {
+    double n2 = 0.0;
+    for (i = 0; i < PFC_FMU_P_E_REF_N; ++i) n2 += p[PFC_P_E_REF + i] * p[PFC_P_E_REF + i];
+    if (!(n2 > 0)) return "e_ref must be a non-zero direction (39)";
+  }
+#endif
+  return 0;
+}
+
+int pfc_fmu_get(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr, double *values, size_t n) {
+  size_t i, k = 0;
+  for (i = 0; i < nvr; ++i) {
+    const struct pfc_var *v;
+    if (vr[i] >= PFC_FMU_NVARS) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "get: unknown value reference %u", vr[i]);
+      return PFC_FMU_ERROR;
+    }
+    v = &pfc_fmu_vars[vr[i]];
+    if (v->type != type) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "get: %s has another type", v->name);
+      return PFC_FMU_ERROR;
+    }
+    if (k + v->count > n) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "get: %zu values are too few for %s", n, v->name);
+      return PFC_FMU_ERROR;
+    }
+    memcpy(values + k, block(F, v->block) + v->offset, v->count * sizeof(double));
+    k += v->count;
+  }
+  if (k != n) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "get: %zu values requested, the variables have %zu", n, k);
+    return PFC_FMU_ERROR;
+  }
+  return PFC_FMU_OK;
+}
+
+int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr, const double *values, size_t n) {
+  size_t i, j, k = 0;
+  if (F->state == PFC_ST_TERMINATED || F->state == PFC_ST_ERROR) return pfc_fmu_fail(F, "setting a variable");
+  for (i = 0; i < nvr; ++i) {
+    const struct pfc_var *v;
+    double *dst, old[16];
+    const char *why;
+    if (vr[i] >= PFC_FMU_NVARS) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: unknown value reference %u", vr[i]);
+      return PFC_FMU_ERROR;
+    }
+    v = &pfc_fmu_vars[vr[i]];
+    if (v->type != type) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %s has another type", v->name);
+      return PFC_FMU_ERROR;
+    }
+    if (k + v->count > n) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %zu values are too few for %s", n, v->name);
+      return PFC_FMU_ERROR;
+    }
+    if (v->causality == PFC_C_OUTPUT || v->causality == PFC_C_INDEPENDENT) {
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %s is not an input or a parameter", v->name);
+      return PFC_FMU_ERROR;
+    }
+    dst = block(F, v->block) + v->offset;
+    if (v->causality == PFC_C_PARAMETER) {
+      if (v->variability == PFC_V_FIXED && F->state == PFC_ST_STEP) {
+        pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError",
+                    "set: %s is a fixed parameter and cannot change after initialisation", v->name);
+        return PFC_FMU_ERROR;
+      }
+      if (!all_finite(values + k, (int)v->count)) {
+        pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: parameter %s must be finite", v->name);
+        return PFC_FMU_ERROR;
+      }
+      if (F->state == PFC_ST_STEP) {  /* a tunable parameter online: keep it only if the set is valid */
+        if (v->count > COUNT(old)) return pfc_fmu_fail(F, "setting a large tunable parameter");
+        memcpy(old, dst, v->count * sizeof(double));
+        memcpy(dst, values + k, v->count * sizeof(double));
+        if ((why = check_parameters(F)) != 0) {
+          memcpy(dst, old, v->count * sizeof(double));
+          pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %s refused, %s; the old value is kept", v->name, why);
+          return PFC_FMU_ERROR;
+        }
+        k += v->count;
+        continue;
+      }
+    }
+    for (j = 0; j < v->count; ++j) dst[j] = values[k + j];
+    k += v->count;
+  }
+  if (k != n) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %zu values given, the variables have %zu", n, k);
+    return PFC_FMU_ERROR;
+  }
+  return PFC_FMU_OK;
+}
+
+/* -- life cycle ----------------------------------------------------------------------------- */
+
+struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *resources, int logging,
+                            pfc_fmu_calloc alloc, pfc_fmu_free release, pfc_fmu_emit emit, void *env,
+                            void *logger) {
+  struct pfc_fmu *F;
+  struct pfc_fmu tmp; /* for logging before the instance exists */
+  memset(&tmp, 0, sizeof tmp);
+  tmp.emit = emit, tmp.env = env, tmp.logger = logger, tmp.logging = logging;
+  snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : "");
+  if (token == 0 || strcmp(token, PFC_FMU_GUID) != 0) {
+    pfc_fmu_log(&tmp, PFC_FMU_ERROR, "logStatusError", "wrong GUID / instantiation token %s, this FMU is %s",
+                token ? token : "(null)", PFC_FMU_GUID);
+    return 0;
+  }
+  if (resources == 0 || strlen(resources) + 1 >= sizeof tmp.resources) {
+    pfc_fmu_log(&tmp, PFC_FMU_ERROR, "logStatusError", "no usable resource location");
+    return 0;
+  }
+  if (!SIGNATURE_OK(pfc_step, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
+      !SIGNATURE_OK(pfc_reference, REF_IN, REF_OUT) || !SIGNATURE_OK(plant_step, PLANT_IN, PLANT_OUT)) {
+    pfc_fmu_log(&tmp, PFC_FMU_FATAL, "logStatusFatal", "the generated functions' inputs and outputs differ from "
+                "what pfc_fmu.c expects: re-export the FMU");
+    return 0;
+  }
+  F = (struct pfc_fmu *)alloc(1, sizeof *F);
+  if (F == 0) {
+    pfc_fmu_log(&tmp, PFC_FMU_FATAL, "logStatusFatal", "out of memory");
+    return 0;
+  }
+  memcpy(F, &tmp, sizeof tmp);  /* calloc'd: the rest stays zero */
+  F->alloc = alloc, F->release = release;
+  snprintf(F->resources, sizeof F->resources, "%s", resources);
+  if (!wire(F, &F->step, PFC_FMU_STEP_WORK, "pfc_step") || !wire(F, &F->init, pfc_init_work, "pfc_init") ||
+      !wire(F, &F->reference, pfc_reference_work, "pfc_reference") ||
+      !wire(F, &F->plant, plant_step_work, "plant_step")) {
+    pfc_fmu_delete(F);
+    return 0;
+  }
+  connect(F);
+  if (pfc_fmu_reset(F) != PFC_FMU_OK) {
+    pfc_fmu_delete(F);
+    return 0;
+  }
+  return F;
+}
+
+void pfc_fmu_delete(struct pfc_fmu *F) {
+  if (F == 0) return;
+  unwire(F, &F->step);
+  unwire(F, &F->init);
+  unwire(F, &F->reference);
+  unwire(F, &F->plant);
+  F->release(F);
+}
+
+int pfc_fmu_reset(struct pfc_fmu *F) {
+  start_values(F);
+  if (!load_path(F)) {
+    F->state = PFC_ST_ERROR;
+    return PFC_FMU_ERROR;
+  }
+  F->state = PFC_ST_INSTANTIATED;
+  return PFC_FMU_OK;
+}
+
+int pfc_fmu_enter_init(struct pfc_fmu *F, double start_time) {
+  if (F->state != PFC_ST_INSTANTIATED) return pfc_fmu_fail(F, "entering initialization mode");
+  if (!isfinite(start_time)) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "start time %g is not finite", start_time);
+    return PFC_FMU_ERROR;
+  }
+  F->time = F->t_start = start_time;
+  F->state = PFC_ST_INIT;
+  return PFC_FMU_OK;
+}
+
+int pfc_fmu_exit_init(struct pfc_fmu *F) {
+  const char *why;
+  if (F->state != PFC_ST_INIT) return pfc_fmu_fail(F, "exiting initialization mode");
+  if ((why = check_parameters(F)) != 0) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "initialisation refused: %s", why);
+    return PFC_FMU_ERROR;
+  }
+#if PFC_FMU_PLANT
+  memcpy(F->q, F->q0, sizeof F->q);
+  memcpy(F->dq, F->dq0, sizeof F->dq);
+  memset(F->f_meas, 0, sizeof F->f_meas);
+  memset(F->f_contact, 0, sizeof F->f_contact);
+#else
+  if (!all_finite(F->q, PFC_FMU_NQ)) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "initialisation needs a finite q");
+    return PFC_FMU_ERROR;
+  }
+#endif
+  /* global initialisation (V-B 1) at the first q, as Controller.reset; the plant takes theta*_0 as
+   * the starting contact parameter theta_c, as Simulation.run */
+  if (pfc_init(F->init.arg, F->init.res, F->init.iw, F->init.w, 0) != 0 || F->init_status != 0.0) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "pfc_init failed at q = (%g, %g, %g): status %g", F->q[0],
+                PFC_FMU_NQ > 1 ? F->q[1 % PFC_FMU_NQ] : 0.0, PFC_FMU_NQ > 2 ? F->q[2 % PFC_FMU_NQ] : 0.0,
+                F->init_status);
+    return PFC_FMU_ERROR;
+  }
+  memcpy(F->x, F->x0, sizeof F->x);
+  F->theta_c = F->x0[PFC_X_THETA_STAR];
+  memset(F->tau, 0, sizeof F->tau);
+  memset(F->diag, 0, sizeof F->diag);
+  memset(F->ref, 0, sizeof F->ref);
+  F->status = 0.0;
+  F->ticks = 0;
+  F->dt = PFC_FMU_TS;
+  F->state = PFC_ST_STEP;
+  return PFC_FMU_OK;
+}
+
+#if PFC_FMU_PLANT
+static void tick(struct pfc_fmu *F) {
+  unsigned int st = 0;
+  int i;
+  for (i = 0; i < PFC_FMU_NQ; ++i) {
+    F->tau_used[i] = isfinite(F->tau[i]) ? F->tau[i] : 0.0;
+    if (!isfinite(F->tau[i])) st |= PFC_PLANT_NONFINITE_INPUT;
+  }
+  for (i = 0; i < PFC_FMU_NFEXT; ++i) {
+    F->f_ext_used[i] = isfinite(F->f_ext[i]) ? F->f_ext[i] : 0.0;
+    if (!isfinite(F->f_ext[i])) st |= PFC_PLANT_NONFINITE_INPUT;
+  }
+  for (i = 0; i < PFC_FMU_NF; ++i) {
+    F->f_noise_used[i] = isfinite(F->f_noise[i]) ? F->f_noise[i] : 0.0;
+    if (!isfinite(F->f_noise[i])) st |= PFC_PLANT_NONFINITE_INPUT;
+  }
+  if (plant_step(F->plant.arg, F->plant.res, F->plant.iw, F->plant.w, 0) != 0 ||
+      !all_finite(F->q_next, PFC_FMU_NQ) || !all_finite(F->dq_next, PFC_FMU_NQ) || !isfinite(F->theta_c_next) ||
+      !all_finite(F->f_sensor_next, PFC_FMU_NF) || !all_finite(F->f_contact_next, PFC_FMU_NFEXT)) {
+    st |= PFC_PLANT_NONFINITE_STATE;  /* hold the last finite state */
+  } else {
+    memcpy(F->q, F->q_next, sizeof F->q);
+    memcpy(F->dq, F->dq_next, sizeof F->dq);
+    memcpy(F->f_meas, F->f_sensor_next, sizeof F->f_meas);
+    memcpy(F->f_contact, F->f_contact_next, sizeof F->f_contact);
+    F->theta_c = F->theta_c_next;
+  }
+  F->status = (double)st;
+  F->ticks += 1;
+}
+#else
+static void tick(struct pfc_fmu *F) {
+  int i;
+  if (F->ref_source == 0.0) {  /* the reference generator of `pfcgen simulate`, t = k Ts since the start */
+    F->t_ref = (double)F->ticks * PFC_FMU_TS;
+    if (pfc_reference(F->reference.arg, F->reference.res, F->reference.iw, F->reference.w, 0) != 0)
+      F->eta1_ref[0] = F->eta1_ref[1] = F->eta1_ref[2] = NAN;  /* flagged by pfc_step, safe output */
+  } else {
+    for (i = 0; i < PFC_FMU_NREF_IN; ++i) F->eta1_ref[i] = F->ref_in[i];
+  }
+  F->ref[PFC_REF_ETA1] = F->eta1_ref[0];
+  F->ref[PFC_REF_DETA1] = F->eta1_ref[1];
+  F->ref[PFC_REF_DDETA1] = F->eta1_ref[2];
+  if (pfc_step(F->step.arg, F->step.res, F->step.iw, F->step.w, 0) != 0) {
+    for (i = 0; i < PFC_FMU_NQ; ++i) F->tau[i] = 0.0;
+    F->diag[PFC_DIAG_STATUS] = (double)PFC_STATUS_NUMERICAL;
+  }
+  for (i = 0; i < PFC_FMU_NQ; ++i) /* pfc_step never gives a NaN; should it ever, no force and a fault */
+    if (!isfinite(F->tau[i])) {
+      F->tau[i] = 0.0;
+      F->diag[PFC_DIAG_STATUS] = (double)((unsigned int)F->diag[PFC_DIAG_STATUS] | PFC_STATUS_NUMERICAL);
+    }
+  memcpy(F->x, F->x_next, sizeof F->x);
+  F->status = F->diag[PFC_DIAG_STATUS];
+  F->ticks += 1;
+}
+#endif
+
+int pfc_fmu_do_step(struct pfc_fmu *F, double t, double h) {
+  double steps, now;
+  long long n, i;
+  if (F->state != PFC_ST_STEP) return pfc_fmu_fail(F, "doStep");
+  steps = h / PFC_FMU_TS;
+  n = (long long)(steps + 0.5);
+  if (!(h > 0) || !isfinite(h) || n < 1 || fabs(h - (double)n * PFC_FMU_TS) > 1e-6 * PFC_FMU_TS) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "doStep refused: the communication step %.17g s is not a "
+                "whole multiple of the fixed internal step %g s", h, PFC_FMU_TS);
+    return PFC_FMU_ERROR;
+  }
+  now = F->t_start + (double)F->ticks * PFC_FMU_TS;
+  if (!(fabs(t - now) <= 1e-6 * PFC_FMU_TS)) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "doStep refused: it starts at t = %.17g s, but the FMU is at "
+                "t = %.17g s", t, now);
+    return PFC_FMU_ERROR;
+  }
+  for (i = 0; i < n; ++i) tick(F);
+  F->time = F->t_start + (double)F->ticks * PFC_FMU_TS;
+  return PFC_FMU_OK;
+}
+
+int pfc_fmu_terminate(struct pfc_fmu *F) {
+  if (F->state != PFC_ST_STEP && F->state != PFC_ST_INIT && F->state != PFC_ST_ERROR)
+    return pfc_fmu_fail(F, "terminate");
+  F->state = PFC_ST_TERMINATED;
+  return PFC_FMU_OK;
+}
