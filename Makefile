@@ -90,3 +90,19 @@ fuzz: $(VENV)/.installed
 
 soak: $(VENV)/.installed
 	$(PY) -m pfcgen.runtime.harness soak --steps $(SOAK_STEPS)
+
+# -- FMI co-simulation FMUs (runtime/fmu.py, runtime/fmu_template/) ------------------------------
+# `make fmu` writes the controller and the plant as FMI 2.0 and 3.0 co-simulation FMUs (binary for
+# this platform + sources/) into $(FMU_DIR); FMU_ARGS e.g. --experiment compliance --config x.toml.
+# `make fmu-bench` prints the variables, sizes and the time per doStep (FMPy and a native C host).
+FMU_DIR ?= $(OUT)/fmu
+FMU_ARGS ?=
+.PHONY: fmu fmu-bench
+fmu: build
+	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi2.fmu --fmi 2 $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi3.fmu --fmi 3 $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi2.fmu --fmi 2 --plant $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi3.fmu --fmi 3 --plant $(FMU_ARGS)
+
+fmu-bench: fmu
+	$(PY) -m pfcgen.runtime.fmu_bench $(FMU_DIR)
