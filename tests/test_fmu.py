@@ -518,3 +518,22 @@ def test_valgrind_clean(fmus, tmp_path, host):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-4000:]
     assert "ERROR SUMMARY" not in r.stderr or "ERROR SUMMARY: 0" in r.stderr
+
+
+def test_readme_fmpy_script_runs(tmp_path, fmus, reference_logs):
+    """The minimal FMPy script of the README section runs on the FMUs of `make fmu` and ends where
+    `pfcgen simulate free-space` ends."""
+    import re
+    import sys
+
+    text = (fmumod.TEMPLATE.parents[1] / "README.md").read_text()
+    section = text.split("## In Simulink, dSPACE, OpenModelica: FMI", 1)[1].split("\n## ", 1)[0]
+    script = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    (tmp_path / "out" / "fmu").mkdir(parents=True)
+    for kind in ("controller", "plant"):
+        shutil.copyfile(fmus[("free-space", 2, kind)], tmp_path / "out" / "fmu" / f"{kind}_fmi2.fmu")
+    (tmp_path / "script.py").write_text(script)
+    r = subprocess.run([sys.executable, "script.py"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    eta1 = float(r.stdout.split("eta1 =")[1].split()[0])
+    assert abs(eta1 - reference_logs["free-space"]["eta1"][-1]) <= TOL and "status = 0" in r.stdout
