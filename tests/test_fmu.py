@@ -537,3 +537,27 @@ def test_readme_fmpy_script_runs(tmp_path, fmus, reference_logs):
     assert r.returncode == 0, r.stderr
     eta1 = float(r.stdout.split("eta1 =")[1].split()[0])
     assert abs(eta1 - reference_logs["free-space"]["eta1"][-1]) <= TOL and "status = 0" in r.stdout
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("kind", ("controller", "plant"))
+def test_c_starts_from_the_xml_start_values(fmus, inputs, fmi, kind):
+    """Importers do not apply start values: the instance must hold every XML start value itself
+    (FMI 3.0: including the path arrays, read from resources/path.txt)."""
+    inst = Instance(fmus[("compliance", fmi, kind)])
+    checked = 0
+    for name, v in inst.var.items():
+        if v.start is None:
+            continue
+        start = np.array([float(x) for x in str(v.start).split()])
+        if v.type in ("Integer", "Int32"):
+            got = np.array([inst.get_int(name)])
+        else:
+            got = inst.get(name) if fmi == 3 else np.array(inst.s.getReal([inst.vr[name]]))
+        assert np.array_equal(got, start), name
+        checked += 1
+    assert checked >= 20
+    if fmi == 3:
+        for name, _, key, _ in fmumod.PATH_VARS:
+            assert np.array_equal(inst.get(name), inputs["compliance"]["path"][key])
+    inst.s.freeInstance()

@@ -114,7 +114,7 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     return 0;
   }
   return pfc_fmu_new(instanceName, fmuGUID, folder, loggingOn != 0, functions->allocateMemory,
-                     functions->freeMemory, emit2, functions->componentEnvironment, (void *)functions->logger);
+                     functions->freeMemory, emit2, functions->componentEnvironment, (pfc_fmu_fnptr)functions->logger);
 }
 
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c) { pfc_fmu_delete(INST); }

@@ -109,7 +109,7 @@ FMI3_EXPORT fmi3Instance fmi3InstantiateCoSimulation(
   memcpy(folder, resourcePath, n + 1);
   if (n == 0 || folder[n - 1] != '/') folder[n] = '/', folder[n + 1] = '\0';
   return pfc_fmu_new(instanceName, instantiationToken, folder, loggingOn != 0, alloc3, free3, emit3, env,
-                     (void *)logMessage);
+                     (pfc_fmu_fnptr)logMessage);
 }
 
 FMI3_EXPORT fmi3Instance fmi3InstantiateScheduledExecution(

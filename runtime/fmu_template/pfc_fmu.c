@@ -356,7 +356,7 @@ int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr,
 
 struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *resources, int logging,
                             pfc_fmu_calloc alloc, pfc_fmu_free release, pfc_fmu_emit emit, void *env,
-                            void *logger) {
+                            pfc_fmu_fnptr logger) {
   struct pfc_fmu *F;
   struct pfc_fmu tmp; /* for logging before the instance exists */
   memset(&tmp, 0, sizeof tmp);

@@ -60,6 +60,7 @@ struct pfc_fmu;
 typedef void (*pfc_fmu_emit)(struct pfc_fmu *F, int status, const char *category, const char *message);
 typedef void *(*pfc_fmu_calloc)(size_t n, size_t size);
 typedef void (*pfc_fmu_free)(void *p);
+typedef void (*pfc_fmu_fnptr)(void); /* the importer's logger, cast back by the FMI layer */
 
 struct pfc_fmu {
   int state;
@@ -68,7 +69,8 @@ struct pfc_fmu {
   char resources[4096];  /* resource folder, ending in '/' */
   char message[512];
   pfc_fmu_emit emit;
-  void *env, *logger;  /* the importer's environment and logger, for the FMI layer's emit */
+  void *env;            /* the importer's environment, for the FMI layer's emit */
+  pfc_fmu_fnptr logger;  /* the importer's logger */
   pfc_fmu_calloc alloc;
   pfc_fmu_free release;
 
@@ -96,7 +98,7 @@ struct pfc_fmu {
 /* instantiate: NULL on failure (logged through emit). resources: the folder, ending in '/'. */
 struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *resources, int logging,
                             pfc_fmu_calloc alloc, pfc_fmu_free release, pfc_fmu_emit emit, void *env,
-                            void *logger);
+                            pfc_fmu_fnptr logger);
 void pfc_fmu_delete(struct pfc_fmu *F);
 int pfc_fmu_reset(struct pfc_fmu *F);
 int pfc_fmu_enter_init(struct pfc_fmu *F, double start_time);
