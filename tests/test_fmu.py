@@ -561,3 +561,42 @@ def test_c_starts_from_the_xml_start_values(fmus, inputs, fmi, kind):
         for name, _, key, _ in fmumod.PATH_VARS:
             assert np.array_equal(inst.get(name), inputs["compliance"]["path"][key])
     inst.s.freeInstance()
+
+
+CONFIG = """# a run unlike the defaults: another path, the Frenet-Serret frame, other gains and tau_max,
+# a plant with 20 % more mass and Stribeck friction
+[control]
+frame = "frenet"
+tau_max = 300.0
+[plant]
+mass_error = 0.2
+stiction = true
+[gains]
+a_xi = [64000.0, 4800.0, 120.0]
+[simulation]
+duration = 2.0
+"""
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_config_file_export_reproduces_simulate_with_the_config(tmp_path, fmi):
+    from pfcgen.runtime import config as cfgmod
+    from pfcgen.runtime.simulate import COMPLEX_PATH
+
+    points = [[x, y, z - 0.01] for x, y, z in COMPLEX_PATH]
+    toml = tmp_path / "run.toml"
+    toml.write_text(CONFIG + "[path]\npoints = [" + ", ".join(f"[{x!r}, {y!r}, {z!r}]" for x, y, z in points) + "]\n")
+    paths = {}
+    for kind in ("controller", "plant"):
+        paths[kind] = tmp_path / f"{kind}.fmu"
+        extra = ["--plant"] if kind == "plant" else []
+        assert cli_main(["fmu", str(paths[kind]), "--fmi", str(fmi), "--config", str(toml), *extra]) == 0
+    log = Simulation(cfgmod.load(toml), "free-space", progress=False).run()
+    assert not log["stopped"]
+    ctrl, plant = Instance(paths["controller"]), Instance(paths["plant"])
+    assert float(str(plant.var["robot.m_plate"].start)) == pytest.approx(1.2 * Layout("p_robot").nominal()[
+        Layout("p_robot").index("m_plate")])
+    Q, T, E = closed_loop(ctrl, plant, len(log["t"]))
+    ctrl.close()
+    plant.close()
+    assert agreement(log, Q, T, E) <= TOL

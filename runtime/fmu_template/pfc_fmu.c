@@ -2,7 +2,8 @@
  *
  * Controller (PFC_FMU_PLANT == 0): per internal step of PFC_FMU_TS the loop core of
  * Simulation.run / pfc_loop.c: reference (pfc_reference at t = k Ts, or the inputs
- * eta1_ref, eta1_ref_dot, eta1_ref_ddot), control step (pfc_step) on the inputs q, dq, f_meas
+ * eta1_ref, eta1_ref_dot, eta1_ref_ddot), control step (pfc_step, or pfc_step_frenet with
+ * control.frame = "frenet": PFC_FMU_STEP) on the inputs q, dq, f_meas
  * held over the communication step, x = x_next.
  * Plant (PFC_FMU_PLANT == 1): per internal step plant_step over dt = PFC_FMU_TS (its RK4
  * sub-steps, zero-order hold on tau), the sensor value of the step's end as f_meas.
@@ -44,8 +45,13 @@ static int same_names(name_fn name, casadi_int n, const char *const *expected, s
   return 1;
 }
 
-#define SIGNATURE_OK(F, IN, OUT) \
+#define SIGNATURE_OK_(F, IN, OUT) \
   (same_names(F##_name_in, F##_n_in(), IN, COUNT(IN)) && same_names(F##_name_out, F##_n_out(), OUT, COUNT(OUT)))
+#define SIGNATURE_OK(F, IN, OUT) SIGNATURE_OK_(F, IN, OUT) /* F may be a macro (PFC_FMU_STEP) */
+
+#if PFC_FMU_NREF_IN != 3
+#error "pfc_reference must give eta1^d and its first two time derivatives"
+#endif
 
 void pfc_fmu_log(struct pfc_fmu *F, int status, const char *category, const char *fmt, ...) {
   va_list ap;
@@ -371,7 +377,7 @@ struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *res
     pfc_fmu_log(&tmp, PFC_FMU_ERROR, "logStatusError", "no usable resource location");
     return 0;
   }
-  if (!SIGNATURE_OK(pfc_step, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
+  if (!SIGNATURE_OK(PFC_FMU_STEP, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
       !SIGNATURE_OK(pfc_reference, REF_IN, REF_OUT) || !SIGNATURE_OK(plant_step, PLANT_IN, PLANT_OUT)) {
     pfc_fmu_log(&tmp, PFC_FMU_FATAL, "logStatusFatal", "the generated functions' inputs and outputs differ from "
                 "what pfc_fmu.c expects: re-export the FMU");
@@ -503,14 +509,14 @@ static void tick(struct pfc_fmu *F) {
   if (F->ref_source == 0.0) {  /* the reference generator of `pfcgen simulate`, t = k Ts since the start */
     F->t_ref = (double)F->ticks * PFC_FMU_TS;
     if (pfc_reference(F->reference.arg, F->reference.res, F->reference.iw, F->reference.w, 0) != 0)
-      F->eta1_ref[0] = F->eta1_ref[1] = F->eta1_ref[2] = NAN;  /* flagged by pfc_step, safe output */
+      for (i = 0; i < PFC_FMU_NREF_IN; ++i) F->eta1_ref[i] = NAN;  /* flagged by pfc_step, safe output */
   } else {
     for (i = 0; i < PFC_FMU_NREF_IN; ++i) F->eta1_ref[i] = F->ref_in[i];
   }
   F->ref[PFC_REF_ETA1] = F->eta1_ref[0];
   F->ref[PFC_REF_DETA1] = F->eta1_ref[1];
   F->ref[PFC_REF_DDETA1] = F->eta1_ref[2];
-  if (pfc_step(F->step.arg, F->step.res, F->step.iw, F->step.w, 0) != 0) {
+  if (PFC_FMU_STEP(F->step.arg, F->step.res, F->step.iw, F->step.w, 0) != 0) {
     for (i = 0; i < PFC_FMU_NQ; ++i) F->tau[i] = 0.0;
     F->diag[PFC_DIAG_STATUS] = (double)PFC_STATUS_NUMERICAL;
   }
