@@ -127,8 +127,11 @@ def _layout_vars(lay_name: str, block: str, values, prefix: str = "", skip=(), v
         typ = "Integer" if n in INTEGER.get(lay_name, ()) else "Real"
         start = None if values is None else values[e["offset"]: e["offset"] + e["size"]].tolist()
         doc = e["doc"] or n
-        out.append(Var(prefix + n, block, e["offset"], e["size"], typ, causality, variability(n), start,
-                       _units(e["unit"], e["size"]), f"{what}{doc}"))
+        units = _units(e["unit"], e["size"])
+        if len(set(units)) > 1:  # one unit per element: FMI 3.0 arrays have one unit, so say it here too
+            doc += f" [units: {e['unit']}]"
+        out.append(Var(prefix + n, block, e["offset"], e["size"], typ, causality, variability(n), start, units,
+                       f"{what}{doc}"))
     return out
 
 

@@ -600,3 +600,21 @@ def test_config_file_export_reproduces_simulate_with_the_config(tmp_path, fmi):
     ctrl.close()
     plant.close()
     assert agreement(log, Q, T, E) <= TOL
+
+
+TOOLCHAIN_OBJECTS = {"completed.0", "__dso_handle", "__TMC_END__"}  # crtstuff's, not pfcgen's
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("kind", ("controller", "plant"))
+def test_binary_has_no_writable_global(tmp_path, fmus, fmi, kind):
+    """No object of pfcgen in .data or .bss: every instance's state lives in its own allocation."""
+    if shutil.which("objdump") is None:
+        pytest.skip("objdump not installed")
+    with zipfile.ZipFile(fmus[("free-space", fmi, kind)]) as z:
+        so = next(n for n in z.namelist() if n.startswith("binaries/") and n.endswith(".so"))
+        z.extract(so, tmp_path)
+    table = subprocess.run(["objdump", "-t", str(tmp_path / so)], capture_output=True, text=True, check=True).stdout
+    writable = {line.split()[-1] for line in table.splitlines()
+                if len(line.split()) >= 5 and line.split()[-3] in (".data", ".bss")}
+    assert writable <= TOOLCHAIN_OBJECTS, writable - TOOLCHAIN_OBJECTS
