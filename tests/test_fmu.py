@@ -348,8 +348,11 @@ def test_fixed_parameters_refused_after_initialisation(fmus, fmi):
 @pytest.mark.parametrize("fmi", (2, 3))
 @pytest.mark.parametrize("kind", ("controller", "plant"))
 def test_guid_mismatch_refused(fmus, fmi, kind):
+    log = Logger()
     with pytest.raises(Exception, match="nstantiate"):
-        Instance(fmus[("free-space", fmi, kind)], guid="{00000000-0000-0000-0000-000000000000}")
+        Instance(fmus[("free-space", fmi, kind)], guid="{00000000-0000-0000-0000-000000000000}", logger=log)
+    assert "wrong GUID / instantiation token {00000000-0000-0000-0000-000000000000}" in log.text()
+    Instance(fmus[("free-space", fmi, kind)]).s.freeInstance()  # the right one instantiates
 
 
 def test_guid_is_deterministic_and_changes_with_the_export(tmp_path, fmus, inputs):
@@ -618,3 +621,30 @@ def test_binary_has_no_writable_global(tmp_path, fmus, fmi, kind):
     writable = {line.split()[-1] for line in table.splitlines()
                 if len(line.split()) >= 5 and line.split()[-3] in (".data", ".bss")}
     assert writable <= TOOLCHAIN_OBJECTS, writable - TOOLCHAIN_OBJECTS
+
+
+def test_fmi3_path_is_an_array_parameter(fmus):
+    """FMI 3.0: another path set into path.* before initialisation (no re-export) gives the run of
+    `pfcgen simulate` on that path; after initialisation the path is fixed."""
+    from pfcgen.runtime.path import Path
+    from pfcgen.runtime.simulate import COMPLEX_PATH
+
+    points = [[x, y, z - 0.01] for x, y, z in COMPLEX_PATH]
+    cfg = {"path": {"points": points}, "simulation": {"duration": 1.5}}
+    sim = Simulation(cfg, "free-space", progress=False)
+    q0, dq0 = sim.initial_state()
+    log = sim.run()
+    table = Path.from_points(points).table()
+    ctrl = Instance(fmus[("free-space", 3, "controller")])
+    plant = Instance(fmus[("free-space", 3, "plant")])
+    for name, _, key, _ in fmumod.PATH_VARS:
+        ctrl.set(name, table[key])
+        plant.set(name, table[key])
+    plant.set("q0", q0)
+    plant.set("dq0", dq0)
+    Q, T, E = closed_loop(ctrl, plant, len(log["t"]))
+    with pytest.raises(FMICallException):
+        ctrl.set("path.info", table["path_info"])
+    ctrl.close()
+    plant.close()
+    assert agreement(log, Q, T, E) <= TOL

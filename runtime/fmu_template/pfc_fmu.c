@@ -363,34 +363,30 @@ int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr,
 struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *resources, int logging,
                             pfc_fmu_calloc alloc, pfc_fmu_free release, pfc_fmu_emit emit, void *env,
                             pfc_fmu_fnptr logger) {
-  struct pfc_fmu *F;
-  struct pfc_fmu tmp; /* for logging before the instance exists */
-  memset(&tmp, 0, sizeof tmp);
-  tmp.emit = emit, tmp.env = env, tmp.logger = logger, tmp.logging = logging;
-  snprintf(tmp.name, sizeof tmp.name, "%s", name ? name : "");
+  struct pfc_fmu *F = (struct pfc_fmu *)alloc(1, sizeof *F); /* zeroed; freed again on any failure */
+  if (F == 0) return 0;
+  F->alloc = alloc, F->release = release;
+  F->emit = emit, F->env = env, F->logger = logger, F->logging = logging;
+  snprintf(F->name, sizeof F->name, "%s", name ? name : "");
   if (token == 0 || strcmp(token, PFC_FMU_GUID) != 0) {
-    pfc_fmu_log(&tmp, PFC_FMU_ERROR, "logStatusError", "wrong GUID / instantiation token %s, this FMU is %s",
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "wrong GUID / instantiation token %s, this FMU is %s",
                 token ? token : "(null)", PFC_FMU_GUID);
+    pfc_fmu_delete(F);
     return 0;
   }
-  if (resources == 0 || strlen(resources) + 1 >= sizeof tmp.resources) {
-    pfc_fmu_log(&tmp, PFC_FMU_ERROR, "logStatusError", "no usable resource location");
+  if (resources == 0 || strlen(resources) + 1 >= sizeof F->resources) {
+    pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "no usable resource location");
+    pfc_fmu_delete(F);
     return 0;
   }
+  snprintf(F->resources, sizeof F->resources, "%s", resources);
   if (!SIGNATURE_OK(PFC_FMU_STEP, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
       !SIGNATURE_OK(pfc_reference, REF_IN, REF_OUT) || !SIGNATURE_OK(plant_step, PLANT_IN, PLANT_OUT)) {
-    pfc_fmu_log(&tmp, PFC_FMU_FATAL, "logStatusFatal", "the generated functions' inputs and outputs differ from "
+    pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "the generated functions' inputs and outputs differ from "
                 "what pfc_fmu.c expects: re-export the FMU");
+    pfc_fmu_delete(F);
     return 0;
   }
-  F = (struct pfc_fmu *)alloc(1, sizeof *F);
-  if (F == 0) {
-    pfc_fmu_log(&tmp, PFC_FMU_FATAL, "logStatusFatal", "out of memory");
-    return 0;
-  }
-  memcpy(F, &tmp, sizeof tmp);  /* calloc'd: the rest stays zero */
-  F->alloc = alloc, F->release = release;
-  snprintf(F->resources, sizeof F->resources, "%s", resources);
   if (!wire(F, &F->step, PFC_FMU_STEP_WORK, "pfc_step") || !wire(F, &F->init, pfc_init_work, "pfc_init") ||
       !wire(F, &F->reference, pfc_reference_work, "pfc_reference") ||
       !wire(F, &F->plant, plant_step_work, "plant_step")) {
