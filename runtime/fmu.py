@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -461,10 +462,11 @@ def platform_folder(fmi: int) -> str:
 
 def _object_cache(cc: str, src: FsPath, include: FsPath) -> FsPath:
     """pfcgen_functions.c compiled once per content and flags (the FMUs differ only in the small files)."""
-    key = hashlib.sha256(src.read_bytes() + (include / "pfcgen.h").read_bytes() +
-                         (include / "pfcgen_functions.h").read_bytes() + " ".join((cc, *CFLAGS)).encode()).hexdigest()
-    d = FsPath(tempfile.gettempdir()) / "pfcgen-fmu-objects"
-    d.mkdir(exist_ok=True)
+    _, _, headers = _generated_sources()
+    key = hashlib.sha256(src.read_bytes() + b"".join((include / h).read_bytes() for h in headers) +
+                         " ".join((cc, *CFLAGS)).encode()).hexdigest()
+    d = FsPath(tempfile.gettempdir()) / f"pfcgen-fmu-objects-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    d.mkdir(mode=0o700, exist_ok=True)
     obj = d / f"{src.stem}-{key[:20]}.o"
     if not obj.exists():
         tmp = obj.with_suffix(f".{uuid.uuid4().hex}.tmp")
