@@ -280,12 +280,17 @@ def started(path, **ints):
 @pytest.mark.parametrize("fmi", (2, 3))
 def test_refused_steps(fmus, fmi):
     ctrl = started(fmus[("free-space", fmi, "controller")])
-    for t, h in ((0.0, 1.5e-3), (0.0, 0.0), (0.0, -1e-3), (0.0, 2.5e-4), (0.002, 1e-3)):
+    for t, h in ((0.0, 1.5e-3), (0.0, 0.0), (0.0, -1e-3), (0.0, 2.5e-4), (0.002, 1e-3), (5e-4, 1e-3)):
         with pytest.raises(FMICallException):
             ctrl.step(t, h)
     text = ctrl.log.text()
     assert "not a whole multiple of the fixed internal step" in text and "but the FMU is at" in text
     ctrl.step(0.0, 1e-3)  # a refused step changed nothing: the next valid step works
+    t = 1e-3
+    for _ in range(3000):  # a master that accumulates t += h: its rounding is accepted
+        ctrl.step(t, 1e-3)
+        t += 1e-3
+    assert t != 3001 * 1e-3  # (it did drift)
     ctrl.close()
 
 

@@ -538,8 +538,10 @@ int pfc_fmu_do_step(struct pfc_fmu *F, double t, double h) {
                 "whole multiple of the fixed internal step %g s", h, PFC_FMU_TS);
     return PFC_FMU_ERROR;
   }
+  /* the FMU keeps its own time t_start + k Ts (no drift); a master's t may carry the rounding of
+   * t += h over a long run, but not a skipped or repeated step */
   now = F->t_start + (double)F->ticks * PFC_FMU_TS;
-  if (!(fabs(t - now) <= 1e-6 * PFC_FMU_TS)) {
+  if (!(fabs(t - now) <= 1e-2 * PFC_FMU_TS)) {
     pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "doStep refused: it starts at t = %.17g s, but the FMU is at "
                 "t = %.17g s", t, now);
     return PFC_FMU_ERROR;
