@@ -189,8 +189,23 @@ def agreement(log, Q, T, E):
 
 @pytest.mark.parametrize("fmi", (2, 3))
 @pytest.mark.parametrize("kind", ("controller", "plant"))
-def test_validate_reports_nothing(fmus, fmi, kind):
-    assert validate_fmu(str(fmus[("free-space", fmi, kind)])) == []
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_validate_reports_nothing(fmus, experiment, fmi, kind):
+    assert validate_fmu(str(fmus[(experiment, fmi, kind)])) == []
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+def test_plant_outputs_follow_q0_before_the_first_step(fmus, fmi):
+    plant = Instance(fmus[("free-space", fmi, "plant")])
+    q0 = plant.get("q0") + 0.001
+    plant.set("q0", q0)
+    plant.enter()
+    assert np.array_equal(plant.get("q"), q0)  # in initialization mode already
+    plant.exit()
+    assert np.array_equal(plant.get("q"), q0)
+    plant.step(0.0, 1e-3)
+    assert not np.array_equal(plant.get("q"), q0)  # it falls under gravity with tau = 0
+    plant.close()
 
 
 @pytest.mark.parametrize("fmi", (2, 3))

@@ -275,6 +275,12 @@ static const char *check_parameters(struct pfc_fmu *F) {
 
 int pfc_fmu_get(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr, double *values, size_t n) {
   size_t i, k = 0;
+#if PFC_FMU_PLANT
+  if (F->state == PFC_ST_INSTANTIATED || F->state == PFC_ST_INIT) { /* before the first step: q = q0, dq = dq0 */
+    memcpy(F->q, F->q0, sizeof F->q);
+    memcpy(F->dq, F->dq0, sizeof F->dq);
+  }
+#endif
   for (i = 0; i < nvr; ++i) {
     const struct pfc_var *v;
     if (vr[i] >= PFC_FMU_NVARS) {
