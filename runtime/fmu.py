@@ -237,6 +237,9 @@ def variables(kind: str, fmi: int, inp: dict) -> list[Var]:
         v += path_vars(inp)
     else:
         v = scalarize(v)
+    online = {x.block for x in v if x.variability == "tunable"}
+    if not online <= {"P_CTRL", "P_ROBOT", "P_REF", "P_CONTACT"}:  # the blocks pfc_fmu_set can restore
+        raise PfcgenError(f"tunable variables outside the parameter blocks: {sorted(online)}")
     names = [x.name for x in v]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

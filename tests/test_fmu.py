@@ -359,6 +359,12 @@ def test_fixed_parameters_refused_after_initialisation(fmus, fmi):
     with pytest.raises(FMICallException):
         ctrl.set(a_eta, bad)
     assert np.array_equal(ctrl.get(a_eta), old) and "unstable" in ctrl.log.text()
+    if fmi == 2:  # one call with all three coefficients: checked together (each alone would be unstable)
+        new = [16 * old[0], 4 * ctrl.get("a_eta[2]")[0], 4 * ctrl.get("a_eta[3]")[0]]
+        ctrl.s.setReal([ctrl.vr[f"a_eta[{i}]"] for i in (1, 2, 3)], new)
+        assert ctrl.get("a_eta[1]")[0] == new[0]
+        with pytest.raises(FMICallException):  # alone, a large a_eta[1] is unstable
+            ctrl.set("a_eta[1]", 100 * new[0])
     with pytest.raises(FMICallException):  # outputs are not settable
         ctrl.set("tau", np.zeros(M))
     ctrl.step(1e-3, 1e-3)

@@ -306,13 +306,17 @@ int pfc_fmu_get(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr,
   return PFC_FMU_OK;
 }
 
+/* All or nothing: every value of the call is checked first; in step mode the tunable parameters
+ * of one call are checked together (a master may set a_eta[1..3] of FMI 2.0 one by one in a single
+ * call), and if the new set is invalid all of them keep their old values. */
 int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr, const double *values, size_t n) {
   size_t i, j, k = 0;
+  int parameters = 0, pass;
+  const char *why;
+  double old_ctrl[PFC_P_SIZE], old_robot[PFC_ROBOT_SIZE], old_ref[PFC_PREF_SIZE], old_contact[PFC_CONTACT_SIZE];
   if (F->state == PFC_ST_TERMINATED || F->state == PFC_ST_ERROR) return pfc_fmu_fail(F, "setting a variable");
   for (i = 0; i < nvr; ++i) {
     const struct pfc_var *v;
-    double *dst, old[16];
-    const char *why;
     if (vr[i] >= PFC_FMU_NVARS) {
       pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: unknown value reference %u", vr[i]);
       return PFC_FMU_ERROR;
@@ -330,7 +334,6 @@ int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr,
       pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %s is not an input or a parameter", v->name);
       return PFC_FMU_ERROR;
     }
-    dst = block(F, v->block) + v->offset;
     if (v->causality == PFC_C_PARAMETER) {
       if (v->variability == PFC_V_FIXED && F->state == PFC_ST_STEP) {
         pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError",
@@ -341,25 +344,37 @@ int pfc_fmu_set(struct pfc_fmu *F, int type, const unsigned int *vr, size_t nvr,
         pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: parameter %s must be finite", v->name);
         return PFC_FMU_ERROR;
       }
-      if (F->state == PFC_ST_STEP) {  /* a tunable parameter online: keep it only if the set is valid */
-        if (v->count > COUNT(old)) return pfc_fmu_fail(F, "setting a large tunable parameter");
-        memcpy(old, dst, v->count * sizeof(double));
-        memcpy(dst, values + k, v->count * sizeof(double));
-        if ((why = check_parameters(F)) != 0) {
-          memcpy(dst, old, v->count * sizeof(double));
-          pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %s refused, %s; the old value is kept", v->name, why);
-          return PFC_FMU_ERROR;
-        }
-        k += v->count;
-        continue;
-      }
+      parameters = 1;
     }
-    for (j = 0; j < v->count; ++j) dst[j] = values[k + j];
     k += v->count;
   }
   if (k != n) {
     pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set: %zu values given, the variables have %zu", n, k);
     return PFC_FMU_ERROR;
+  }
+  parameters = parameters && F->state == PFC_ST_STEP; /* tunable parameters online */
+  if (parameters) {
+    memcpy(old_ctrl, F->p_ctrl, sizeof old_ctrl);
+    memcpy(old_robot, F->p_robot, sizeof old_robot);
+    memcpy(old_ref, F->p_ref, sizeof old_ref);
+    memcpy(old_contact, F->p_contact, sizeof old_contact);
+  }
+  for (pass = 0; pass < 2; ++pass) { /* the parameters first, checked, then the inputs */
+    for (i = 0, k = 0; i < nvr; ++i) {
+      const struct pfc_var *v = &pfc_fmu_vars[vr[i]];
+      double *dst = block(F, v->block) + v->offset;
+      if ((v->causality == PFC_C_PARAMETER) == (pass == 0))
+        for (j = 0; j < v->count; ++j) dst[j] = values[k + j];
+      k += v->count;
+    }
+    if (pass == 0 && parameters && (why = check_parameters(F)) != 0) {
+      memcpy(F->p_ctrl, old_ctrl, sizeof old_ctrl);
+      memcpy(F->p_robot, old_robot, sizeof old_robot);
+      memcpy(F->p_ref, old_ref, sizeof old_ref);
+      memcpy(F->p_contact, old_contact, sizeof old_contact);
+      pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "set refused: %s; the old values are kept", why);
+      return PFC_FMU_ERROR;
+    }
   }
   return PFC_FMU_OK;
 }
