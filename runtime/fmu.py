@@ -44,7 +44,6 @@ CORE_SOURCES = ("pfc_fmu.c",)
 CORE_HEADERS = ("pfc_fmu.h",)
 FMI_LAYER = {2: "fmi2_functions.c", 3: "fmi3_functions.c"}
 PATH_FILE = "path.txt"
-TS_DEFAULT = 1e-3
 CFLAGS = ("-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra")
 LDFLAGS = ("-shared", "-static-libgcc")
 LIBS = ("-lm",)
