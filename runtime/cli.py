@@ -17,7 +17,7 @@ import numpy as np
 
 from .library import PfcgenError
 
-PLUGIN_COMMANDS = ("embed", "bench", "sweep")  # runtime/embed.py, runtime/bench.py, runtime/sweep.py
+PLUGIN_COMMANDS = ("embed", "bench", "sweep", "fmu")  # runtime/embed.py, bench.py, sweep.py, fmu.py
 
 
 def _robot_names(args) -> list[str]:
