@@ -30,7 +30,7 @@ def run(cmd, **kw):
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     root = tmp_path_factory.mktemp("wheel")
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(root / "dist"),
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(root / "dist"),
          str(REPO)])
     wheel = next((root / "dist").glob("pfcgen-*.whl"))
     env_dir = root / "venv"
@@ -66,5 +66,6 @@ def test_wheel_generates_builds_and_simulates_a_urdf_robot_from_an_empty_folder(
     out = tmp_path / "elsewhere"
     run([pfcgen, "generate", "--robot", urdf, "--tool", tool, "--name", "arm2", "--out", str(out)], cwd=work, env=env)
     assert (out / "arm2" / "arm2_meta.json").is_file()
+    run([pfcgen, "build", "--robot", "arm2"], cwd=work, env={**env, "PFCGEN_GENERATED": str(out)})
     r = run([pfcgen, "info", "--robot", "arm2", "--json"], cwd=work, env={**env, "PFCGEN_GENERATED": str(out)})
     assert json.loads(r.stdout)["tool"] == tool
