@@ -5,7 +5,7 @@ import casadi as ca
 
 from .frame import e_perp_prime
 from .model import Model
-from .orientation_path import quat_vec, rotation_angle, sigma_R
+from .orientation_path import omega_sigma, quat_vec, rotation_angle, sigma_R
 from .projection import theta_star_dot
 from .transversal import path_coordinates
 
@@ -24,6 +24,21 @@ def rotational_output(model: Model, c_r, theta_s, theta_star):
     error, whatever the taught orientation. A function of q (theta* = theta*(q) by (9))."""
     R_de = sigma_R(c_r, theta_s, theta_star).T @ model.R
     return 2 * quat_vec(R_de), rotation_angle(R_de)
+
+
+def rotational_rate(model: Model, c_r, theta_s, theta_star, dtheta):
+    """(22') zeta2 = d zeta1/dt: R_de-dot = S(w) R_de with w = sigma_R^T (omega_e - omega_d) the
+    error's angular velocity (omega_e = J_omega dq, the model's angular Jacobian; omega_d =
+    omega_sigma(theta*) theta-dot*), and d zeta1 / d R_de along S(w) R_de by CasADi (jtimes).
+    The same value as differentiating (21') through q and theta* directly, without a second
+    pass through the forward kinematics."""
+    R_d = sigma_R(c_r, theta_s, theta_star)
+    R_de = R_d.T @ model.R
+    w = R_d.T @ (model.J[model.m_t:, :] @ model.dq - omega_sigma(c_r, theta_s, theta_star) * dtheta)
+    X = ca.SX.sym("R_de", 3, 3)
+    S = ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
+    d = ca.jtimes(2 * quat_vec(X), ca.vec(X), ca.vec(S @ X))
+    return ca.substitute(d, ca.vec(X), ca.vec(R_de))
 
 
 def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=None):
@@ -49,7 +64,7 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
         Jhat_dq = J_hat @ model.dq  # = [eta2, xi2, xi4, dy_r] by (16), (19), (20), (22)
     else:
         zeta, angle = rotational_output(model, c_r, theta_s, theta_star)  # (21')
-        dzeta = model.time_derivative(zeta, extra=[(theta_star, dtheta)])  # (22')
+        dzeta = rotational_rate(model, c_r, theta_s, theta_star, dtheta)  # (22')
         Jhat_dq = ca.vertcat(coords["E"] @ dy_t, dzeta)  # [eta2, xi2, xi4, zeta2]
         J_hat = ca.jacobian(Jhat_dq, model.dq)  # (25')
         rot = {"zeta": zeta, "rot_error": angle}
