@@ -1,15 +1,18 @@
-/* fuzz_harness.c - random inputs into the generated control step pfc_step.
+/* fuzz_harness.c - random inputs into the generated control step pfc_step of one robot.
  *
- * Built by runtime/harness.py together with generated/pfcgen_functions.c, normally with
- * -fsanitize=address,undefined. Usage: fuzz_harness INPUTS CALLS SEED
+ * Built by runtime/harness.py with -I generated/<robot> together with that robot's
+ * <robot>_functions.c, normally with -fsanitize=address,undefined; it uses only the generic
+ * names of pfcgen.h (pfc_step, PFC_*) and finds its inputs by name, so the same file serves
+ * every robot. Usage: fuzz_harness INPUTS CALLS SEED
  * INPUTS holds, as raw doubles, every input buffer of pfc_step (in its order) for each of
- * NTABLE valid paths, preceded by NTABLE: a valid operating point per path. Each call takes
- * one path's valid operating point and replaces entries of q, dq, f_meas, x, ref, p_ctrl and
- * p_robot by random values (NaN, +-Inf, huge, tiny, denormal, zero, wide uniform, small
- * perturbations); one call in four continues from the previous x_next instead (a carried
- * state). The path table itself is trusted data (checked by Path.from_points) and is not
- * fuzzed. Every output must be finite and the status word an integer in [0, 2^16), and
- * |tau| <= tau_max where tau_max is a finite positive value.
+ * NTABLE valid operating points, preceded by NTABLE. Each call takes one operating point and
+ * replaces entries of q, dq, f_meas, x, ref, p_ctrl and p_robot by random values (NaN, +-Inf,
+ * huge, tiny, denormal, zero, wide uniform, small perturbations); one call in four continues
+ * from the previous x_next instead (a carried state). The position path table is trusted data
+ * (checked by Path.from_points) and is not fuzzed; an orientation table path_quat (m_r = 3) is
+ * disturbed in one call in eight, like the measurements. Every output must be finite, the
+ * status word an integer in [0, 2^16), and |tau_i| <= tau_max_i where tau_max_i is a finite
+ * positive value (one limit for every drive, or one per drive).
  * Prints one line of key=value results; exit code 0 when every call passed.
  */
 #include <math.h>
@@ -20,7 +23,12 @@
 
 #include "pfcgen.h"
 
-#define NIN_FUZZ 7 /* q, dq, f_meas, x, ref, p_ctrl, p_robot: the first seven inputs */
+/* tau_max holds one limit or one per drive; alpha_max follows it in the p_ctrl layout */
+#define N_TAU_MAX (PFC_P_ALPHA_MAX - PFC_P_TAU_MAX)
+typedef char tau_max_is_one_or_per_drive[(N_TAU_MAX == 1 || N_TAU_MAX == PFC_M) ? 1 : -1];
+
+static const char* const FUZZED[] = {"q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot"};
+#define N_FUZZED (sizeof FUZZED / sizeof FUZZED[0])
 
 static uint64_t rng_state = 88172645463325252ULL;
 static uint64_t rnd(void) { /* xorshift64* */
@@ -44,6 +52,19 @@ static double special(double nominal) {
   }
 }
 
+static casadi_int input_index(const char* name) { /* -1 if pfc_step has no such input */
+  for (casadi_int i = 0; i < pfc_step_n_in(); ++i)
+    if (strcmp(pfc_step_name_in(i), name) == 0) return i;
+  return -1;
+}
+
+static casadi_int output_index(const char* name) {
+  for (casadi_int i = 0; i < pfc_step_n_out(); ++i)
+    if (strcmp(pfc_step_name_out(i), name) == 0) return i;
+  fprintf(stderr, "pfc_step has no output %s\n", name);
+  exit(2);
+}
+
 int main(int argc, char** argv) {
   if (argc < 4) { fprintf(stderr, "usage: %s INPUTS CALLS SEED\n", argv[0]); return 2; }
   long calls = atol(argv[2]);
@@ -55,6 +76,14 @@ int main(int argc, char** argv) {
   int ntab = (int)nt_d;
   casadi_int n_in = pfc_step_n_in(), n_out = pfc_step_n_out();
   casadi_int sz[32], szo[8];
+  int fuzzed[32] = {0};
+  for (size_t k = 0; k < N_FUZZED; ++k) {
+    casadi_int i = input_index(FUZZED[k]);
+    if (i < 0) { fprintf(stderr, "pfc_step has no input %s\n", FUZZED[k]); return 2; }
+    fuzzed[i] = 1;
+  }
+  casadi_int i_x = input_index("x"), i_p = input_index("p_ctrl"), i_quat = input_index("path_quat");
+  casadi_int o_tau = output_index("tau"), o_x = output_index("x_next"), o_diag = output_index("diag");
   for (casadi_int i = 0; i < n_in; ++i) { const casadi_int* sp = pfc_step_sparsity_in(i); sz[i] = sp[0] * sp[1]; }
   for (casadi_int i = 0; i < n_out; ++i) { const casadi_int* sp = pfc_step_sparsity_out(i); szo[i] = sp[0] * sp[1]; }
   double** base = malloc(sizeof(double*) * (size_t)(ntab * n_in));
@@ -73,35 +102,40 @@ int main(int argc, char** argv) {
   double** res = malloc(sizeof(double*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
   double* w = malloc(sizeof(double) * (size_t)(sz_w > 0 ? sz_w : 1));
-  long bad = 0, faults = 0, carried = 0, hist[16] = {0};
+  long bad = 0, faults = 0, carried = 0, quat_fuzzed = 0, hist[16] = {0};
   double tau_abs_max = 0;
   int have_prev = 0;
   for (long k = 0; k < calls; ++k) {
     int t = (int)(rnd() % (uint64_t)ntab);
     int carry = have_prev && (rnd() % 4 == 0);
     for (casadi_int i = 0; i < n_in; ++i) {
-      if (i == 3 && carry) { memcpy(in[3], out[1], sizeof(double) * (size_t)sz[3]); ++carried; continue; }
+      if (i == i_x && carry) { memcpy(in[i_x], out[o_x], sizeof(double) * (size_t)sz[i_x]); ++carried; continue; }
       memcpy(in[i], base[t * n_in + i], sizeof(double) * (size_t)sz[i]);
     }
+    int quat = i_quat >= 0 && rnd() % 8 == 0;
+    quat_fuzzed += quat;
     /* how many entries to disturb: mostly few, sometimes all of them */
     int mode = (int)(rnd() % 4);
-    for (casadi_int i = 0; i < NIN_FUZZ; ++i)
+    for (casadi_int i = 0; i < n_in; ++i) {
+      if (!fuzzed[i] && !(quat && i == i_quat)) continue;
       for (casadi_int j = 0; j < sz[i]; ++j) {
         int hit = mode == 0 ? (rnd() % 64 == 0) : mode == 1 ? (rnd() % 8 == 0) : mode == 2 ? (rnd() % 2 == 0) : 1;
         if (hit) in[i][j] = special(in[i][j]);
       }
+    }
     for (casadi_int i = 0; i < n_in; ++i) arg[i] = in[i];
     for (casadi_int i = 0; i < n_out; ++i) res[i] = out[i];
     if (pfc_step(arg, res, iw, w, 0) != 0) { ++bad; continue; }
     int ok = 1;
     for (casadi_int i = 0; i < n_out; ++i)
       for (casadi_int j = 0; j < szo[i]; ++j) ok &= isfinite(out[i][j]) != 0;
-    double st = out[2][PFC_DIAG_STATUS];
+    double st = out[o_diag][PFC_DIAG_STATUS];
     ok &= st >= 0 && st < 65536 && st == floor(st);
-    double tmax = in[5][PFC_P_TAU_MAX];
-    for (int j = 0; j < 3; ++j) {
-      if (isfinite(tmax) && fabs(tmax) < 1e150 && tmax > 0) ok &= fabs(out[0][j]) <= tmax;
-      if (isfinite(out[0][j]) && fabs(out[0][j]) > tau_abs_max) tau_abs_max = fabs(out[0][j]);
+    const double* tau = out[o_tau];
+    for (int j = 0; j < PFC_M; ++j) {
+      double tmax = in[i_p][PFC_P_TAU_MAX + (N_TAU_MAX == 1 ? 0 : j)];
+      if (isfinite(tmax) && fabs(tmax) < 1e150 && tmax > 0) ok &= fabs(tau[j]) <= tmax;
+      if (isfinite(tau[j]) && fabs(tau[j]) > tau_abs_max) tau_abs_max = fabs(tau[j]);
     }
     if (!ok) {
       if (bad < 5) fprintf(stderr, "call %ld: non-finite or out-of-range output\n", k);
@@ -114,7 +148,8 @@ int main(int argc, char** argv) {
     }
     have_prev = ok;
   }
-  printf("calls=%ld bad=%ld faults=%ld carried=%ld tau_abs_max=%.6g", calls, bad, faults, carried, tau_abs_max);
+  printf("robot=%s calls=%ld bad=%ld faults=%ld carried=%ld quat_fuzzed=%ld tau_abs_max=%.6g", PFC_ROBOT_NAME, calls,
+         bad, faults, carried, quat_fuzzed, tau_abs_max);
   for (int b = 0; b < 16; ++b) if (hist[b]) printf(" bit%d=%ld", b, hist[b]);
   printf("\n");
   for (casadi_int i = 0; i < n_in; ++i) free(in[i]);

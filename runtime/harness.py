@@ -1,11 +1,13 @@
 """Fuzz and soak of the generated C, outside Python's loop (runtime/fuzz_harness.c, soak_harness.c).
 
   python -m pfcgen.runtime.harness fuzz --calls 1000000   # ASan + UBSan, random inputs into pfc_step
+  python -m pfcgen.runtime.harness fuzz --robot ur5       # one robot (default: every generated one)
   python -m pfcgen.runtime.harness soak --steps 10000000  # closed loop with the generated plant
 
-Both compile the generated sources (generated/delta/delta_functions.c, $PFCGEN_GENERATED honoured)
-with the harness into a binary next to them, write the input buffers (valid paths and
-operating points, prepared here with the runtime) into a file, run it and print its report.
+Both compile a robot's generated sources (generated/<robot>/<robot>_functions.c, $PFCGEN_GENERATED
+honoured) with the harness (-I generated/<robot>: the harness uses the generic names of its
+pfcgen.h) into a binary next to them, write the input buffers (valid paths and operating
+points, prepared here with the runtime) into a file, run it and print its report.
 """
 from __future__ import annotations
 
@@ -20,9 +22,9 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from .controller import Controller
-from .library import CFunction, Layout, PfcgenError, meta, robot_dir
+from .library import DEFAULT_ROBOT, CFunction, PfcgenError, generated_robots, load, robot_dir
 from .path import Path
-from .robot import DeltaRobot
+from .robot import load_robot
 
 HERE = FsPath(__file__).resolve().parent
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer"]
@@ -30,12 +32,12 @@ SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
 
 
-def compile_harness(name: str, sanitize: bool, opt: str = "-O2") -> FsPath:
-    """Compile runtime/<name>.c with the generated sources; cached by the hash of both."""
-    gen = robot_dir("delta")
-    src = gen / "delta_functions.c"
+def compile_harness(name: str, sanitize: bool, opt: str = "-O2", robot: str = DEFAULT_ROBOT) -> FsPath:
+    """Compile runtime/<name>.c with the robot's generated sources; cached by the hash of both."""
+    gen = robot_dir(robot)
+    src = gen / f"{robot}_functions.c"
     if not src.exists():
-        raise PfcgenError(f"{src} not found: run `pfcgen generate` first")
+        raise PfcgenError(f"{src} not found: run `pfcgen generate --robot {robot}` first")
     harness = HERE / f"{name}.c"
     flags = [opt, "-g", "-std=c99", "-Wall", *(SANITIZE if sanitize else [])]
     key = hashlib.sha256(src.read_bytes() + harness.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
@@ -48,8 +50,10 @@ def compile_harness(name: str, sanitize: bool, opt: str = "-O2") -> FsPath:
     return exe
 
 
-def fuzz_paths():
-    """A few valid paths: open, closed, straight, self-intersecting."""
+def fuzz_paths(robot=None):
+    """A few valid paths of the robot: open, closed, straight, self-intersecting (poses for an arm)."""
+    if robot is not None and robot.lib.m_r:
+        return arm_fuzz_paths(robot)
     from .simulate import COMPLEX_PATH, NOTCH_PATH
 
     a = np.linspace(0, 2 * np.pi, 16, endpoint=False)
@@ -60,32 +64,72 @@ def fuzz_paths():
             Path.from_points(eight, closed=True), Path.from_points(line)]
 
 
-def _step_inputs(robot, path, theta, rng):
+def arm_fuzz_paths(robot):
+    """Pose paths of an arm around its nominal tool pose: the two experiments' paths (a 3-D curve
+    turning and tilting the tool, a straight seam) and a closed circle along which the tool turns
+    once about its axis (an anti-periodic quaternion spline)."""
+    from scipy.spatial.transform import Rotation
+
+    from .simulate_arm import experiments
+
+    paths = [Path.from_poses(c["path"]["points"], c["path"]["orientations"])
+             for c in experiments(robot).values()]
+    y0, R0 = robot.pose(robot.nominal_q)
+    a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    pts = y0 + np.stack([0.06 * np.cos(a), 0.05 * np.sin(a), 0.02 * np.sin(2 * a)], 1)
+    quats = [(Rotation.from_matrix(R0) * Rotation.from_rotvec([0.0, 0.0, ai])).as_quat() for ai in a]
+    return paths + [Path.from_poses(pts, quats, closed=True)]
+
+
+def _near_pose(robot, path, theta, rng, q_path):
+    """An arm configuration next to the pose of `path` at theta: 3 mm and 1 degree off."""
+    from scipy.spatial.transform import Rotation
+
+    th_s, qs = q_path
+    q0 = qs[int(np.argmin(np.abs(th_s - theta)))]
+    R = path.orientation(theta) @ Rotation.from_rotvec(np.radians(1.0) * rng.uniform(-1, 1, 3)).as_matrix()
+    return robot.ik(path.evaluate(theta) + rng.uniform(-3e-3, 3e-3, 3), R, q0)
+
+
+def _step_inputs(robot, path, theta, rng, q_path=None):
     """Every pfc_step input at a valid operating point next to `path`."""
     ctrl = Controller(robot, path, check_workspace=False)
-    q = robot.ik(path.evaluate(theta) + rng.uniform(-3e-3, 3e-3, 3))
+    m, nf = robot.lib.m, robot.lib.f_size
+    if robot.lib.m_r:
+        q = _near_pose(robot, path, theta, rng, q_path)
+    else:
+        q = robot.ik(path.evaluate(theta) + rng.uniform(-3e-3, 3e-3, 3))
     ctrl.reset(q)
     step = ctrl._step
     step.input("q")[:] = q
-    step.input("dq")[:] = rng.uniform(-0.1, 0.1, 3)
-    step.input("f_meas")[:] = rng.uniform(-5, 5, 3)
+    step.input("dq")[:] = rng.uniform(-0.1, 0.1, m)
+    step.input("f_meas")[:] = rng.uniform(-5, 5, nf)
     step.input("ref")[:] = 0.0
     step.input("ref")[0] = ctrl.state[ctrl.state_layout.index("eta1")]
     step.input("x")[:] = ctrl.state
     return [np.asarray(a, dtype=np.float64) for a in step.inputs]
 
 
-def fuzz(calls: int = 1_000_000, seed: int = 1, sanitize: bool = True, verbose: bool = True) -> dict:
-    exe = compile_harness("fuzz_harness", sanitize, opt="-O1" if sanitize else "-O2")
-    robot, rng = DeltaRobot(), np.random.default_rng(seed)
+def fuzz(calls: int = 1_000_000, seed: int = 1, sanitize: bool = True, verbose: bool = True,
+         robot: str = DEFAULT_ROBOT) -> dict:
+    """`calls` random steps into the robot's pfc_step; the report's key=value pairs as a dict
+    (robot, calls, bad, faults, bit<b> counts, returncode, stderr)."""
+    exe = compile_harness("fuzz_harness", sanitize, opt="-O1" if sanitize else "-O2", robot=robot)
+    rob, rng = load_robot(robot), np.random.default_rng(seed)
     blocks = []
-    for path in fuzz_paths():
+    for path in fuzz_paths(rob):
+        q_path = rob.path_joints(path, 100) if rob.lib.m_r else None
         for th in path.theta_0 + (path.theta_end - path.theta_0) * np.array([0.1, 0.4, 0.6, 0.9]):
-            blocks.append(_step_inputs(robot, path, th, rng))
+            blocks.append(_step_inputs(rob, path, th, rng, q_path))
     with tempfile.TemporaryDirectory() as tmp:
         f = FsPath(tmp) / "fuzz_inputs.bin"
         np.concatenate([[float(len(blocks))]] + [a for b in blocks for a in b]).tofile(f)
         return _run([str(exe), str(f), str(calls), str(seed)], verbose)
+
+
+def fuzz_passed(r: dict) -> bool:
+    return (r["returncode"] == 0 and r.get("bad") == 0 and "runtime error" not in r["stderr"]
+            and "ERROR: AddressSanitizer" not in r["stderr"])
 
 
 SOAK_CFG = {
@@ -157,14 +201,20 @@ def main(argv=None) -> int:
     f.add_argument("--calls", type=int, default=1_000_000)
     f.add_argument("--seed", type=int, default=1)
     f.add_argument("--no-sanitize", action="store_true")
+    f.add_argument("--robot", action="append", metavar="NAME",
+                   help="a generated robot; repeat for several (default: every generated robot)")
     s = sub.add_parser("soak", help="closed loop around a closed path with the generated plant")
     s.add_argument("--steps", type=int, default=10_000_000)
     args = ap.parse_args(argv)
     try:
         if args.command == "fuzz":
-            r = fuzz(args.calls, args.seed, not args.no_sanitize)
-            ok = r["returncode"] == 0 and r.get("bad") == 0 and "runtime error" not in r["stderr"] \
-                and "ERROR: AddressSanitizer" not in r["stderr"]
+            robots = args.robot or generated_robots()
+            if not robots:
+                raise PfcgenError("no generated robot: run `pfcgen generate` (or `make build`) first")
+            ok = True
+            for name in robots:
+                load(name)  # a clear error for a robot that is not generated
+                ok &= fuzz_passed(fuzz(args.calls, args.seed, not args.no_sanitize, robot=name))
         else:
             r = soak(args.steps)
             ok = r["returncode"] == 0 and r.get("orth_err_end", 1) <= 1e-12

@@ -4,14 +4,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pfcgen.runtime.library import generated_robots
 from pfcgen.runtime.path import Path
-from pfcgen.runtime.robot import DeltaRobot
+from pfcgen.runtime.robot import DeltaRobot, load_robot
 from pfcgen.runtime.simulate import COMPLEX_PATH, NOTCH_PATH
+
+ROBOTS = generated_robots() or ["delta"]  # every generated robot (`make build`: delta and ur5)
 
 
 @pytest.fixture(scope="session")
 def robot():
     return DeltaRobot()
+
+
+@pytest.fixture(scope="session", params=ROBOTS)
+def each_robot(request):
+    """Every generated robot in turn, for the properties that hold for any robot."""
+    return load_robot(request.param)
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """Fuzz: the Python API with hypothesis (random valid and invalid paths and states), and a short
 run of the C fuzz harness (random NaN / Inf / huge / tiny inputs into pfc_step under ASan and
-UBSan; the long run is `make fuzz`)."""
+UBSan; the long run is `make fuzz`), for every generated robot."""
 from __future__ import annotations
 
 import numpy as np
@@ -39,43 +39,66 @@ def wavy_points(draw):
     return pts
 
 
-@pytest.fixture(scope="module")
-def controllers(robot):
-    return {}
+def wavy_path(robot, pts, turn):
+    """The DELTA: a path of the points. An arm: the points moved to its nominal tool position
+    (about z = 0) with the nominal tool rotation turned by up to `turn` rad about the tool's
+    z axis and tilted by half that about its x axis along the path; q in the middle by IK."""
+    if not robot.lib.m_r:
+        path = Path.from_points(pts)
+        return path, robot.ik(path.evaluate(0.5 * (path.theta_0 + path.theta_end)))
+    from scipy.spatial.transform import Rotation
+
+    y0, R0 = robot.pose(robot.nominal_q)
+    s = np.linspace(0.0, 1.0, len(pts))
+    quats = [(Rotation.from_matrix(R0) * Rotation.from_rotvec([0.5 * turn * si, 0.0, turn * si])).as_quat()
+             for si in s]
+    path = Path.from_poses(pts - [0.0, 0.0, 0.14] + y0, quats)
+    th = 0.5 * (path.theta_0 + path.theta_end)
+    return path, robot.ik(path.evaluate(th), path.orientation(th))
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(wavy_points(), st.lists(st.tuples(anything, anything, anything), min_size=3, max_size=3), st.integers(0, 2))
-def test_controller_output_is_finite_for_any_state(robot, pts, junk, which):
+@given(wavy_points(), st.lists(st.tuples(anything, anything, anything), min_size=6, max_size=6), st.integers(0, 2),
+       st.floats(-1.5, 1.5))
+def test_controller_output_is_finite_for_any_state(each_robot, pts, junk, which, turn):
     """Valid paths, a valid reset, then measurements with random (also non-finite) entries: the
     output is finite, bounded by tau_max, and any non-finite measurement raises a fault bit."""
+    robot = each_robot
+    m, nf = robot.lib.m, robot.lib.f_size
     try:
-        path = Path.from_points(pts)
-        ctrl = Controller(robot, path)
+        path, q = wavy_path(robot, pts, turn)
+        # the arm's workspace check is IK along 200 poses (slow); its IK above is the check here
+        ctrl = Controller(robot, path, check_workspace=not robot.lib.m_r)
     except PfcgenError as exc:
         assert "\n" not in str(exc)
         return
-    q = robot.ik(path.evaluate(0.5 * (path.theta_0 + path.theta_end)))
     ctrl.reset(q)
-    meas = [q.copy(), np.zeros(3), np.zeros(3)]
-    meas[which] = np.array(junk[which], dtype=float)
+    meas = [q.copy(), np.zeros(m), np.zeros(nf)]
+    flat = np.array(junk, dtype=float).ravel()
+    meas[which] = flat[: meas[which].size]
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         tau = ctrl.step(*meas)
-    assert np.all(np.isfinite(tau)) and np.max(np.abs(tau)) <= 400.0
+    tau_max = ctrl.p_ctrl[ctrl.layout.slice("tau_max")]
+    assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= tau_max)
     assert np.all(np.isfinite(ctrl.state)) and np.all(np.isfinite(ctrl.diag))
     if not np.all(np.isfinite(meas[which])) or np.max(np.abs(meas[which])) > 1e150:
-        assert ctrl.status & fault_mask()
+        assert ctrl.status & fault_mask(robot.lib)
 
 
-def test_generated_step_under_sanitizers_short():
-    from pfcgen.runtime.harness import fuzz
+def test_generated_step_under_sanitizers_short(each_robot):
+    from pfcgen.runtime.harness import fuzz, fuzz_passed
 
-    r = fuzz(calls=10_000, seed=7, verbose=False)
+    r = fuzz(calls=10_000, seed=7, verbose=False, robot=each_robot.name)
     assert r["returncode"] == 0, r["stderr"][-2000:]
     assert "runtime error" not in r["stderr"] and "AddressSanitizer" not in r["stderr"]
-    assert r["calls"] == 10_000 and r["bad"] == 0
+    assert r["robot"] == each_robot.name and r["calls"] == 10_000 and r["bad"] == 0 and fuzz_passed(r)
     assert 0 < r["faults"] < 10_000  # both clean and faulty calls were made
-    for bit in range(10):  # every status bit occurred
+    if each_robot.lib.m_r:
+        assert r["quat_fuzzed"] > 0  # the orientation table was disturbed too
+    # every status bit occurred, except FK_NO_SOLUTION on a serial arm (its FK exists everywhere)
+    bits = [b for n, b in ((n, v["bit"]) for n, v in each_robot.lib.meta["status_bits"].items())
+            if not (n == "FK_NO_SOLUTION" and each_robot.lib.family == "urdf_arm")]
+    for bit in bits:
         assert r.get(f"bit{bit}", 0) > 0, bit
