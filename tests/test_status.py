@@ -1,103 +1,175 @@
 """Every status bit of the generated step: the case that raises it, the bit, a finite output
 and the documented safe output (tau_safe = n(q, 0) - d_safe dq, saturated), and the
-runtime's fault policy (Controller on_fault, Simulation stops and says why)."""
+runtime's fault policy (Controller on_fault, Simulation stops and says why). The generic
+properties run for every generated robot (`each_robot`); the DELTA's forward kinematics
+boundary and the arm's singularities, 180 degrees of rotation error and a bad orientation
+table are robot-specific."""
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from pfcgen.runtime.controller import Controller, ControllerFault, ControllerFaultWarning
-from pfcgen.runtime.library import CFunction, Layout, fault_mask, meta, status_names
+from pfcgen.runtime.library import CFunction, Layout, fault_mask, generated_robots, meta, status_names
 from pfcgen.runtime.path import Path
-from pfcgen.runtime.simulate import Simulation
+from pfcgen.runtime.simulate import COMPLEX_PATH, Simulation
 
-X, D, P, R = (Layout(n) for n in ("x", "diag", "p_ctrl", "ref"))
+X, D, P, R = (Layout(n) for n in ("x", "diag", "p_ctrl", "ref"))  # the DELTA's
 BITS = {n: 1 << b["bit"] for n, b in meta()["status_bits"].items()}
 FAULT = fault_mask()
 Q_NOM = np.full(3, 0.6)  # the sanitizer's replacement for a non-finite q (delta_robot.nominal_q)
 
 
-class Step:
-    """pfc_step with a consistent state at a point of `path` (plus an offset)."""
+@lru_cache(maxsize=None)
+def _pose_samples(robot_name, path_id, path):
+    from pfcgen.runtime.robot import load_robot
+    return load_robot(robot_name).path_joints(path, 60)
 
-    def __init__(self, robot, path, theta, offset=(0.0, 0.0, 0.0)):
-        self.robot, self.path = robot, path
-        self.f = CFunction("pfc_step")
-        self.init = CFunction("pfc_init")
+
+def configuration(robot, path, theta, offset=(0.0, 0.0, 0.0), rotation=None):
+    """q with the tool at path(theta) + offset; an arm's tool in the path's orientation at theta
+    (times `rotation`), by IK from the nearest of 60 poses solved along the path."""
+    y = path.evaluate(theta) + np.asarray(offset)
+    if not robot.lib.m_r:
+        return robot.ik(y)
+    th, qs = _pose_samples(robot.name, id(path), path)
+    R_d = path.orientation(theta) @ (np.eye(3) if rotation is None else rotation)
+    return robot.ik(y, R_d, qs[int(np.argmin(np.abs(th - theta)))])
+
+
+class Step:
+    """pfc_step of `robot` with a consistent state at a point of `path` (plus an offset)."""
+
+    def __init__(self, robot, path, theta, offset=(0.0, 0.0, 0.0), q=None):
+        self.robot, self.path, lib = robot, path, robot.lib
+        self.lib = lib
+        self.X, self.D, self.P, self.R = (Layout(n, lib) for n in ("x", "diag", "p_ctrl", "ref"))
+        self.bits = {n: 1 << b["bit"] for n, b in lib.meta["status_bits"].items()}
+        self.fault = lib.fault_mask
+        self.q_nom = np.array(lib.meta["robot"]["nominal_q"])
+        self.f = CFunction("pfc_step", lib)
+        self.init = CFunction("pfc_init", lib)
         self.table = path.table()
-        self.p = P.nominal()
-        self.q = robot.ik(path.evaluate(theta) + np.asarray(offset))
-        self.dq = np.zeros(3)
-        self.f_meas = np.zeros(3)
-        self.ref = np.zeros(R.size)
-        t = self.table
-        x0, st = self.init.evaluate(self.q, self.p, t["path_knots"], t["path_arclen"], t["path_coeffs"],
-                                    t["path_info"])
+        self.p = self.P.nominal()
+        self.q = configuration(robot, path, theta, offset) if q is None else np.asarray(q, dtype=float)
+        self.dq = np.zeros(lib.m)
+        self.f_meas = np.zeros(lib.f_size)
+        self.ref = np.zeros(self.R.size)
+        ins = {"q": self.q, "p_ctrl": self.p, **self.table}
+        x0, st = self.init.evaluate(*[ins[n] for n in self.init.input_names])
         self.x = x0
-        self.ref[0] = x0[X.index("eta1")]
+        self.ref[0] = x0[self.X.index("eta1")]
         self.p_robot = robot.p.copy()
 
-    def __call__(self, q=None, dq=None, f=None, x=None, ref=None, p=None, p_robot=None):
-        t = self.table
-        args = [self.q if q is None else q, self.dq if dq is None else dq, self.f_meas if f is None else f,
-                self.x if x is None else x, self.ref if ref is None else ref, self.p if p is None else p,
-                self.p_robot if p_robot is None else p_robot,
-                t["path_knots"], t["path_arclen"], t["path_coeffs"], t["path_info"]]
+    def __call__(self, q=None, dq=None, f=None, x=None, ref=None, p=None, p_robot=None, table=None):
+        given = {"q": q, "dq": dq, "f_meas": f, "x": x, "ref": ref, "p_ctrl": p, "p_robot": p_robot}
+        own = {"q": self.q, "dq": self.dq, "f_meas": self.f_meas, "x": self.x, "ref": self.ref, "p_ctrl": self.p,
+               "p_robot": self.p_robot, **self.table, **(table or {})}
+        args = [own[n] if given.get(n) is None else given[n] for n in self.f.input_names]
         tau, x_next, diag = self.f.evaluate(*args)
         assert np.all(np.isfinite(tau)) and np.all(np.isfinite(x_next)) and np.all(np.isfinite(diag))
-        return tau, x_next, diag, int(diag[D.index("status")])
+        return tau, x_next, diag, int(diag[self.D.index("status")])
 
     def safe(self, q, dq, with_gravity=True, p=None):
         p = self.p if p is None else p
-        g = self.robot.bias(q, np.zeros(3)) if with_gravity else np.zeros(3)
-        tmax = p[P.index("tau_max")]
-        return np.clip(g - p[P.index("d_safe")] * dq, -tmax, tmax)
+        g = self.robot.bias(q, np.zeros(self.lib.m)) if with_gravity else np.zeros(self.lib.m)
+        tmax = p[self.P.slice("tau_max")]
+        return np.clip(g - p[self.P.index("d_safe")] * dq, -tmax, tmax)
+
+    def names(self, status):
+        return status_names(status, self.lib)
+
+
+_PATHS: dict = {}
+
+
+def main_path(robot):
+    """The robot's free-space path: the DELTA's of Sec. V-C, the arm's pose path."""
+    if robot.name not in _PATHS:
+        if robot.lib.m_r:
+            from pfcgen.runtime.simulate_arm import arm_free_space_path
+            _PATHS[robot.name] = arm_free_space_path(robot)
+        else:
+            _PATHS[robot.name] = Path.from_points(COMPLEX_PATH)
+    return _PATHS[robot.name]
+
+
+def circle_path(robot, radius=0.1):
+    """A closed circle in a horizontal plane: the DELTA's about (0, 0, 0.14), an arm's about its
+    nominal tool position with the nominal tool rotation held."""
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    pts = np.stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)], 1)
+    if not robot.lib.m_r:
+        return Path.from_points(pts + [0.0, 0.0, 0.14], closed=True)
+    y0, R0 = robot.pose(robot.nominal_q)
+    return Path.from_poses(pts + y0, [Rotation.from_matrix(R0).as_quat()] * len(a), closed=True)
+
+
+DQ = (0.01, -0.02, 0.015, 0.02, -0.01, 0.03)  # joint velocities of the operating point (first m)
 
 
 @pytest.fixture
-def at_path(robot, complex_path):
-    s = Step(robot, complex_path, 0.15, offset=(0.0, 0.002, -0.001))
-    s.dq = np.array([0.01, -0.02, 0.015])
+def at_path(each_robot):
+    s = Step(each_robot, main_path(each_robot), 0.15, offset=(0.0, 0.002, -0.001))
+    s.dq = np.array(DQ[: each_robot.lib.m])
     return s
 
 
 def test_nominal_step_has_no_status_bit(at_path):
     _, _, _, status = at_path()
-    assert status & ~BITS["TAU_SATURATED"] == 0, status_names(status)
+    assert status & ~at_path.bits["TAU_SATURATED"] == 0, at_path.names(status)
 
 
-INPUTS = [("q", 3), ("dq", 3), ("f", 3), ("ref", R.size), ("p", P.size), ("p_robot", Layout("p_robot").size)]
+INPUTS = ["q", "dq", "f", "ref", "p", "p_robot"]  # f: the DELTA's force, an arm's wrench in the sensor frame
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 1e200])
-@pytest.mark.parametrize("name,size", INPUTS)
-def test_nonfinite_input_gives_the_safe_output(at_path, name, size, bad):
+@pytest.mark.parametrize("name", INPUTS)
+def test_nonfinite_input_gives_the_safe_output(at_path, name, bad):
     s = at_path
     nominal = {"q": s.q, "dq": s.dq, "f": s.f_meas, "ref": s.ref, "p": s.p, "p_robot": s.p_robot}[name]
-    for i in range(size):
+    m = s.lib.m
+    for i in range(nominal.size):
         v = nominal.copy()
         v[i] = bad
         tau, x_next, _, status = s(**{name: v})
-        assert status & BITS["NONFINITE_INPUT"], (name, i)
+        assert status & s.bits["NONFINITE_INPUT"], (name, i)
         # the sanitizer replaces each bad entry: q by the nominal configuration, dq by 0
-        q = np.where(np.arange(3) == i, Q_NOM, s.q) if name == "q" else s.q
-        dq = np.where(np.arange(3) == i, 0.0, s.dq) if name == "dq" else s.dq
+        q = np.where(np.arange(m) == i, s.q_nom, s.q) if name == "q" else s.q
+        dq = np.where(np.arange(m) == i, 0.0, s.dq) if name == "dq" else s.dq
         np.testing.assert_allclose(tau, s.safe(q, dq), rtol=1e-9, atol=1e-9, err_msg=f"{name}[{i}]")
         # no usable measurement: the path state is held
         for e in ("theta_star", "e_perp", "eta1"):
-            np.testing.assert_array_equal(x_next[X.slice(e)], s.x[X.slice(e)])
+            np.testing.assert_array_equal(x_next[s.X.slice(e)], s.x[s.X.slice(e)])
+
+
+def test_sanitizer_nominal_q_is_the_meta_one():
+    """The DELTA's Q_NOM above is the nominal_q its meta reports (used for every robot)."""
+    np.testing.assert_array_equal(meta()["robot"]["nominal_q"], Q_NOM)
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_nonfinite_state_is_reset_and_gives_the_safe_output(at_path, bad):
     s = at_path
-    for i in range(X.size):
+    for i in range(s.X.size):
         x = s.x.copy()
         x[i] = bad
         tau, x_next, _, status = s(x=x)
-        assert status & BITS["STATE_RESET"], i
+        assert status & s.bits["STATE_RESET"], i
         np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9, atol=1e-9)
         assert np.all(np.abs(x_next) < 1e3)
+
+
+# -- the DELTA: forward kinematics without a real solution --------------------------------------
+
+@pytest.fixture
+def at_delta(robot, complex_path):
+    s = Step(robot, complex_path, 0.15, offset=(0.0, 0.002, -0.001))
+    s.dq = np.array([0.01, -0.02, 0.015])
+    return s
 
 
 def _fk_boundary(robot):
@@ -112,12 +184,12 @@ def _fk_boundary(robot):
     return q_ok, q_bad, a
 
 
-def test_fk_without_real_solution_gives_damping_only(robot, at_path):
+def test_fk_without_real_solution_gives_damping_only(robot, at_delta):
     q_ok, q_bad, _ = _fk_boundary(robot)
-    tau, x_next, _, status = at_path(q=q_bad)
+    tau, x_next, _, status = at_delta(q=q_bad)
     assert status & FAULT == BITS["FK_NO_SOLUTION"], status_names(status)
-    np.testing.assert_allclose(tau, at_path.safe(q_bad, at_path.dq, with_gravity=False), atol=1e-12)
-    np.testing.assert_array_equal(x_next[X.slice("theta_star")], at_path.x[X.slice("theta_star")])
+    np.testing.assert_allclose(tau, at_delta.safe(q_bad, at_delta.dq, with_gravity=False), atol=1e-12)
+    np.testing.assert_array_equal(x_next[X.slice("theta_star")], at_delta.x[X.slice("theta_star")])
 
 
 def test_singular_jacobian_near_the_fk_boundary(robot, complex_path):
@@ -134,153 +206,338 @@ def test_singular_jacobian_near_the_fk_boundary(robot, complex_path):
     assert diag[D.index("hadamard")] > s.p[P.index("hadamard_min")] and not status & BITS["SINGULAR"]
 
 
+# -- generic properties, every robot -------------------------------------------------------------
+
 def test_singular_threshold_is_a_parameter(at_path):
-    p = at_path.p.copy()
-    _, _, diag, _ = at_path()
-    p[P.index("hadamard_min")] = diag[D.index("hadamard")] * 1.001
-    tau, _, _, status = at_path(p=p)
-    assert status & BITS["SINGULAR"]
-    np.testing.assert_allclose(tau, at_path.safe(at_path.q, at_path.dq), rtol=1e-9)
+    s = at_path
+    p = s.p.copy()
+    _, _, diag, _ = s()
+    p[s.P.index("hadamard_min")] = diag[s.D.index("hadamard")] * 1.001
+    tau, _, _, status = s(p=p)
+    assert status & s.bits["SINGULAR"]
+    np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9)
 
 
 @pytest.mark.parametrize("depth,outside", [(0.5, False), (0.85, False), (0.95, True), (1.05, True), (1.3, True)])
-def test_alpha_near_and_beyond_the_centre_of_curvature(robot, depth, outside):
+def test_alpha_near_and_beyond_the_centre_of_curvature(each_robot, depth, outside):
     """y = sigma + depth rho n (n the principal normal, rho the radius of curvature at theta)
     has alpha = depth (12); depth > 1 lies beyond the centre of curvature. On a circle (nearly
     constant curvature) no other foot point has alpha < alpha_max either."""
-    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    notch_path = Path.from_points(np.stack([0.1 * np.cos(a), 0.1 * np.sin(a), np.full_like(a, 0.14)], 1), closed=True)
+    notch_path = circle_path(each_robot)
     th = 0.25
     s0, s1, s2 = (notch_path.evaluate(th, k) for k in range(3))
     a_perp = s2 - (s2 @ s1) / (s1 @ s1) * s1
     kappa = np.linalg.norm(a_perp) / (s1 @ s1)
     y = s0 + depth / kappa * a_perp / np.linalg.norm(a_perp)
-    s = Step(robot, notch_path, th)
-    q = robot.ik(y)
+    s = Step(each_robot, notch_path, th, offset=y - s0)
+    q = s.q
     x = s.x.copy()
-    x[X.index("theta_star")] = th
+    x[s.X.index("theta_star")] = th
     tau, _, diag, status = s(q=q, x=x)
     if depth < 1:
-        assert diag[D.index("alpha")] == pytest.approx(depth, abs=1e-6)
-    assert bool(status & BITS["OUTSIDE_NEIGHBOURHOOD"]) == outside
-    assert status & FAULT == (BITS["OUTSIDE_NEIGHBOURHOOD"] if outside else 0)
+        assert diag[s.D.index("alpha")] == pytest.approx(depth, abs=1e-6)
+    assert bool(status & s.bits["OUTSIDE_NEIGHBOURHOOD"]) == outside
+    assert status & s.fault == (s.bits["OUTSIDE_NEIGHBOURHOOD"] if outside else 0)
     if outside:
         np.testing.assert_allclose(tau, s.safe(q, s.dq), rtol=1e-9, atol=1e-9)
 
 
-def test_newton_not_converged_in_its_budget_then_recovers(robot, complex_path):
-    s = Step(robot, complex_path, 0.30)
+def test_newton_not_converged_in_its_budget_then_recovers(each_robot):
+    s = Step(each_robot, main_path(each_robot), 0.30)
     x = s.x.copy()
-    x[X.index("theta_star")] = 0.15  # 0.15 away; 4 iterations of at most theta_step_max = 0.02
+    x[s.X.index("theta_star")] = 0.15  # 0.15 away; 4 iterations of at most theta_step_max = 0.02
     _, x1, diag, status = s(x=x)
-    assert status & BITS["NEWTON_NOT_CONVERGED"] and not status & FAULT
-    assert x1[X.index("theta_star")] == pytest.approx(0.15 + 4 * 0.02, abs=1e-12)
+    assert status & s.bits["NEWTON_NOT_CONVERGED"] and not status & s.fault, s.names(status)
+    assert x1[s.X.index("theta_star")] == pytest.approx(0.15 + 4 * 0.02, abs=1e-12)
     for _ in range(3):
         _, x1, diag, status = s(x=x1)
-    assert not status & BITS["NEWTON_NOT_CONVERGED"]
-    assert x1[X.index("theta_star")] == pytest.approx(0.30, abs=1e-9)
+    assert not status & s.bits["NEWTON_NOT_CONVERGED"]
+    assert x1[s.X.index("theta_star")] == pytest.approx(0.30, abs=1e-9)
 
 
 @pytest.mark.parametrize("end", ["start", "end"])
-def test_path_end_of_an_open_path_holds_the_integrators(robot, complex_path, end):
-    th = complex_path.theta_0 if end == "start" else complex_path.theta_end
+def test_path_end_of_an_open_path_holds_the_integrators(each_robot, end):
+    path = main_path(each_robot)
+    th = path.theta_0 if end == "start" else path.theta_end
     sign = -1.0 if end == "start" else 1.0
-    t = complex_path.evaluate(th, 1)
-    s = Step(robot, complex_path, th, offset=sign * 0.01 * t / np.linalg.norm(t))
+    t = path.evaluate(th, 1)
+    s = Step(each_robot, path, th, offset=sign * 0.01 * t / np.linalg.norm(t))
     x = s.x.copy()
-    x[X.slice("z")] = (1e-4, 2e-4, 3e-4)
+    x[s.X.slice("z")] = (1e-4, 2e-4, 3e-4)
     ref = s.ref.copy()
-    ref[0] = complex_path.length / 2  # the reference pulls along the path: e_eta != 0
+    ref[0] = path.length / 2  # the reference pulls along the path: e_eta != 0
     _, x1, diag, status = s(x=x, ref=ref)
-    assert status & BITS["PATH_END"] and not status & FAULT, status_names(status)
-    assert diag[D.index("theta_star")] == th
-    np.testing.assert_array_equal(x1[X.slice("z")], x[X.slice("z")])
+    assert status & s.bits["PATH_END"] and not status & s.fault, s.names(status)
+    assert diag[s.D.index("theta_star")] == th
+    np.testing.assert_array_equal(x1[s.X.slice("z")], x[s.X.slice("z")])
 
 
-def test_closed_path_has_no_end(robot, closed_path):
-    s = Step(robot, closed_path, closed_path.theta_end - 1e-9)
+def test_closed_path_has_no_end(each_robot, closed_path):
+    path = closed_path if not each_robot.lib.m_r else circle_path(each_robot)
+    s = Step(each_robot, path, path.theta_end - 1e-9)
     _, _, _, status = s()
-    assert not status & BITS["PATH_END"]
+    assert not status & s.bits["PATH_END"]
 
 
 def test_saturation_limits_every_drive_force(at_path):
-    p = at_path.p.copy()
-    p[P.index("tau_max")] = 1.0
-    x = at_path.x.copy()
-    x[X.slice("z")] = (1e-4, 2e-4, 3e-4)
-    tau, x1, _, status = at_path(p=p, x=x)
-    assert status & BITS["TAU_SATURATED"] and not status & FAULT
+    s = at_path
+    p = s.p.copy()
+    p[s.P.slice("tau_max")] = 1.0
+    x = s.x.copy()
+    x[s.X.slice("z")] = (1e-4, 2e-4, 3e-4)
+    tau, x1, _, status = s(p=p, x=x)
+    assert status & s.bits["TAU_SATURATED"] and not status & s.fault
     assert np.max(np.abs(tau)) == 1.0
-    np.testing.assert_array_equal(x1[X.slice("z")], x[X.slice("z")])  # anti-windup
+    np.testing.assert_array_equal(x1[s.X.slice("z")], x[s.X.slice("z")])  # anti-windup
 
 
 def test_saturation_of_the_safe_output(at_path):
-    dq = np.array([100.0, -100.0, 1e120])  # damping 50 N s/m: far beyond tau_max
-    q = at_path.q.copy()
+    s = at_path
+    dq = np.resize([100.0, -100.0, 1e120], s.lib.m)  # damping 50 N s/m: far beyond tau_max
+    q = s.q.copy()
     q[0] = np.nan
-    tau, _, _, status = at_path(q=q, dq=dq)
-    assert status & BITS["NONFINITE_INPUT"] and status & BITS["TAU_SATURATED"]
-    np.testing.assert_array_equal(tau, [-400.0, 400.0, -400.0])
+    tau, _, _, status = s(q=q, dq=dq)
+    assert status & s.bits["NONFINITE_INPUT"] and status & s.bits["TAU_SATURATED"]
+    tau_max = np.broadcast_to(s.p[s.P.slice("tau_max")], tau.shape)
+    np.testing.assert_array_equal(tau, -np.sign(dq) * tau_max)  # the DELTA: [-400, 400, -400]
 
 
 def test_frame_reinit_when_e_perp_is_parallel_to_e_par(at_path):
-    _, _, diag, _ = at_path()
-    x = at_path.x.copy()
-    x[X.slice("e_perp")] = diag[D.slice("e_par")]
-    _, x1, diag1, status = at_path(x=x)
-    assert status & BITS["FRAME_REINIT"] and not status & FAULT
-    e = x1[X.slice("e_perp")]
-    assert abs(np.linalg.norm(e) - 1) < 1e-14 and abs(e @ diag1[D.slice("e_par")]) < 1e-14
+    s = at_path
+    _, _, diag, _ = s()
+    x = s.x.copy()
+    x[s.X.slice("e_perp")] = diag[s.D.slice("e_par")]
+    _, x1, diag1, status = s(x=x)
+    assert status & s.bits["FRAME_REINIT"] and not status & s.fault
+    e = x1[s.X.slice("e_perp")]
+    assert abs(np.linalg.norm(e) - 1) < 1e-14 and abs(e @ diag1[s.D.slice("e_par")]) < 1e-14
 
 
 def test_numerical_breakdown_of_the_law(at_path):
     """v_coulomb = 0 makes tanh(dq / v_coulomb) = 0/0 in n(q, dq): the law is NaN."""
-    pr = at_path.p_robot.copy()
-    pr[Layout("p_robot").index("v_coulomb")] = 0.0
-    tau, _, _, status = at_path(dq=np.zeros(3), p_robot=pr)
-    assert status & FAULT == BITS["NUMERICAL"], status_names(status)
+    s = at_path
+    pr = s.p_robot.copy()
+    pr[Layout("p_robot", s.lib).index("v_coulomb")] = 0.0
+    tau, _, _, status = s(dq=np.zeros(s.lib.m), p_robot=pr)
+    assert status & s.fault == s.bits["NUMERICAL"], s.names(status)
     # the safe output n(q, 0) has no friction term: plain gravity compensation
-    np.testing.assert_allclose(tau, at_path.safe(at_path.q, np.zeros(3)), rtol=1e-12)
+    np.testing.assert_allclose(tau, s.safe(s.q, np.zeros(s.lib.m)), rtol=1e-12)
 
 
-def test_status_bits_are_documented_in_the_header():
+def test_status_bits_are_documented_in_the_header(each_robot):
     from pfcgen.runtime.library import robot_dir
 
-    header = (robot_dir("delta") / "delta.h").read_text()
-    for name, b in meta()["status_bits"].items():
-        assert f"#define DELTA_STATUS_{name} (1u << {b['bit']})" in header
-    assert f"#define DELTA_STATUS_FAULT_MASK {FAULT}u" in header
+    lib = each_robot.lib
+    P_ = lib.meta["robot"]["macro_prefix"]
+    header = (robot_dir(lib.name) / f"{lib.name}.h").read_text()
+    for name, b in lib.meta["status_bits"].items():
+        assert f"#define {P_}STATUS_{name} (1u << {b['bit']})" in header
+    assert f"#define {P_}STATUS_FAULT_MASK {lib.fault_mask}u" in header
+    assert lib.fault_mask == FAULT  # one status word for every robot
+
+
+# -- serial arms: singularities, 180 degrees of rotation error, the orientation table -----------
+
+arm_only = pytest.mark.skipif("ur5" not in generated_robots(), reason="ur5 not generated (make ROBOTS=ur5)")
+
+
+@pytest.fixture(scope="module")
+def arm():
+    from pfcgen.runtime.robot import load_robot
+    return load_robot("ur5")
+
+
+def _at_configuration(arm, q):
+    """A straight pose path (4 cm along world x) through the tool pose at q, the orientation held:
+    the tool is on the path (alpha = 0, zeta = 0), so only J_hat can fault."""
+    y, R_e = arm.pose(q)
+    pts = [y + [0.01 * k, 0.0, 0.0] for k in (-2, -1, 0, 1, 2)]
+    path = Path.from_poses(pts, [Rotation.from_matrix(R_e).as_quat()] * 5)
+    s = Step(arm, path, 0.0, q=q)
+    s.dq = np.array(DQ)
+    return s
+
+
+def _shoulder_singular_q(arm):
+    """The UR5's nominal configuration with the shoulder lift moved until det J changes sign
+    (bisection in [0.70, 0.79] rad): the wrist centre over the first joint's axis."""
+    q = arm.nominal_q.copy()
+
+    def det(t):
+        q[1] = t
+        return np.linalg.det(arm.jacobian(q))
+
+    a, b = 0.70, 0.79
+    assert det(a) * det(b) < 0
+    for _ in range(80):
+        mid = (a + b) / 2
+        a, b = (mid, b) if np.sign(det(mid)) == np.sign(det(a)) else (a, mid)
+    q[1] = a
+    return q
+
+
+def singular_configuration(arm, kind):
+    q = arm.nominal_q.copy()  # (0, -pi/2, pi/2, -pi/2, -pi/2, 0): elbow up, wrist bent
+    if kind == "wrist 0":  # wrist_2 = 0: the wrist_1 and wrist_3 axes are parallel
+        q[4] = 0.0
+    elif kind == "wrist pi":
+        q[4] = np.pi
+    elif kind == "elbow":  # elbow = 0: upper arm and forearm in line, the arm stretched
+        q[1], q[2] = -1.0, 0.0  # shoulder lift tilted, so that the shoulder stays regular
+    elif kind == "shoulder":
+        q = _shoulder_singular_q(arm)
+    return q
+
+
+# Hadamard ratio of J_hat (diag hadamard) measured at the singular configuration / 1e-3 / 1e-2 /
+# 0.03 rad from it: wrist 0 4.7e-19 / 2.6e-4 / 2.6e-3 / 7.6e-3, wrist pi 1.1e-16 / 2.8e-4 / 2.8e-3 /
+# 8.4e-3, elbow 5.4e-17 / 1.0e-4 / 1.0e-3 / 3.1e-3, shoulder 1.2e-16 / 1.5e-3 / 1.4e-2 / 3.9e-2
+SINGULAR_CASES = ["wrist 0", "wrist pi", "elbow", "shoulder"]
+
+
+@arm_only
+@pytest.mark.parametrize("kind", SINGULAR_CASES)
+def test_arm_singularity_raises_singular_with_the_safe_output(arm, kind):
+    q = singular_configuration(arm, kind)
+    s = _at_configuration(arm, q)
+    tau, x_next, diag, status = s()
+    ratio = diag[s.D.index("hadamard")]
+    assert ratio < 1e-12, ratio
+    assert status & s.fault == s.bits["SINGULAR"], s.names(status)
+    np.testing.assert_allclose(tau, s.safe(q, s.dq), rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(x_next[s.X.slice("z")], s.x[s.X.slice("z")])  # integrators held
+    # 0.03 rad away along the joint that leaves the singularity, J_hat is regular again
+    joint = {"wrist 0": 4, "wrist pi": 4, "elbow": 2, "shoulder": 1}[kind]
+    q_off = q.copy()
+    q_off[joint] += 0.03
+    s = _at_configuration(arm, q_off)
+    _, _, diag, status = s()
+    assert diag[s.D.index("hadamard")] > s.p[s.P.index("hadamard_min")] and not status & s.fault, s.names(status)
+
+
+@arm_only
+def test_shoulder_singularity_has_the_wrist_centre_on_the_first_axis(arm):
+    """The configuration of the shoulder case, checked geometrically with Pinocchio: the wrist
+    centre (origin of wrist_3_link, where the wrist_2 and wrist_3 axes meet) lies in the plane
+    through the first joint's axis (z) and the shoulder offset d4 = 0.10915 m: x = 0 for
+    shoulder_pan = 0, distance from the axis = d4."""
+    import pinocchio as pin
+
+    q = singular_configuration(arm, "shoulder")
+    model = pin.buildModelFromUrdf(arm.meta["urdf"])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    c = data.oMf[model.getFrameId("wrist_3_link")].translation
+    assert abs(c[0]) < 1e-9 and abs(np.hypot(c[0], c[1]) - 0.10915) < 1e-9
+
+
+def _rotated_tool(arm, deg):
+    """On the free-space path at theta = 0.15 with the tool turned by `deg` about its own axis
+    (wrist_3: the rotation error sigma_R^T R_e is that turn about the tool's z axis)."""
+    path = main_path(arm)
+    q = configuration(arm, path, 0.15)
+    q[5] += np.radians(deg)
+    return Step(arm, path, 0.15, q=q)
+
+
+@arm_only
+def test_rotation_error_of_exactly_180_degrees_gives_the_safe_output(arm):
+    """At 180 degrees zeta1 = 2 eps is not defined (eta = 0): the step faults (measured:
+    SINGULAR and NUMERICAL), its output is the safe output and every output is finite."""
+    s = _rotated_tool(arm, 180.0)
+    tau, x_next, diag, status = s()
+    assert diag[s.D.index("rot_error")] == pytest.approx(np.pi, abs=1e-9)
+    assert status & s.bits["SINGULAR"], s.names(status)
+    np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9, atol=1e-9)
+
+
+@arm_only
+@pytest.mark.parametrize("deg", [170.0, 179.0, 179.9, 179.99, 180.01, 180.1, 181.0, 190.0])
+def test_rotation_error_near_180_degrees_keeps_every_output_finite(arm, deg):
+    s = _rotated_tool(arm, deg)
+    tau, _, diag, status = s()  # Step asserts that tau, x_next and diag are finite
+    assert np.all(np.abs(tau) <= s.p[s.P.slice("tau_max")])
+    assert diag[s.D.index("rot_error")] == pytest.approx(np.radians(180 - abs(180 - deg)), abs=1e-8)
+
+
+@arm_only
+@pytest.mark.xfail(strict=True, reason="missing guard in the generated step: near 180 degrees the rotational "
+                   "rows of J_hat lose rank (smallest singular value ~ eta = cos(angle / 2), cond(J_hat) ~ "
+                   "2e3 at 179.9 deg) but the row-normalised Hadamard ratio stays 0.042, so SINGULAR is not "
+                   "raised and the law saturates every joint with a sign that flips at 180 degrees")
+@pytest.mark.parametrize("deg", [179.9, 180.1])
+def test_rotation_error_near_180_degrees_raises_singular(arm, deg):
+    s = _rotated_tool(arm, deg)
+    tau, _, diag, status = s()
+    assert status & s.bits["SINGULAR"], (s.names(status), diag[s.D.index("hadamard")])
+    np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9, atol=1e-9)
+
+
+@arm_only
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 1e200, 0.0])
+def test_bad_orientation_table_gives_the_safe_output(arm, bad):
+    """path_quat is the one path table the sanitizer does not see: a non-finite (or zero, or
+    overflowing) quaternion segment at theta* makes sigma_R 0/0 and the law non-finite; the
+    step faults with the safe output. The same entries in another segment change nothing."""
+    s = Step(arm, main_path(arm), 0.15, offset=(0.0, 0.002, -0.001))
+    s.dq = np.array(DQ)
+    tau0, _, _, status0 = s()
+    n_coef = 20  # 4 components x 5 powers per segment
+    seg = int(np.searchsorted(s.path.knots, 0.15, side="right") - 1)
+    quat = s.table["path_quat"].copy()
+    quat[seg * n_coef: (seg + 1) * n_coef] = bad if bad == 0.0 else quat[seg * n_coef: (seg + 1) * n_coef]
+    if bad != 0.0:
+        quat[seg * n_coef + 3 * 5] = bad  # the scalar part's constant coefficient
+    tau, x_next, _, status = s(table={"path_quat": quat})
+    assert status & s.fault, s.names(status)
+    assert status & s.bits["NUMERICAL"], s.names(status)
+    np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9, atol=1e-9)
+    for e in ("z", "w", "dw", "z_r", "w_r", "dw_r"):  # integrators and impedance states held
+        np.testing.assert_array_equal(x_next[s.X.slice(e)], s.x[s.X.slice(e)])
+    other = s.table["path_quat"].copy()
+    other[(seg + 2) * n_coef + 3 * 5] = np.nan
+    tau2, _, _, status2 = s(table={"path_quat": other})
+    assert status2 == status0
+    np.testing.assert_array_equal(tau2, tau0)
 
 
 # -- runtime policy -----------------------------------------------------------------------------
 
 def _controller_at(robot, path, **kw):
     ctrl = Controller(robot, path, **kw)
-    q = robot.ik(path.evaluate(0.15))
+    q = configuration(robot, path, 0.15)
     ctrl.reset(q)
     return ctrl, q
 
 
-def test_controller_raises_on_fault_with_the_reason(robot, complex_path):
-    ctrl, q = _controller_at(robot, complex_path, on_fault="raise")
-    ctrl.step(q, np.zeros(3))
+def test_controller_raises_on_fault_with_the_reason(each_robot):
+    ctrl, q = _controller_at(each_robot, main_path(each_robot), on_fault="raise")
+    dq = np.zeros(each_robot.lib.m)
+    ctrl.step(q, dq)
+    dq[0] = np.nan
     with pytest.raises(ControllerFault, match=r"step 2: NONFINITE_INPUT \(NaN or Inf"):
-        ctrl.step(q, np.array([np.nan, 0.0, 0.0]))
+        ctrl.step(q, dq)
     assert np.all(np.isfinite(ctrl.diag))
 
 
-def test_controller_holds_and_warns_once_per_fault_episode(robot, complex_path):
-    ctrl, q = _controller_at(robot, complex_path)
-    bad = np.array([np.inf, 0.0, 0.0])
+def test_controller_holds_and_warns_once_per_fault_episode(each_robot):
+    robot = each_robot
+    m = robot.lib.m
+    ctrl, q = _controller_at(robot, main_path(robot))
+    bad = np.zeros(m)
+    bad[0] = np.inf
+    q_nom = np.array(robot.lib.meta["robot"]["nominal_q"])
     with pytest.warns(ControllerFaultWarning, match="NONFINITE_INPUT"):
-        tau = ctrl.step(bad, np.zeros(3)).copy()
+        tau = ctrl.step(bad, np.zeros(m)).copy()
     assert ctrl.faulted and "NONFINITE_INPUT" in ctrl.fault_reason
-    np.testing.assert_allclose(tau, robot.bias(np.where([True, False, False], Q_NOM, bad), np.zeros(3)), rtol=1e-9)
+    tau_max = ctrl.p_ctrl[ctrl.layout.slice("tau_max")]
+    safe = np.clip(robot.bias(np.where(np.arange(m) == 0, q_nom, bad), np.zeros(m)), -tau_max, tau_max)
+    np.testing.assert_allclose(tau, safe, rtol=1e-9)
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        ctrl.step(bad, np.zeros(3))  # same episode: no second warning
-        ctrl.step(q, np.zeros(3))
+        ctrl.step(bad, np.zeros(m))  # same episode: no second warning
+        ctrl.step(q, np.zeros(m))
     assert not ctrl.faulted
 
 
