@@ -84,13 +84,15 @@ check-c: build
 	  gcc $(C_STRICT) -O2 -c generated/$$r/$${r}_functions.c -o /dev/null && \
 	  clang $(C_STRICT) -O2 -c generated/$$r/$${r}_functions.c -o /dev/null || exit 1; done
 
-# Robustness (issue 5): >= 1e6 random inputs into pfc_step under ASan + UBSan, and a soak of
-# 1e7 closed-loop steps (2.8 h of robot time) with the generated plant; both print their numbers.
+# Robustness (issues 5, 8): >= 1e6 random inputs into pfc_step under ASan + UBSan, for every
+# generated robot (FUZZ_ROBOTS="ur5" for some), and a soak of 1e7 closed-loop steps (2.8 h of
+# robot time) with the generated plant; both print their numbers.
 FUZZ_CALLS ?= 1000000
+FUZZ_ROBOTS ?=
 SOAK_STEPS ?= 10000000
 .PHONY: fuzz soak
 fuzz: $(VENV)/.installed
-	$(PY) -m pfcgen.runtime.harness fuzz --calls $(FUZZ_CALLS)
+	$(PY) -m pfcgen.runtime.harness fuzz --calls $(FUZZ_CALLS) $(foreach r,$(FUZZ_ROBOTS),--robot $(r))
 
 soak: $(VENV)/.installed
 	$(PY) -m pfcgen.runtime.harness soak --steps $(SOAK_STEPS)

@@ -28,6 +28,7 @@ def _points(v):
 
 
 _points.__doc__ = "a list of [x, y, z] points (metres)"
+_points.item = ("point", _vec(3))  # (what one element is, its check): errors name the first bad one
 
 
 def _number(v):
@@ -77,6 +78,7 @@ def _quats(v):
 
 
 _quats.__doc__ = "a list of [x, y, z, w] unit quaternions (scalar last)"
+_quats.item = ("quaternion", _vec(4))
 
 
 def _engine(v):
@@ -110,6 +112,26 @@ SCHEMA = {
 }
 
 
+def _shown(check, value) -> str:
+    """'= value', or for a long list of vectors its length (the bad element is named after it)."""
+    if hasattr(check, "item") and isinstance(value, list) and len(value) > 3:
+        return f"(a list of {len(value)})"
+    return f"= {value!r}"
+
+
+def _first_bad(check, value) -> str:
+    """For a list of vectors: which element fails, and why (e.g. '; quaternion 3 = [nan, 0, 0, 1]
+    is not 4 finite numbers')."""
+    item = getattr(check, "item", None)
+    if item is None or not isinstance(value, list):
+        return ""
+    what, ok = item
+    for i, v in enumerate(value):
+        if not ok(v):
+            return f": {what} {i} = {v!r} is not {ok.__doc__.removeprefix('a list of ')}"
+    return ""
+
+
 def validate(cfg: dict, where: str = "config") -> dict:
     if not isinstance(cfg, dict):
         raise ConfigError(f"{where}: expected a table")
@@ -123,7 +145,8 @@ def validate(cfg: dict, where: str = "config") -> dict:
             if check is None:
                 raise ConfigError(f"{where}: unknown key {key!r} in [{section}]; known: {', '.join(SCHEMA[section])}")
             if not check(value):
-                raise ConfigError(f"{where}: [{section}] {key} = {value!r} must be {check.__doc__}")
+                raise ConfigError(f"{where}: [{section}] {key} {_shown(check, value)} must be {check.__doc__}"
+                                  + _first_bad(check, value))
     return cfg
 
 

@@ -139,32 +139,54 @@ SOAK_CFG = {
 }
 
 
-def soak(steps: int = 10_000_000, verbose: bool = True, t_settle: float = 1.0) -> dict:
+def _delta_soak_simulation(steps: int, Ts: float):
     """The closed-loop run of the ellipse-like closed path of tests/conftest.py at 0.3 m/s."""
     from .simulate import Simulation
 
-    exe = compile_harness("soak_harness", sanitize=False)
     a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     pts = np.stack([0.09 * np.cos(a), 0.07 * np.sin(a), 0.14 + 0.02 * np.sin(2 * a)], 1).tolist()
-    Ts = 1e-3
     end = 0.05 + 0.3 * (steps * Ts - 0.2 - 0.5)  # the reference moves until the last step
     cfg = {**SOAK_CFG, "path": {"points": pts, "closed": True},
            "reference": {**SOAK_CFG["reference"], "end": end}, "simulation": {"duration": 1.0, "Ts": Ts}}
-    sim = Simulation(cfg, progress=False)
+    return Simulation(cfg, progress=False)
+
+
+def _arm_soak_simulation(robot: str, steps: int, Ts: float):
+    """An arm's closed pose path: the closed circle of arm_fuzz_paths (tool turning once about its
+    axis per lap: an anti-periodic quaternion spline) at 0.1 m/s, in free space, started 3 mm and
+    about 1 degree off; the payload on the sensor, compensated."""
+    from .simulate_arm import ArmSimulation
+
+    circle = arm_fuzz_paths(load_robot(robot))[-1]
+    v = 0.1
+    end = 0.05 + v * (steps * Ts - 0.2 - 0.5)
+    cfg = {"path": {"points": circle.points.tolist(), "orientations": circle.quaternions.tolist(), "closed": True},
+           "reference": {"start": 0.05, "end": end, "v_max": v, "t_acc": 0.5, "t_start": 0.2},
+           "initial": {"offset": [0.0, 0.003, -0.002], "rotation_offset": [0.015, -0.01, 0.0]},
+           "simulation": {"duration": 1.0, "Ts": Ts}}
+    return ArmSimulation(cfg, "free-space", robot=robot, progress=False)
+
+
+def soak(steps: int = 10_000_000, verbose: bool = True, t_settle: float = 1.0, robot: str = DEFAULT_ROBOT) -> dict:
+    """A long closed loop in C with the robot's generated plant around a closed path: the DELTA's
+    ellipse-like path at 0.3 m/s, or an arm's closed pose path (_arm_soak_simulation)."""
+    exe = compile_harness("soak_harness", sanitize=False, robot=robot)
+    lib = load(robot)
+    Ts = 1e-3
+    sim = _arm_soak_simulation(robot, steps, Ts) if lib.m_r else _delta_soak_simulation(steps, Ts)
     q0, dq0 = sim.initial_state()
     sim.ctrl.reset(q0)
     step = sim.ctrl._step
     step.input("q")[:], step.input("dq")[:] = q0, dq0
     step.input("x")[:] = sim.ctrl.state
-    plant = sim.plant
-    plant.input("q")[:], plant.input("dq")[:] = q0, dq0
-    plant.input("p_robot")[:] = sim.p_plant
-    plant.input("p_contact")[:] = sim.p_contact
-    for name, arr in sim.path.table().items():
-        if name in plant.input_names:
-            plant.input(name)[:] = arr
-    plant.input("dt")[:] = Ts
-    peval = CFunction("path_eval")
+    plant = sim.plant if hasattr(sim, "plant") else CFunction("plant_step", lib)
+    values = {"q": q0, "dq": dq0, "p_robot": sim.p_plant, "p_contact": sim.p_contact, "dt": Ts, **sim.path.table()}
+    for name in plant.input_names:
+        if name in values:
+            plant.input(name)[:] = values[name]
+        elif name != "tau" and not hasattr(sim, "plant"):
+            plant.input(name)[:] = 0.0  # f_ext, f_sensor, f_noise of an arm's plant
+    peval = CFunction("path_eval", lib)
     for name in ("path_knots", "path_coeffs", "path_info"):
         peval.input(name)[:] = sim.path.table()[name]
     with tempfile.TemporaryDirectory() as tmp:
@@ -205,6 +227,7 @@ def main(argv=None) -> int:
                    help="a generated robot; repeat for several (default: every generated robot)")
     s = sub.add_parser("soak", help="closed loop around a closed path with the generated plant")
     s.add_argument("--steps", type=int, default=10_000_000)
+    s.add_argument("--robot", default=DEFAULT_ROBOT, help="a generated robot (default: delta)")
     args = ap.parse_args(argv)
     try:
         if args.command == "fuzz":
@@ -216,7 +239,7 @@ def main(argv=None) -> int:
                 load(name)  # a clear error for a robot that is not generated
                 ok &= fuzz_passed(fuzz(args.calls, args.seed, not args.no_sanitize, robot=name))
         else:
-            r = soak(args.steps)
+            r = soak(args.steps, robot=args.robot)
             ok = r["returncode"] == 0 and r.get("orth_err_end", 1) <= 1e-12
     except PfcgenError as exc:
         print(f"pfcgen: error: {exc}", file=sys.stderr)

@@ -260,10 +260,13 @@ class ArmRobot:
             raise WorkspaceError(f"robot {self.name} has m_r = 3: its path needs orientations "
                                  "(Path.from_poses, [path] orientations)")
         th, pts, Rs = path.sample_poses(samples)
-        q = self.ik(pts[0], Rs[0], q0)
-        out = []
-        for p, R in zip(pts, Rs):
-            q = self.ik(p, R, q)
+        out, q = [], q0
+        for t, p, R in zip(th, pts, Rs):
+            try:
+                q = self.ik(p, R, q)
+            except WorkspaceError as exc:
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({_between_poses(path, t)}) is not reachable: "
+                                     f"{exc}") from None
             out.append(q)
         return th, np.array(out)
 
@@ -274,7 +277,8 @@ class ArmRobot:
         for t, q in zip(th, qs):
             ok, why = self.reachable(q)
             if not ok:
-                raise WorkspaceError(f"the path at theta = {t:.4f} is not reachable: {why}")
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({_between_poses(path, t)}) is not reachable: "
+                                     f"{why}")
 
     def workspace(self, samples: int = 20000, seed: int = 0) -> dict:
         """A reachable workspace estimate: tool positions of random configurations within the
@@ -295,6 +299,18 @@ class ArmRobot:
                 "z": [round(float(P[:, 2].min()), 4), round(float(P[:, 2].max()), 4)],
             }
         return dict(_WORKSPACE_CACHE[key])
+
+
+def _between_poses(path, theta) -> str:
+    """'at taught pose i' or 'between taught poses i and i + 1' for the path parameter theta."""
+    th = np.asarray(path.point_theta, dtype=float)
+    close = np.flatnonzero(np.abs(th - theta) <= 1e-9 * max(1.0, abs(theta)))
+    if close.size:
+        return f"at taught pose {close[0]}"
+    i = int(np.searchsorted(th, theta, side="right")) - 1
+    if i < 0 or i >= len(th) - 1:
+        return f"between taught poses {len(th) - 1} and 0" if path.closed else f"beyond taught pose {max(i, 0)}"
+    return f"between taught poses {i} and {i + 1}"
 
 
 FAMILIES = {"delta": DeltaRobot, "urdf_arm": ArmRobot}

@@ -120,6 +120,9 @@ class Simulation:
         self.on_fault = on_fault
         self.cfg = cfgmod.merge(EXPERIMENTS[experiment], cfg)
         cfgmod.validate(self.cfg)
+        if "orientations" in self.cfg.get("path", {}):
+            raise cfgmod.ConfigError(f"[path] orientations: robot {robot} has no orientation output (m_r = 0); "
+                                     "its path is [path] points only")
         self.experiment = experiment
         self.progress = progress
         c = self.cfg

@@ -109,11 +109,15 @@ class ArmSimulation:
         self.on_fault, self.experiment, self.progress = on_fault, experiment, progress
         if experiment not in ("free-space", "compliance"):
             raise PfcgenError(f"unknown experiment {experiment!r}; known: free-space, compliance")
+        given = (cfg or {}).get("path", {}) if isinstance(cfg, dict) else {}
+        if isinstance(given, dict) and ("points" in given) != ("orientations" in given):
+            have, need = ("points", "orientations") if "points" in given else ("orientations", "points")
+            raise cfgmod.ConfigError(f"[path] {have} without [path] {need}: robot {robot} controls the orientation "
+                                     f"too (m_r = 3), its path is taught as poses: one [x, y, z] point and one "
+                                     f"[x, y, z, w] unit quaternion each")
         self.cfg = cfgmod.merge(experiments(self.robot)[experiment], cfg)
         cfgmod.validate(self.cfg)
         c = self.cfg
-        if "orientations" not in c["path"]:
-            raise PfcgenError(f"robot {robot} needs [path] orientations (one [x, y, z, w] per point)")
         self.path = Path.from_poses(c["path"]["points"], c["path"]["orientations"], c["path"].get("closed", False))
         self.robot.check_path(self.path)
         for key in ("start", "end"):

@@ -1,14 +1,17 @@
 /* soak_harness.c - a long closed loop in C: pfc_reference -> pfc_step -> plant_step.
  *
- * Built by runtime/harness.py with generated/pfcgen_functions.c. Usage: soak_harness INPUTS STEPS
+ * Built by runtime/harness.py with -I generated/<robot> and that robot's <robot>_functions.c;
+ * only the generic names of pfcgen.h, buffers found by name (an arm's plant has no theta_c, its
+ * step a path_quat). Usage: soak_harness INPUTS STEPS
  * INPUTS holds, as raw doubles, every input buffer of pfc_step, pfc_reference, plant_step and
  * path_eval (in this order, each function's inputs in its order) as prepared by
  * `python -m pfcgen.runtime.harness soak` for a closed path, then t_settle.
  * Reports (one line of key=value): the frame's orthonormality error at the end and its
  * maximum, eta1 drift against the exact arc length (laps * length + s(theta*), s by 16-point
  * Gauss-Legendre on the knot table) at the end and its maximum, the same drift for the
- * rectangle rule (38) integrated alongside, the largest tracking errors after t_settle, and
- * the union of status bits. Exit code 1 on a fault bit or a non-finite value.
+ * rectangle rule (38) integrated alongside, the largest tracking errors after t_settle (and
+ * the largest rotation error for m_r = 3), and the union of status bits. Exit code 1 on a
+ * fault bit or a non-finite value.
  */
 #include <math.h>
 #include <stdio.h>
@@ -21,9 +24,11 @@ typedef int (*fun_t)(const double**, double**, casadi_int*, double*, int);
 typedef int (*work_t)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
 typedef const casadi_int* (*sp_t)(casadi_int);
 typedef casadi_int (*n_t)(void);
+typedef const char* (*name_t)(casadi_int);
 
 typedef struct {
   fun_t f;
+  name_t name_in, name_out;
   casadi_int n_in, n_out;
   double* in[16];
   double* out[8];
@@ -33,8 +38,11 @@ typedef struct {
   double* w;
 } Fn;
 
-static int fn_init(Fn* F, fun_t f, work_t work, n_t n_in, n_t n_out, sp_t sp_in, sp_t sp_out, FILE* fp) {
+static int fn_init(Fn* F, fun_t f, work_t work, n_t n_in, n_t n_out, sp_t sp_in, sp_t sp_out, name_t name_in,
+                   name_t name_out, FILE* fp) {
   F->f = f;
+  F->name_in = name_in;
+  F->name_out = name_out;
   F->n_in = n_in();
   F->n_out = n_out();
   for (casadi_int i = 0; i < F->n_in; ++i) {
@@ -60,7 +68,26 @@ static int fn_init(Fn* F, fun_t f, work_t work, n_t n_in, n_t n_out, sp_t sp_in,
 
 static int call(Fn* F) { return F->f(F->arg, F->res, F->iw, F->w, 0); }
 
-#define FN(name, F, fp) fn_init(F, name, name##_work, name##_n_in, name##_n_out, name##_sparsity_in, name##_sparsity_out, fp)
+#define FN(name, F, fp) fn_init(F, name, name##_work, name##_n_in, name##_n_out, name##_sparsity_in, \
+                               name##_sparsity_out, name##_name_in, name##_name_out, fp)
+
+/* the buffer of input (or output) `name`, NULL if the function has none */
+static double* in_of(const Fn* F, const char* name) {
+  for (casadi_int i = 0; i < F->n_in; ++i)
+    if (strcmp(F->name_in(i), name) == 0) return F->in[i];
+  return NULL;
+}
+
+static double* out_of(const Fn* F, const char* name) {
+  for (casadi_int i = 0; i < F->n_out; ++i)
+    if (strcmp(F->name_out(i), name) == 0) return F->out[i];
+  return NULL;
+}
+
+static double* need(double* buf, const char* name) {
+  if (!buf) { fprintf(stderr, "soak_harness: no buffer %s\n", name); exit(2); }
+  return buf;
+}
 
 static Fn step, ref, plant, peval;
 
@@ -96,33 +123,39 @@ int main(int argc, char** argv) {
   double t_settle;
   if (fread(&t_settle, sizeof t_settle, 1, fp) != 1) return 2;
   fclose(fp);
-  /* pfc_step inputs: q dq f_meas x ref p_ctrl p_robot knots arclen coeffs info */
-  double *q = step.in[0], *dq = step.in[1], *f_meas = step.in[2], *x = step.in[3], *r = step.in[4];
-  const double *knots = step.in[7], *table = step.in[8], *info = step.in[10];
-  double *tau = step.out[0], *x_next = step.out[1], *diag = step.out[2];
-  double Ts = step.in[5][PFC_P_TS];
+#define IN(F, name) need(in_of(&F, name), name)
+#define OUT(F, name) need(out_of(&F, name), name)
+  double *q = IN(step, "q"), *dq = IN(step, "dq"), *f_meas = IN(step, "f_meas"), *x = IN(step, "x");
+  double *r = IN(step, "ref");
+  const double *knots = IN(step, "path_knots"), *table = IN(step, "path_arclen"), *info = IN(step, "path_info");
+  double *tau = OUT(step, "tau"), *x_next = OUT(step, "x_next"), *diag = OUT(step, "diag");
+  double Ts = IN(step, "p_ctrl")[PFC_P_TS];
   int nseg = (int)info[PFC_PATH_INFO_N_SEG];
   double th0 = info[PFC_PATH_INFO_THETA_0], period = info[PFC_PATH_INFO_THETA_END] - th0;
   double length = info[PFC_PATH_INFO_LENGTH];
-  /* plant inputs: q dq tau f_ext p_robot p_contact knots coeffs info theta_c f_sensor f_noise dt */
-  double *pq = plant.in[0], *pdq = plant.in[1], *ptau = plant.in[2], *pth = plant.in[9], *pfs = plant.in[10];
+  double *pq = IN(plant, "q"), *pdq = IN(plant, "dq"), *ptau = IN(plant, "tau"), *pfs = IN(plant, "f_sensor");
+  double *pth = in_of(&plant, "theta_c"); /* the DELTA's notch contact state; an arm's plate has none */
+  const double *q_next = OUT(plant, "q_next"), *dq_next = OUT(plant, "dq_next");
+  const double *fs_next = OUT(plant, "f_sensor_next"), *th_next = out_of(&plant, "theta_c_next");
+  double *ref_t = IN(ref, "t");
+  const double *eta_ref = OUT(ref, "eta1_ref");
 
   double theta_prev = x[PFC_X_THETA_STAR], laps = 0, eta0 = x[PFC_X_ETA1];
   double s0 = arclen(theta_prev, knots, table, nseg), eta_rect = eta0;
   double max_drift = 0, max_drift_rect = 0, drift = 0, drift_rect = 0, max_orth = 0, orth = 0;
-  double max_xi = 0, max_eeta = 0, max_tau = 0;
+  double max_xi = 0, max_eeta = 0, max_tau = 0, max_rot = 0;
   unsigned status_any = 0;
   long first_fault = -1;
   for (long k = 0; k < steps; ++k) {
-    ref.in[0][0] = k * Ts;
+    ref_t[0] = k * Ts;
     call(&ref);
     memset(r, 0, sizeof(double) * PFC_REF_SIZE);
-    r[PFC_REF_ETA1] = ref.out[0][0];
-    r[PFC_REF_DETA1] = ref.out[0][1];
-    r[PFC_REF_DDETA1] = ref.out[0][2];
-    memcpy(q, pq, 3 * sizeof(double));
-    memcpy(dq, pdq, 3 * sizeof(double));
-    memcpy(f_meas, pfs, 3 * sizeof(double));
+    r[PFC_REF_ETA1] = eta_ref[0];
+    r[PFC_REF_DETA1] = eta_ref[1];
+    r[PFC_REF_DDETA1] = eta_ref[2];
+    memcpy(q, pq, PFC_M * sizeof(double));
+    memcpy(dq, pdq, PFC_M * sizeof(double));
+    memcpy(f_meas, pfs, PFC_F_SIZE * sizeof(double));
     call(&step);
     memcpy(x, x_next, PFC_X_SIZE * sizeof(double));
     unsigned st = (unsigned)diag[PFC_DIAG_STATUS];
@@ -153,19 +186,23 @@ int main(int argc, char** argv) {
     if (k * Ts >= t_settle) {
       max_xi = fmax(max_xi, fmax(fabs(diag[PFC_DIAG_XI1]), fabs(diag[PFC_DIAG_XI3])));
       max_eeta = fmax(max_eeta, fabs(diag[PFC_DIAG_ETA1] - r[PFC_REF_ETA1]));
+#if PFC_M_R == 3
+      max_rot = fmax(max_rot, diag[PFC_DIAG_ROT_ERROR]);
+#endif
     }
-    for (int j = 0; j < 3; ++j) max_tau = fmax(max_tau, fabs(tau[j]));
-    memcpy(ptau, tau, 3 * sizeof(double));
+    for (int j = 0; j < PFC_M; ++j) max_tau = fmax(max_tau, fabs(tau[j]));
+    memcpy(ptau, tau, PFC_M * sizeof(double));
     call(&plant);
-    memcpy(pq, plant.out[0], 3 * sizeof(double));
-    memcpy(pdq, plant.out[1], 3 * sizeof(double));
-    *pth = plant.out[2][0];
-    memcpy(pfs, plant.out[3], 3 * sizeof(double));
+    memcpy(pq, q_next, PFC_M * sizeof(double));
+    memcpy(pdq, dq_next, PFC_M * sizeof(double));
+    if (pth && th_next) *pth = th_next[0];
+    memcpy(pfs, fs_next, PFC_F_SIZE * sizeof(double));
   }
   printf("steps=%ld robot_time_s=%.1f laps=%.0f eta1=%.6f orth_err_end=%.3g orth_err_max=%.3g "
          "eta1_drift_end=%.3g eta1_drift_max=%.3g rect38_drift_end=%.3g rect38_drift_max=%.3g "
-         "max_abs_xi_after_settle=%.3g max_abs_e_eta_after_settle=%.3g max_abs_tau=%.4g status_any=%u first_fault=%ld\n",
+         "max_abs_xi_after_settle=%.3g max_abs_e_eta_after_settle=%.3g max_rot_error_after_settle=%.3g "
+         "max_abs_tau=%.4g status_any=%u first_fault=%ld robot=%s\n",
          steps, steps * Ts, laps, diag[PFC_DIAG_ETA1], orth, max_orth, drift, max_drift, drift_rect, max_drift_rect,
-         max_xi, max_eeta, max_tau, status_any, first_fault);
+         max_xi, max_eeta, max_rot, max_tau, status_any, first_fault, PFC_ROBOT_NAME);
   return first_fault >= 0 ? 1 : 0;
 }

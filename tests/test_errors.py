@@ -2,6 +2,7 @@
 and where, and through the CLI a one-line message with exit code 1 and no traceback."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -10,7 +11,7 @@ import pytest
 
 from pfcgen.runtime.config import ConfigError, validate
 from pfcgen.runtime.controller import Controller, ControllerError
-from pfcgen.runtime.library import PfcgenError, meta
+from pfcgen.runtime.library import PfcgenError, generated_robots, meta
 from pfcgen.runtime.path import Path, PathError
 from pfcgen.runtime.robot import WorkspaceError
 from pfcgen.runtime.simulate import Simulation
@@ -127,3 +128,170 @@ def test_cli_one_line_error_and_exit_1(tmp_path, case):
     assert "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("pfcgen: error: ") and message in lines[0], r.stderr
+
+
+# -- serial arms: URDF input, pose paths, configurations ----------------------------------------
+
+def _pfcgen(*args):
+    r = subprocess.run([sys.executable, "-m", "pfcgen.runtime.cli", *args], capture_output=True, text=True)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert len(lines) == 1 and lines[0].startswith("pfcgen: error: "), r.stderr
+    return lines[0]
+
+
+def _robots_dir():
+    from pfcgen.codegen.robots.urdf_arm import example_robot_data_dir
+    return example_robot_data_dir()
+
+
+def _ur5_urdf():
+    return str(_robots_dir() / "ur_description/urdf/ur5_robot.urdf")
+
+
+def _continuous_ur5(tmp_path):
+    text = open(_ur5_urdf()).read()
+    path = tmp_path / "ur5_continuous.urdf"
+    path.write_text(text.replace('name="elbow_joint" type="revolute"', 'name="elbow_joint" type="continuous"'))
+    return str(path)
+
+
+GENERATE_CASES = {  # (arguments after `generate --out DIR`, the message)
+    "missing file": (lambda tmp: ["--robot", "missing.urdf", "--tool", "tool0"], r"URDF file not found: missing\.urdf$"),
+    "no tool": (lambda tmp: ["--robot", _ur5_urdf()], r"a URDF robot needs its tool frame \(--tool FRAME\)"),
+    "unknown tool": (lambda tmp: ["--robot", _ur5_urdf(), "--tool", "flange"],
+                     r"ur5_robot\.urdf: unknown tool frame 'flange'; the links are: base_link, .*tool0"),
+    "unknown joint": (lambda tmp: ["--robot", _ur5_urdf(), "--tool", "tool0", "--joints", "a,b,c,d,e,f"],
+                      r"unknown joint 'a'; the movable joints are: shoulder_pan_joint, "),
+    "redundant": (lambda tmp: ["--robot", str(_robots_dir() / "panda_description/urdf/panda.urdf"), "--tool",
+                               "panda_link8"],
+                  r"panda\.urdf: the chain from the base to 'panda_link8' has 7 actuated joints \(panda_joint1, .*"
+                  r"panda_joint7\); the arm is redundant and the law \(30\) needs a square J_hat \(6 x 6\): lock 1 "
+                  r"joint\(s\) by naming the other 6 with --joints"),
+    "continuous": (lambda tmp: ["--robot", _continuous_ur5(tmp), "--tool", "tool0"],
+                   r"ur5_continuous\.urdf: joint\(s\) elbow_joint are 'continuous'; an arm joint must be 'revolute' "
+                   r"with <limit lower upper>"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(GENERATE_CASES))
+def test_generate_a_bad_urdf_robot_is_one_line_and_exit_1(tmp_path, case):
+    args, message = GENERATE_CASES[case]
+    line = _pfcgen("generate", "--out", str(tmp_path / "gen"), *args(tmp_path))
+    assert re.search(message, line), line
+    assert not (tmp_path / "gen").exists() or not any((tmp_path / "gen").iterdir())  # nothing written
+
+
+arm_only = pytest.mark.skipif("ur5" not in generated_robots(), reason="ur5 not generated (make ROBOTS=ur5)")
+
+
+@pytest.fixture(scope="module")
+def arm():
+    from pfcgen.runtime.robot import load_robot
+    return load_robot("ur5")
+
+
+def _poses(arm):
+    from pfcgen.runtime.simulate_arm import experiments
+    path = experiments(arm)["free-space"]["path"]
+    return [list(p) for p in path["points"]], [list(q) for q in path["orientations"]]
+
+
+def _toml(section: dict) -> str:
+    import json
+    return "[path]\n" + "".join(f"{k} = {json.dumps(v).replace('NaN', 'nan').replace('Infinity', 'inf')}\n"
+                                for k, v in section.items())
+
+
+def _turning_seam(arm, degrees=420.0, n=9):
+    """A 30 cm seam through the nominal tool position along which the tool turns `degrees` about
+    its own axis: with continuation IK wrist_3 turns with it and leaves its +-2 pi."""
+    from scipy.spatial.transform import Rotation
+    y0, R0 = arm.pose(arm.nominal_q)
+    s = np.linspace(0.0, 1.0, n)
+    pts = [list(y0 + [0.0, 0.3 * (si - 0.5), 0.0]) for si in s]
+    quats = [list((Rotation.from_matrix(R0) * Rotation.from_rotvec([0.0, 0.0, np.radians(degrees) * si])).as_quat())
+             for si in s]
+    return pts, quats
+
+
+def arm_config_cases(arm):
+    pts, quats = _poses(arm)
+    nan_q = [q.copy() for q in quats]
+    nan_q[3] = [float("nan"), 0.0, 0.0, 1.0]
+    long_q = [q.copy() for q in quats]
+    long_q[2] = [0.0, 0.0, 0.0, 2.0]
+    far = [p.copy() for p in pts]
+    far[5] = [far[5][0] + 1.5, far[5][1], far[5][2]]
+    seam_pts, seam_q = _turning_seam(arm)
+    return {
+        "non-finite quaternion": ({"points": pts, "orientations": nan_q},
+                                  r"\[path\] orientations \(a list of 11\) must be a list of \[x, y, z, w\] unit "
+                                  r"quaternions \(scalar last\): quaternion 3 = \[nan, 0\.0, 0\.0, 1\.0\] is not 4 "
+                                  r"finite numbers"),
+        "non-unit quaternion": ({"points": pts, "orientations": long_q},
+                                r"path quaternion 2 is not a unit quaternion: \|q\| = 2 \(tolerance 1e-06\)"),
+        "orientations missing": ({"points": pts[:5]},
+                                 r"\[path\] points without \[path\] orientations: robot ur5 controls the orientation "
+                                 r"too \(m_r = 3\)"),
+        "unreachable pose": ({"points": far, "orientations": quats},
+                             r"the path at theta = [0-9.]+ \(between taught poses 4 and 5\) is not reachable: the "
+                             r"tool pose at \[.*\] is not reachable"),
+        "joint limits": ({"points": seam_pts, "orientations": seam_q},
+                         r"the path at theta = [0-9.]+ \(between taught poses 6 and 7\) is not reachable: joint "
+                         r"wrist_3_joint = 6\.3\d* outside its limits \[-6\.2832, 6\.2832\]"),
+    }
+
+
+ARM_CASES = ["non-finite quaternion", "non-unit quaternion", "orientations missing", "unreachable pose",
+             "joint limits"]
+
+
+@arm_only
+@pytest.mark.parametrize("case", ARM_CASES)
+def test_bad_arm_path_through_the_cli(tmp_path, arm, case):
+    section, message = arm_config_cases(arm)[case]
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(_toml(section) + "[reference]\nend = 0.2\n")
+    line = _pfcgen("simulate", "free-space", "--robot", "ur5", "--config", str(cfg), "--quiet")
+    assert re.search(message, line), line
+
+
+@arm_only
+def test_bad_arm_path_in_python(arm):
+    """The same checks without the CLI: Path.from_poses, ArmRobot.check_path, Controller."""
+    from pfcgen.runtime.simulate_arm import arm_free_space_path
+
+    pts, quats = _poses(arm)
+    quats[4] = [0.0, 0.0, np.inf, 1.0]
+    with pytest.raises(PathError, match=r"path quaternion 4 has a non-finite component z = inf"):
+        Path.from_poses(pts, quats)
+    with pytest.raises(WorkspaceError, match=r"robot ur5 has m_r = 3: its path needs orientations"):
+        Controller(arm, Path.from_points(pts))
+    with pytest.raises(ControllerError, match=r"robot ur5 controls the orientation too \(m_r = 3\): its path "
+                                              r"needs orientations"):
+        Controller(arm, Path.from_points(pts), check_workspace=False)
+    seam = Path.from_poses(*_turning_seam(arm))
+    with pytest.raises(WorkspaceError, match=r"joint wrist_3_joint = 6\.3\d* outside its limits"):
+        Controller(arm, seam)
+    ctrl = Controller(arm, arm_free_space_path(arm), check_workspace=False)
+    with pytest.raises(ControllerError, match=r"reset needs a finite configuration q of 6 values, got \[0.6, 0.6, "
+                                              r"0.6\]"):
+        ctrl.reset([0.6, 0.6, 0.6])
+    with pytest.raises(ControllerError, match=r"of 6 values, got \[0.0, 0.0, nan, 0.0, 0.0, 0.0\]"):
+        ctrl.reset([0.0, 0.0, np.nan, 0.0, 0.0, 0.0])
+
+
+def test_orientations_for_the_delta(robot, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    pts = [[0.0, 0.0, 0.14], [0.05, 0.0, 0.14], [0.1, 0.02, 0.14]]
+    quats = Rotation.identity(3).as_quat().tolist()
+    with pytest.raises(ControllerError, match=r"robot delta has no orientation output \(m_r = 0\): use a path of "
+                                              r"points"):
+        Controller(robot, Path.from_poses(pts, quats))
+    cfg = tmp_path / "delta.toml"
+    cfg.write_text(_toml({"points": pts, "orientations": quats}))
+    line = _pfcgen("simulate", "free-space", "--config", str(cfg), "--quiet")
+    assert r"[path] orientations: robot delta has no orientation output (m_r = 0); its path is [path] points only" \
+        in line, line

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..layout import Entry, Layout
 from ..model import Model
+from . import RobotError
 
 M_T, M_R = 3, 3
 N_JOINTS = M_T + M_R  # fully actuated: square J for the law (30)
@@ -47,8 +48,9 @@ _UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
 _KNOWN_NOMINAL = {_UR_JOINTS: (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)}
 
 
-class URDFError(ValueError):
-    """A URDF (or a choice of tool, joints or name) that cannot give a 6-DOF arm model."""
+class URDFError(RobotError):
+    """A URDF (or a choice of tool, joints or name) that cannot give a 6-DOF arm model; a
+    RobotError, so that the CLI reports it in one line."""
 
 
 @dataclass
