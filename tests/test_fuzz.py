@@ -102,3 +102,19 @@ def test_generated_step_under_sanitizers_short(each_robot):
             if not (n == "FK_NO_SOLUTION" and each_robot.lib.family == "urdf_arm")]
     for bit in bits:
         assert r.get(f"bit{bit}", 0) > 0, bit
+
+
+def test_closed_loop_soak_short(each_robot):
+    """A few seconds of `make soak` (`python -m pfcgen.runtime.harness soak --robot NAME`): the
+    closed loop in C with the generated plant around a closed path (an arm's: a pose circle
+    along which the tool turns once about its axis). No fault, the frame orthonormal to
+    rounding, eta1 on the exact arc length, the errors settled after 1 s."""
+    from pfcgen.runtime.harness import soak
+
+    r = soak(steps=4000, verbose=False, robot=each_robot.name)
+    assert r["returncode"] == 0 and r["first_fault"] == -1, r
+    assert r["robot"] == each_robot.name and r["steps"] == 4000
+    assert r["orth_err_max"] < 1e-14 and abs(r["eta1_drift_max"]) < 1e-10
+    assert r["max_abs_xi_after_settle"] < 1e-4 and r["max_abs_e_eta_after_settle"] < 1e-4
+    if each_robot.lib.m_r:
+        assert r["max_rot_error_after_settle"] < 1e-3  # rad
