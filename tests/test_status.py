@@ -24,7 +24,7 @@ Q_NOM = np.full(3, 0.6)  # the sanitizer's replacement for a non-finite q (delta
 
 
 @lru_cache(maxsize=None)
-def _pose_samples(robot_name, path_id, path):
+def _pose_samples(robot_name, path):
     from pfcgen.runtime.robot import load_robot
     return load_robot(robot_name).path_joints(path, 60)
 
@@ -35,7 +35,7 @@ def configuration(robot, path, theta, offset=(0.0, 0.0, 0.0), rotation=None):
     y = path.evaluate(theta) + np.asarray(offset)
     if not robot.lib.m_r:
         return robot.ik(y)
-    th, qs = _pose_samples(robot.name, id(path), path)
+    th, qs = _pose_samples(robot.name, path)
     R_d = path.orientation(theta) @ (np.eye(3) if rotation is None else rotation)
     return robot.ik(y, R_d, qs[int(np.argmin(np.abs(th - theta)))])
 
@@ -144,6 +144,33 @@ def test_nonfinite_input_gives_the_safe_output(at_path, name, bad):
         # no usable measurement: the path state is held
         for e in ("theta_star", "e_perp", "eta1"):
             np.testing.assert_array_equal(x_next[s.X.slice(e)], s.x[s.X.slice(e)])
+
+
+@pytest.mark.parametrize("entry", ["force", "torque"])
+def test_nonfinite_force_in_compliance_mode_holds_integrators_and_impedance(at_path, entry):
+    """Compliance mode with non-zero integrator and impedance states: NaN in the measured force
+    (the DELTA's f_meas[1]) or wrench (an arm's force f_meas[1], torque f_meas[4], sensor frame)
+    gives the safe output and holds every integrator and impedance state (translational and
+    rotational); the next clean step moves them again."""
+    s = at_path
+    if entry == "torque" and s.lib.f_size < 6:
+        pytest.skip("the DELTA measures a force only")
+    p = s.p.copy()
+    p[s.P.index("mode")] = 1.0
+    x = s.x.copy()
+    held = [e for e in ("z", "w", "dw", "z_r", "w_r", "dw_r") if e in s.X.entries]
+    for k, e in enumerate(held):
+        x[s.X.slice(e)] = 1e-4 * (k + 1) * np.array([1.0, -2.0, 3.0])
+    f = np.zeros(s.lib.f_size)
+    f[1 if entry == "force" else 4] = np.nan
+    tau, x_next, _, status = s(f=f, x=x, p=p)
+    assert status & s.fault == s.bits["NONFINITE_INPUT"], s.names(status)
+    np.testing.assert_allclose(tau, s.safe(s.q, s.dq), rtol=1e-9, atol=1e-9)
+    for e in held:
+        np.testing.assert_array_equal(x_next[s.X.slice(e)], x[s.X.slice(e)], err_msg=e)
+    _, x_clean, _, status = s(f=np.zeros(s.lib.f_size), x=x, p=p)
+    assert not status & s.fault
+    assert all(np.any(x_clean[s.X.slice(e)] != x[s.X.slice(e)]) for e in held)
 
 
 def test_sanitizer_nominal_q_is_the_meta_one():
