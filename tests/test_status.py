@@ -489,9 +489,9 @@ def test_rotation_error_near_180_degrees_keeps_every_output_finite(arm, deg):
 
 @arm_only
 @pytest.mark.xfail(strict=True, reason="missing guard in the generated step: near 180 degrees the rotational "
-                   "rows of J_hat lose rank (smallest singular value ~ eta = cos(angle / 2), cond(J_hat) ~ "
-                   "2e3 at 179.9 deg) but the row-normalised Hadamard ratio stays 0.042, so SINGULAR is not "
-                   "raised and the law saturates every joint with a sign that flips at 180 degrees")
+                   "rows of J_hat lose rank (smallest singular value 8.7e-4 ~ eta = cos(angle / 2), cond(J_hat) "
+                   "3.2e3 at 179.9 deg, 73 at 0 deg) but the row-normalised Hadamard ratio stays 0.042, so "
+                   "SINGULAR is not raised and the law saturates every joint with a sign that flips at 180 deg")
 @pytest.mark.parametrize("deg", [179.9, 180.1])
 def test_rotation_error_near_180_degrees_raises_singular(arm, deg):
     s = _rotated_tool(arm, deg)
