@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
   casadi_int n_in = pfc_step_n_in(), n_out = pfc_step_n_out();
   casadi_int sz[32], szo[8];
   int fuzzed[32] = {0};
+  if (n_in > 32 || n_out > 8) { fprintf(stderr, "pfc_step has more than 32 inputs or 8 outputs\n"); return 2; }
   for (size_t k = 0; k < N_FUZZED; ++k) {
     casadi_int i = input_index(FUZZED[k]);
     if (i < 0) { fprintf(stderr, "pfc_step has no input %s\n", FUZZED[k]); return 2; }

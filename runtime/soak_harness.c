@@ -45,6 +45,7 @@ static int fn_init(Fn* F, fun_t f, work_t work, n_t n_in, n_t n_out, sp_t sp_in,
   F->name_out = name_out;
   F->n_in = n_in();
   F->n_out = n_out();
+  if (F->n_in > 16 || F->n_out > 8) return -1;
   for (casadi_int i = 0; i < F->n_in; ++i) {
     const casadi_int* sp = sp_in(i);
     size_t n = (size_t)(sp[0] * sp[1]);
@@ -117,7 +118,7 @@ int main(int argc, char** argv) {
   FILE* fp = fopen(argv[1], "rb");
   if (!fp) { perror(argv[1]); return 2; }
   if (FN(pfc_step, &step, fp) || FN(pfc_reference, &ref, fp) || FN(plant_step, &plant, fp) || FN(path_eval, &peval, fp)) {
-    fprintf(stderr, "short input file\n");
+    fprintf(stderr, "short input file (or a function with more than 16 inputs or 8 outputs)\n");
     return 2;
   }
   double t_settle;
