@@ -86,6 +86,7 @@ class Layout:
 A_ROT = (125000.0, 7500.0, 150.0)
 M_ROT, K_ROT, ZETA_ROT = 0.005, 20.0, 5.0
 D_ROT = 2 * ZETA_ROT * (M_ROT * K_ROT) ** 0.5
+ROT_ERROR_MAX = 2.6179938779914944  # 150 degrees: there the quaternion error's kinematic matrix has cos(75 deg)
 
 
 def state_layout(m_r: int = 0) -> Layout:
@@ -158,6 +159,8 @@ def control_layout(m_r: int = 0, tau_max=400.0) -> Layout:
             Entry("m_r_d", m_r, M_ROT, "kg m^2", "rotational impedance inertia m_r^d (35d)"),
             Entry("d_r_d", m_r, D_ROT, "N m s/rad", "rotational impedance damping d_r^d = 2 zeta sqrt(m k), zeta = 5"),
             Entry("k_r_d", m_r, K_ROT, "N m/rad", "rotational impedance stiffness k_r^d (35d), in the path's frame"),
+            Entry("rot_error_max", 1, ROT_ERROR_MAX, "rad",
+                  "rotation errors beyond this count as SINGULAR: the local error's kinematics degenerate at 180 deg"),
             Entry("payload_mass", 1, 0.0, "kg", "mass of the tool behind the force/torque sensor (compensated)"),
             Entry("payload_com", 3, 0.0, "m", "its centre of mass in the sensor frame"),
         ]
@@ -223,7 +226,8 @@ def diag_layout(m_r: int = 0) -> Layout:
 STATUS_BITS = {
     "NONFINITE_INPUT": (0, True, "NaN or Inf in q, dq, f_meas, the state, the reference or a parameter"),
     "FK_NO_SOLUTION": (1, True, "forward kinematics has no real solution for q"),
-    "SINGULAR": (2, True, "J or J_hat singular (Hadamard ratio below hadamard_min)"),
+    "SINGULAR": (2, True, "J or J_hat singular (Hadamard ratio below hadamard_min), or a rotation error beyond "
+                          "rot_error_max (m_r = 3: the local error degenerates at 180 degrees)"),
     "OUTSIDE_NEIGHBOURHOOD": (3, True, "alpha >= alpha_max: outside the feasible neighbourhood (12)"),
     "NEWTON_NOT_CONVERGED": (4, False, "Newton (37) not converged within its fixed iteration budget"),
     "PATH_END": (5, False, "theta* at an end of an open path (the integrators z are held)"),

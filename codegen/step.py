@@ -210,7 +210,10 @@ def law_function(model: Model, frenet: bool = False):
     fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
     pos_bad = ca.logic_or(fault_in, ca.logic_not(fk_ok))  # no usable measured position
     pos_ok = ca.logic_not(pos_bad)
-    singular = ca.logic_and(pos_ok, ca.logic_not(had >= P("hadamard_min")))
+    regular = had >= P("hadamard_min")
+    if rot:  # near 180 degrees the rotational rows of J_hat shrink (by eta) without leaving orthogonality
+        regular = ca.logic_and(regular, law["rot_error"] < P("rot_error_max"))
+    singular = ca.logic_and(pos_ok, ca.logic_not(regular))
     outside = ca.logic_and(pos_ok, ca.logic_not(alpha < P("alpha_max")))
     numerical = ca.logic_and(pos_ok, ca.logic_not(is_finite(tau_raw)))
     fault = ca.logic_or(ca.logic_or(pos_bad, numerical), ca.logic_or(singular, outside))

@@ -488,12 +488,11 @@ def test_rotation_error_near_180_degrees_keeps_every_output_finite(arm, deg):
 
 
 @arm_only
-@pytest.mark.xfail(strict=True, reason="missing guard in the generated step: near 180 degrees the rotational "
-                   "rows of J_hat lose rank (smallest singular value 8.7e-4 ~ eta = cos(angle / 2), cond(J_hat) "
-                   "3.2e3 at 179.9 deg, 73 at 0 deg) but the row-normalised Hadamard ratio stays 0.042, so "
-                   "SINGULAR is not raised and the law saturates every joint with a sign that flips at 180 deg")
-@pytest.mark.parametrize("deg", [179.9, 180.1])
+@pytest.mark.parametrize("deg", [151.0, 179.9, 180.1, 209.0])
 def test_rotation_error_near_180_degrees_raises_singular(arm, deg):
+    """Near 180 degrees the rotational rows of J_hat lose rank (smallest singular value ~ eta =
+    cos(angle / 2); cond(J_hat) 3.2e3 at 179.9 deg, 73 at 0 deg) while the row-normalised
+    Hadamard ratio stays 0.042: the step's rot_error_max (150 deg) makes it SINGULAR."""
     s = _rotated_tool(arm, deg)
     tau, _, diag, status = s()
     assert status & s.bits["SINGULAR"], (s.names(status), diag[s.D.index("hadamard")])
