@@ -1,21 +1,31 @@
-"""pfcgen bench: the control step pfc_step timed side by side, in both modes, in one run.
+"""pfcgen bench: the control step pfc_step timed side by side, in both modes, for each robot, in one run.
 
-For each mode (free_space: p_ctrl mode 0 on the free-space experiment; compliance: mode 1 on
-the notch experiment, with the measured contact force) the inputs of pfc_step are taken from a
-short closed-loop simulation, so the step runs in its normal regime. At that state:
+`pfcgen bench` times every bundled robot (delta, ur5) side by side; `--robot NAME` (repeatable)
+chooses. For each robot and mode (free_space: p_ctrl mode 0 on the robot's free-space
+experiment; compliance: mode 1 on its compliance experiment, with the measured contact force)
+the inputs of pfc_step are taken from a short closed-loop simulation, so the step runs in its
+normal regime. At that state:
 
   native   the generated C called from runtime/bench_harness.c (compiled with the library's
            flags), clock_gettime(CLOCK_MONOTONIC) around each call (one clock read included)
   runtime  Controller.step through ctypes, what the 1 ms loop pays (perf_counter_ns per call)
   vm       the same casadi.Function in CasADi's virtual machine: a plain call with numpy
            arguments, and Function.buffer() (`vm_buffer_us`)
-  numpy    pfcgen.runtime.reference_numpy.NumpyStep, the tests' independent implementation
-  callgrind_instructions  instructions of one step (valgrind --toggle-collect=pfc_step)
-  sx_ops   from pfcgen_meta.json
+  numpy    pfcgen.runtime.reference_numpy.NumpyStep, the tests' independent implementation (the
+           DELTA only; for an arm `numpy_us` is null and `numpy_note` says so, with the time of
+           the Pinocchio terms alone that any numpy step of the arm would pay: `pinocchio_us`)
+  callgrind_instructions  instructions of one step (valgrind --toggle-collect=<robot>_pfc_step)
+  sx_ops   from <robot>_meta.json
   sim_realtime_factor     simulated time / wall time of Simulation.run (progress off)
 
-plus build_s (clean generate + compile, as `make clean && make build`), -O1/-O2/-O3 and
-CasADi's cse option against compile time and native step time, and the targets of issue 4.
+plus build_s (clean generate + compile of the robot, as `make clean && make build`), -O1/-O2/-O3
+and CasADi's cse option against compile time and native step time, and the targets: the DELTA's
+of issue 4, the arms' of issue 8.
+
+JSON: {"command", "quick", "machine", "method", "timer_ns", "robots": {name: per-robot result},
+"targets": every robot's targets, named "<robot>.<target>"}; a per-robot result has the same
+fields for every robot (free_space, compliance, build_s, generate_s, compile_s, opt_levels,
+cse in a full run, targets).
 """
 from __future__ import annotations
 
@@ -34,21 +44,29 @@ import numpy as np
 from .build import CFLAGS
 from .library import CFunction, Layout, PfcgenError, meta, robot_dir
 
-ROBOT = "delta"  # the robot the benchmark times (its per-robot folder)
+ROBOTS = ("delta", "ur5")  # timed by default, side by side
 
 HARNESS = FsPath(__file__).resolve().parent / "bench_harness.c"
 MODES = {"free_space": ("free-space", 0.0, 1.5), "compliance": ("compliance", 1.0, 1.2)}  # experiment, mode, t
+# the arms' capture times: free space past the start-up, compliance with the face on the plate
+MODES_ARM = {"free_space": ("free-space", 0.0, 1.5), "compliance": ("compliance", 1.0, 1.5)}
 OPT_LEVELS = ("-O1", "-O2", "-O3")
 STAT_KEYS = ("native_us", "runtime_us", "vm_us", "numpy_us")
 
-# (name, what, how to read it, target, True if the value must be at most the target)
-TARGETS = (
-    ("native_median_us", "native step median", "us", 1.0, True),
-    ("runtime_median_us", "Python runtime step median", "us", 5.0, True),
-    ("vm_over_runtime", "VM call / runtime step (medians)", "x", 20.0, False),
-    ("sim_realtime_factor", "simulation real-time factor", "x", 100.0, False),
-)
-BUILD_TARGET_S = 30.0
+# per family: (name, what, how to read it, target, True if the value must be at most the target)
+TARGETS = {
+    "delta": (  # issue 4
+        ("native_median_us", "native step median", "us", 1.0, True),
+        ("runtime_median_us", "Python runtime step median", "us", 5.0, True),
+        ("vm_over_runtime", "VM call / runtime step (medians)", "x", 20.0, False),
+        ("sim_realtime_factor", "simulation real-time factor", "x", 100.0, False),
+    ),
+    "urdf_arm": (  # issue 8
+        ("native_median_us", "native step median", "us", 3.0, True),
+        ("runtime_median_us", "Python runtime step median", "us", 6.0, True),
+    ),
+}
+BUILD_TARGET_S = {"delta": 30.0, "urdf_arm": 60.0}
 
 # call counts (full, quick)
 REPEATS = 3  # timings on a shared machine: best of REPEATS runs, by median
@@ -108,25 +126,33 @@ def machine_info() -> dict:
 
 # -- the realistic state -------------------------------------------------------------------------
 
-def capture_state(experiment: str, mode: float, t_capture: float):
-    """Run `experiment` in closed loop for t_capture seconds; return the Simulation and the inputs
-    of pfc_step at its last sample (plant state, sensor value, controller state, reference)."""
+def modes(robot: str) -> dict:
+    """The two modes' (experiment, p_ctrl mode, capture time) of a robot."""
+    return MODES if meta(robot)["robot"]["family"] == "delta" else MODES_ARM
+
+
+def capture_state(experiment: str, mode: float, t_capture: float, robot: str = "delta"):
+    """Run `experiment` of `robot` in closed loop for t_capture seconds; return the Simulation and
+    the inputs of pfc_step at its last sample (plant state, sensor value, controller state,
+    reference, path tables: path_quat too for an arm)."""
     from .simulate import Simulation
 
-    sim = Simulation({"simulation": {"duration": t_capture}}, experiment, progress=False)
+    sim = Simulation({"simulation": {"duration": t_capture}}, experiment, progress=False, robot=robot)
     sim.run()
     ctrl = sim.ctrl
     if ctrl.p_ctrl[ctrl.layout.index("mode")] != mode:
-        raise BenchError(f"experiment {experiment} runs p_ctrl mode {ctrl.p_ctrl[ctrl.layout.index('mode')]}, "
-                         f"expected {mode}")
-    ref = np.zeros(Layout("ref").size)
+        raise BenchError(f"experiment {experiment} of {robot} runs p_ctrl mode "
+                         f"{ctrl.p_ctrl[ctrl.layout.index('mode')]}, expected {mode}")
+    ref = np.zeros(Layout("ref", robot).size)
     ref[:3] = sim.reference.output("eta1_ref")
     values = {"q": sim.plant.input("q"), "dq": sim.plant.input("dq"), "f_meas": sim.plant.input("f_sensor"),
               "x": ctrl.state, "ref": ref, "p_ctrl": ctrl.p_ctrl, "p_robot": sim.robot.p, **sim.path.table()}
-    names = [n for n, _, _ in meta()["functions"]["pfc_step"]["inputs"]]
+    names = [n for n, _, _ in meta(robot)["functions"]["pfc_step"]["inputs"]]
     inputs = [np.array(values[n], dtype=float).ravel() for n in names]
-    if mode > 0.5 and not np.any(inputs[names.index("f_meas")]):
-        raise BenchError(f"{experiment}: no contact force at t = {t_capture} s")
+    # the arm's wrench sensor also reads the payload's weight: contact is the plant's f_contact
+    contact = sim.plant.output("f_contact") if "f_contact" in sim.plant.output_names else inputs[names.index("f_meas")]
+    if mode > 0.5 and not np.any(contact):
+        raise BenchError(f"{robot} {experiment}: no contact force at t = {t_capture} s")
     return sim, names, inputs
 
 
@@ -175,13 +201,16 @@ def native_once(exe: FsPath, inputs_file: FsPath, n: int) -> dict:
     return json.loads(_run([str(exe), str(inputs_file), str(n), "time"]).stdout)
 
 
-def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath, function: str = "pfc_step") -> float | None:
-    """Instructions per call of `function`: callgrind collecting only inside it (and its callees)."""
+def callgrind(exe: FsPath, inputs_file: FsPath, n: int, work: FsPath, function: str = "pfc_step",
+              robot: str = "delta") -> float | None:
+    """Instructions per call of `function`: callgrind collecting only inside its C symbol
+    (<robot>_<function>) and its callees."""
     vg = shutil.which("valgrind")
     if vg is None:
         return None
     out = work / f"callgrind.{exe.name}.{inputs_file.stem}.out"
-    _run([vg, "--tool=callgrind", f"--toggle-collect={meta()['functions'][function]['symbol']}", f"--callgrind-out-file={out}",
+    symbol = meta(robot)["functions"][function]["symbol"]
+    _run([vg, "--tool=callgrind", f"--toggle-collect={symbol}", f"--callgrind-out-file={out}",
           str(exe), str(inputs_file), str(n), "count"])
     total = None
     for line in out.read_text().splitlines():
@@ -201,7 +230,7 @@ def _timer_overhead_ns() -> float:
     return (clock() - t0) / 10_000
 
 
-def runtime(sim, names, inputs, n: int) -> dict:
+def runtime(sim, names, inputs, n: int, robot: str = "delta") -> dict:
     """Controller.step as the simulation calls it, reset to the captured state before each call."""
     ctrl = sim.ctrl
     v = dict(zip(names, inputs))
@@ -229,7 +258,7 @@ def runtime(sim, names, inputs, n: int) -> dict:
     batch = (clock() - t0) / n
     state[:] = x0
     # the bare ctypes call, inputs already in place
-    fun = CFunction("pfc_step")
+    fun = CFunction("pfc_step", robot)
     for buf, a in zip(fun.inputs, inputs):
         buf[:] = a
     dt_call = np.empty(n, dtype=np.int64)
@@ -245,23 +274,26 @@ def runtime(sim, names, inputs, n: int) -> dict:
 _VM = {}
 
 
-def vm_function():
-    if "pfc_step" not in _VM:
-        from pfcgen.codegen.generate import all_functions
+def vm_function(robot: str = "delta"):
+    """The robot's pfc_step as a casadi.Function, built by codegen/ as `pfcgen generate` builds it."""
+    if robot not in _VM:
+        from pfcgen.codegen import step
+        from pfcgen.codegen.robots import get_robot
 
-        f = next(f for f in all_functions() if f.name() == f"{ROBOT}_pfc_step")
-        info = meta()["functions"]["pfc_step"]
+        spec = get_robot(robot)
+        f = step.step_function(spec.model, spec.nominal_q, spec.params.nominal(), prefix=spec.prefix)
+        info = meta(robot)["functions"]["pfc_step"]
         sizes = [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())], \
             [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())]
-        if sizes != (info["inputs"], info["outputs"]):
-            raise BenchError(f"codegen/ and {robot_dir(ROBOT)} disagree on pfc_step's inputs or outputs: "
+        if f.name() != info["symbol"] or sizes != (info["inputs"], info["outputs"]):
+            raise BenchError(f"codegen/ and {robot_dir(robot)} disagree on pfc_step's inputs or outputs: "
                              "regenerate and rebuild (`make generate build`)")
-        _VM["pfc_step"] = f
-    return _VM["pfc_step"]
+        _VM[robot] = f
+    return _VM[robot]
 
 
-def vm(inputs, n: int, n_buffer: int) -> dict:
-    f = vm_function()
+def vm(inputs, n: int, n_buffer: int, robot: str = "delta") -> dict:
+    f = vm_function(robot)
     clock = time.perf_counter_ns
     out = f(*inputs)
     outputs = [np.asarray(o, dtype=float).ravel(order="F") for o in out]
@@ -289,7 +321,15 @@ def vm(inputs, n: int, n_buffer: int) -> dict:
     return result
 
 
-def numpy_step(sim, names, inputs, n: int) -> dict | None:
+def numpy_note(robot: str) -> str | None:
+    """Why a robot has no numpy step timing (None: it has one)."""
+    family = meta(robot)["robot"]["family"]
+    return None if family == "delta" else f"not available for {family}"
+
+
+def numpy_step(sim, names, inputs, n: int, robot: str = "delta") -> dict | None:
+    if numpy_note(robot):
+        return None
     try:
         from .reference_numpy import NumpyStep
     except ModuleNotFoundError as exc:
@@ -310,6 +350,41 @@ def numpy_step(sim, names, inputs, n: int) -> dict | None:
     return {"us": _stats(dt), "outputs": outputs}
 
 
+def pinocchio_terms(names, inputs, n: int, robot: str) -> dict | None:
+    """An arm's rigid-body terms of (30) in Pinocchio at the captured state: FK, J (local world
+    aligned), J-dot dq (classical acceleration at ddq = 0), M (crba) and h (nonLinearEffects).
+    Not a step (no path, frame or rotational error): what any numpy step of the arm pays at
+    least. None without Pinocchio (a test dependency)."""
+    try:
+        import pinocchio as pin
+    except ModuleNotFoundError:
+        return None
+    info = meta(robot)
+    model = pin.buildModelFromUrdf(info["urdf"])
+    if [model.names[i] for i in range(1, model.njoints)] != [j["name"] for j in info["joints"]]:
+        return None  # a reduced chain (locked joints): not the same model without reduction
+    data = model.createData()
+    frame = model.getFrameId(info["tool"], pin.BODY)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    v = dict(zip(names, inputs))
+    q, dq, zero = v["q"], v["dq"], np.zeros(model.nv)
+
+    def terms():
+        pin.forwardKinematics(model, data, q, dq, zero)
+        pin.updateFramePlacement(model, data, frame)
+        J = pin.computeFrameJacobian(model, data, q, frame, lwa)
+        jd = pin.getFrameClassicalAcceleration(model, data, frame, lwa).vector
+        return J, jd, pin.crba(model, data, q), pin.nonLinearEffects(model, data, q, dq)
+    terms()
+    clock = time.perf_counter_ns
+    dt = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        t0 = clock()
+        terms()
+        dt[k] = clock() - t0
+    return {"us": _stats(dt), "version": pin.__version__}
+
+
 # -- simulation ----------------------------------------------------------------------------------
 
 def _per_call_us(fun, n=2000) -> float:
@@ -322,13 +397,14 @@ def _per_call_us(fun, n=2000) -> float:
     return best
 
 
-def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, work: FsPath | None = None) -> dict:
+def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, work: FsPath | None = None,
+               robot: str = "delta") -> dict:
     """Real-time factor of the full experiment, and where a loop iteration's time goes."""
     from .simulate import Simulation
 
     walls = []
     for _ in range(repeats):
-        sim = Simulation({}, experiment, progress=False)
+        sim = Simulation({}, experiment, progress=False, robot=robot)
         t0 = time.perf_counter()
         log = sim.run()
         walls.append(time.perf_counter() - t0)
@@ -337,7 +413,7 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
     wall = min(walls)
     ctrl, plant, ref = sim.ctrl, sim.plant, sim.reference
     f = plant.input("f_sensor").copy()
-    ref_vec = np.zeros(Layout("ref").size)
+    ref_vec = np.zeros(Layout("ref", robot).size)
     ref_vec[:3] = ref.output("eta1_ref")
     q, dq, x0 = plant.input("q").copy(), plant.input("dq").copy(), ctrl.state.copy()
 
@@ -350,8 +426,8 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
     if plant_exe is not None:
         infile = write_inputs([a.copy() for a in plant.inputs], work / f"plant_{experiment}.bin")
         plant_native = {"plant_step_native_us": native(plant_exe, infile, 5000)["us"],
-                        "plant_step_callgrind_instructions": callgrind(plant_exe, infile, 10, work, "plant_step"),
-                        "plant_step_sx_ops": meta()["functions"]["plant_step"]["sx_ops"]}
+                        "plant_step_callgrind_instructions": callgrind(plant_exe, infile, 10, work, "plant_step", robot),
+                        "plant_step_sx_ops": meta(robot)["functions"]["plant_step"]["sx_ops"]}
     loop = wall / n * 1e6
     per_step["rest of the loop (logging, copies, progress)"] = loop - sum(per_step.values())
     return {"realtime_factor": round(simulated / wall, 2), "realtime_factor_median": round(simulated / float(np.median(walls)), 2),
@@ -362,29 +438,30 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
 
 # -- build ---------------------------------------------------------------------------------------
 
-def build_time(work: FsPath) -> dict:
-    """`make clean && make build`: `pfcgen generate` and `pfcgen build` as fresh processes."""
+def build_time(work: FsPath, robot: str = "delta") -> dict:
+    """`make clean && make build` of one robot: `pfcgen generate` and `pfcgen build` as fresh processes."""
     gen = work / "clean_build"
     env = dict(os.environ, PFCGEN_GENERATED=str(gen))
     times = {}
     for cmd in ("generate", "build"):
         t0 = time.perf_counter()
-        _run([sys.executable, "-m", "pfcgen.runtime.cli", cmd, "--robot", ROBOT], env=env)
+        _run([sys.executable, "-m", "pfcgen.runtime.cli", cmd, "--robot", robot], env=env)
         times[cmd] = time.perf_counter() - t0
     return {"build_s": round(times["generate"] + times["build"], 3), "generate_s": round(times["generate"], 3),
             "compile_s": round(times["build"], 3)}
 
 
-def generate_without_cse(out: FsPath) -> float:
+def generate_without_cse(out: FsPath, robot: str = "delta") -> float:
     """Generate once with CasADi's cse option off (codegen/functions.py OPTIONS patched in-process)."""
     from pfcgen.codegen import functions as cfun
     from pfcgen.codegen.generate import generate
+    from pfcgen.codegen.robots import get_robot
 
     saved = dict(cfun.OPTIONS)
     cfun.OPTIONS["cse"] = False
     try:
         t0 = time.perf_counter()
-        generate(out, verbose=False)
+        generate(out, get_robot(robot), verbose=False)
         return time.perf_counter() - t0
     finally:
         cfun.OPTIONS.clear()
@@ -397,13 +474,16 @@ def _max_diff(a, b) -> float:
     return float(max(np.max(np.abs(np.asarray(x) - np.asarray(y))) for x, y in zip(a, b)))
 
 
-def run(quick: bool = False, log=print) -> dict:
+def run(quick: bool = False, log=print, robots=ROBOTS) -> dict:
+    """Every robot in `robots` benchmarked in one run (one after the other, same machine)."""
+    robots = list(dict.fromkeys(robots))  # in order, each once
     q = 1 if quick else 0
     count = {k: v[q] for k, v in COUNTS.items()}
-    gen = robot_dir(ROBOT)
-    m = meta()
-    result = {"command": "pfcgen bench" + (" --quick" if quick else ""), "quick": quick, "machine": machine_info(),
-              "generated_dir": str(gen),
+    for robot in robots:
+        meta(robot)  # a robot that is not generated fails here, before any timing
+    command = "pfcgen bench" + "".join(f" --robot {r}" for r in robots if list(robots) != list(ROBOTS)) + \
+        (" --quick" if quick else "")
+    result = {"command": command, "quick": quick, "machine": machine_info(),
               "method": {
                   "native": f"C harness, clock_gettime(CLOCK_MONOTONIC) around each of {count['native']} calls "
                             "(one clock read included in each sample: timer_ns), best of "
@@ -412,125 +492,151 @@ def run(quick: bool = False, log=print) -> dict:
                              f"(timer overhead included: timer_ns), best of {REPEATS} runs by median",
                   "vm": f"pfc_step(*numpy arrays) in CasADi's VM, {count['vm']} calls; vm_buffer_us: "
                         f"Function.buffer(), {count['vm_buffer']} calls",
-                  "numpy": f"NumpyStep.step, {count['numpy']} calls",
-                  "callgrind": f"valgrind --tool=callgrind --toggle-collect=pfc_step, {count['callgrind']} calls",
+                  "numpy": f"NumpyStep.step, {count['numpy']} calls (the DELTA; an arm: numpy_note, and "
+                           f"pinocchio_us: FK, J, J-dot dq, M, h in Pinocchio, {count['numpy']} calls)",
+                  "callgrind": f"valgrind --tool=callgrind --toggle-collect=<robot>_pfc_step, {count['callgrind']} calls",
                   "sim": f"Simulation.run of the whole experiment, progress off, best of {count['sim_repeats']}; "
                          "profile: per-call cost of each part at the final state, the rest by difference",
-                  "state": "the inputs of pfc_step at the last sample of a closed-loop simulation "
-                           "(free-space at t = 1.5 s, compliance at t = 1.2 s), the same in every call",
+                  "state": "the inputs of pfc_step at the last sample of a closed-loop simulation of the robot's "
+                           "experiment (capture time in <mode>.state.t), the same in every call",
               },
-              "timer_ns": {"python_perf_counter_ns": round(_timer_overhead_ns(), 1)}}
+              "timer_ns": {"python_perf_counter_ns": round(_timer_overhead_ns(), 1)},
+              "robots": {}}
     with tempfile.TemporaryDirectory(prefix="pfcgen_bench_") as tmp:
-        work = FsPath(tmp)
-        log("bench: clean generate + build ...")
-        result.update(build_time(work))
-        captured = {}
-        for key, (experiment, mode, t_capture) in MODES.items():
-            log(f"bench: state of {experiment} at t = {t_capture} s ...")
-            sim, names, inputs = capture_state(experiment, mode, t_capture)
-            captured[key] = (sim, names, inputs, write_inputs(inputs, work / f"inputs_{key}.bin"))
-        log("bench: native (-O2) ...")
-        native_outputs = {}
-        exe, compile_s = compile_harness(gen, work, "-O2")
-        plant_exe = link_harness(gen, work, "plant_step")
-        native_runs = {key: [] for key in captured}
-        for _ in range(REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
-            for key, c in captured.items():
-                native_runs[key].append(native_once(exe, c[3], count["native"]))
-        for key, (sim, names, inputs, infile) in captured.items():
-            r = {}
-            nat = native(exe, infile, count["native"], runs=native_runs[key])
-            result["timer_ns"]["clock_gettime"] = nat["timer_ns"]
-            r["native_us"] = nat["us"]
-            r["native_batch_mean_us"] = round(nat["batch_mean_ns"] / 1e3, 3)
-            r["native_medians_us"] = nat["medians_us"]
-            log(f"bench: {key}: runtime, vm, numpy ...")
-            rt = runtime(sim, names, inputs, count["runtime"])
-            r["runtime_us"] = rt["us"]
-            r["runtime_batch_mean_us"] = rt["batch_mean_us"]
-            r["runtime_medians_us"] = rt["medians_us"]
-            r["runtime_call_only_us"] = rt["call_only_us"]
-            v = vm(inputs, count["vm"], count["vm_buffer"])
-            r["vm_us"] = v["us"]
-            r["vm_buffer_us"] = v.get("buffer_us")
-            npy = numpy_step(sim, names, inputs, count["numpy"])
-            r["numpy_us"] = npy["us"] if npy else None
-            log(f"bench: {key}: callgrind ...")
-            r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work)
-            r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
-            log(f"bench: {key}: closed-loop simulation ...")
-            s = simulation(MODES[key][0], count["sim_repeats"], plant_exe, work)
-            r["sim_realtime_factor"] = s["realtime_factor"]
-            r["sim"] = s
-            # every implementation computes the same step at the same inputs
-            ref_out = native_outputs[key] = nat["outputs"]
-            r["max_abs_diff_vs_native"] = {
-                "runtime": _max_diff(rt["outputs"], ref_out), "vm": _max_diff(v["outputs"], ref_out),
-                **({"vm_buffer": _max_diff(v["buffer_outputs"], ref_out)} if "buffer_outputs" in v else {}),
-                **({"numpy_tau": _max_diff(npy["outputs"][:1], ref_out[:1]),
-                    "numpy_x_next": _max_diff(npy["outputs"][1:2], ref_out[1:2])} if npy else {})}
-            x = Layout("x").as_dict(inputs[names.index("x")])
-            r["state"] = {"q": inputs[names.index("q")].tolist(), "f_meas": inputs[names.index("f_meas")].tolist(),
-                          "theta_star": x["theta_star"], "eta1": x["eta1"], "tau": nat["outputs"][0]}
-            result[key] = r
-        if quick:
-            levels = {"-O2": compile_s}
-            opt_exes = {"-O2": exe}
-        else:
-            levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
-            for opt in OPT_LEVELS:
-                if opt in levels:
-                    continue
-                log(f"bench: {opt} ...")
-                opt_exes[opt], levels[opt] = compile_harness(gen, work, opt)
-        result["opt_levels"] = {}
-        for opt in sorted(levels):
-            entry = {"compile_s": round(levels[opt], 3)}
-            for key, (_, _, _, infile) in captured.items():
-                if opt == "-O2":
-                    entry[key] = {"native_us": result[key]["native_us"],
-                                  "callgrind_instructions": result[key]["callgrind_instructions"]}
-                else:
-                    entry[key] = {"native_us": native(opt_exes[opt], infile, count["opt_native"])["us"],
-                                  "callgrind_instructions": callgrind(opt_exes[opt], infile, count["callgrind"], work)}
-            result["opt_levels"][opt] = entry
-        if not quick:
-            log("bench: cse off ...")
-            t_off = generate_without_cse(work / "no_cse")
-            gen_off = work / "no_cse" / ROBOT
-            from pfcgen.codegen.generate import generate
+        for robot in robots:
+            work = FsPath(tmp) / robot
+            work.mkdir()
+            result["robots"][robot] = bench_robot(robot, quick, count, work, result["timer_ns"],
+                                                  lambda msg, r=robot: log(f"bench {r}: {msg}"))
+    result["targets"] = [{**t, "name": f"{robot}.{t['name']}", "robot": robot}
+                         for robot, r in result["robots"].items() for t in r["targets"]]
+    return result
 
-            t0 = time.perf_counter()
-            generate(work / "with_cse", verbose=False)
-            t_on = time.perf_counter() - t0
-            exe_off, compile_off = compile_harness(gen_off, work, "-O2", tag="_nocse")
-            meta_off = json.loads((gen_off / f"{ROBOT}_meta.json").read_text())
-            cse = {"on": {"generate_s": round(t_on, 3), "compile_s": round(compile_s, 3),
-                          "c_bytes": (gen / f"{ROBOT}_functions.c").stat().st_size},
-                   "off": {"generate_s": round(t_off, 3), "compile_s": round(compile_off, 3),
-                           "c_bytes": (gen_off / f"{ROBOT}_functions.c").stat().st_size}}
-            for key, (_, _, _, infile) in captured.items():
-                cse["on"][key] = {"native_us": result[key]["native_us"], "sx_ops": result[key]["sx_ops"],
-                                  "callgrind_instructions": result[key]["callgrind_instructions"]}
-                nat = native(exe_off, infile, count["opt_native"])
-                cse["off"][key] = {"native_us": nat["us"], "sx_ops": meta_off["functions"]["pfc_step"]["sx_ops"],
-                                   "callgrind_instructions": callgrind(exe_off, infile, count["callgrind"], work),
-                                   "max_abs_diff_vs_cse_on": _max_diff(nat["outputs"], native_outputs[key])}
-            result["cse"] = cse
+
+def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: dict, log=print) -> dict:
+    """One robot's fields: free_space, compliance, build_s, opt_levels, cse (full run), targets."""
+    gen = robot_dir(robot)
+    m = meta(robot)
+    result = {"robot": robot, "family": m["robot"]["family"], "m": m["robot"]["m"], "m_r": m["robot"]["m_r"],
+              "symbol": m["functions"]["pfc_step"]["symbol"], "generated_dir": str(gen)}
+    log("clean generate + build ...")
+    result.update(build_time(work, robot))
+    captured = {}
+    for key, (experiment, mode, t_capture) in modes(robot).items():
+        log(f"state of {experiment} at t = {t_capture} s ...")
+        sim, names, inputs = capture_state(experiment, mode, t_capture, robot)
+        captured[key] = (sim, names, inputs, write_inputs(inputs, work / f"inputs_{key}.bin"))
+    log("native (-O2) ...")
+    native_outputs = {}
+    exe, compile_s = compile_harness(gen, work, "-O2")
+    plant_exe = link_harness(gen, work, "plant_step")
+    native_runs = {key: [] for key in captured}
+    for _ in range(REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
+        for key, c in captured.items():
+            native_runs[key].append(native_once(exe, c[3], count["native"]))
+    for key, (sim, names, inputs, infile) in captured.items():
+        r = {}
+        nat = native(exe, infile, count["native"], runs=native_runs[key])
+        timer_ns["clock_gettime"] = nat["timer_ns"]
+        r["native_us"] = nat["us"]
+        r["native_batch_mean_us"] = round(nat["batch_mean_ns"] / 1e3, 3)
+        r["native_medians_us"] = nat["medians_us"]
+        log(f"{key}: runtime, vm, numpy ...")
+        rt = runtime(sim, names, inputs, count["runtime"], robot)
+        r["runtime_us"] = rt["us"]
+        r["runtime_batch_mean_us"] = rt["batch_mean_us"]
+        r["runtime_medians_us"] = rt["medians_us"]
+        r["runtime_call_only_us"] = rt["call_only_us"]
+        v = vm(inputs, count["vm"], count["vm_buffer"], robot)
+        r["vm_us"] = v["us"]
+        r["vm_buffer_us"] = v.get("buffer_us")
+        npy = numpy_step(sim, names, inputs, count["numpy"], robot)
+        r["numpy_us"] = npy["us"] if npy else None
+        if numpy_note(robot):
+            r["numpy_note"] = numpy_note(robot)
+            pin_terms = pinocchio_terms(names, inputs, count["numpy"], robot)
+            r["pinocchio_us"] = pin_terms["us"] if pin_terms else None
+        log(f"{key}: callgrind ...")
+        r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work, robot=robot)
+        r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
+        log(f"{key}: closed-loop simulation ...")
+        s = simulation(modes(robot)[key][0], count["sim_repeats"], plant_exe, work, robot)
+        r["sim_realtime_factor"] = s["realtime_factor"]
+        r["sim"] = s
+        # every implementation computes the same step at the same inputs
+        ref_out = native_outputs[key] = nat["outputs"]
+        r["max_abs_diff_vs_native"] = {
+            "runtime": _max_diff(rt["outputs"], ref_out), "vm": _max_diff(v["outputs"], ref_out),
+            **({"vm_buffer": _max_diff(v["buffer_outputs"], ref_out)} if "buffer_outputs" in v else {}),
+            **({"numpy_tau": _max_diff(npy["outputs"][:1], ref_out[:1]),
+                "numpy_x_next": _max_diff(npy["outputs"][1:2], ref_out[1:2])} if npy else {})}
+        x = Layout("x", robot).as_dict(inputs[names.index("x")])
+        r["state"] = {"t": modes(robot)[key][2], "q": inputs[names.index("q")].tolist(),
+                      "f_meas": inputs[names.index("f_meas")].tolist(),
+                      "theta_star": x["theta_star"], "eta1": x["eta1"], "tau": nat["outputs"][0]}
+        if "rot_error" in Layout("diag", robot).entries:
+            r["state"]["rot_error"] = float(nat["outputs"][2][Layout("diag", robot).index("rot_error")])
+        result[key] = r
+    levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
+    if not quick:
+        for opt in OPT_LEVELS:
+            if opt in levels:
+                continue
+            log(f"{opt} ...")
+            opt_exes[opt], levels[opt] = compile_harness(gen, work, opt)
+    result["opt_levels"] = {}
+    for opt in sorted(levels):
+        entry = {"compile_s": round(levels[opt], 3)}
+        for key, (_, _, _, infile) in captured.items():
+            if opt == "-O2":
+                entry[key] = {"native_us": result[key]["native_us"],
+                              "callgrind_instructions": result[key]["callgrind_instructions"]}
+            else:
+                entry[key] = {"native_us": native(opt_exes[opt], infile, count["opt_native"])["us"],
+                              "callgrind_instructions": callgrind(opt_exes[opt], infile, count["callgrind"], work,
+                                                                  robot=robot)}
+        result["opt_levels"][opt] = entry
+    if not quick:
+        log("cse off ...")
+        t_off = generate_without_cse(work / "no_cse", robot)
+        gen_off = work / "no_cse" / robot
+        from pfcgen.codegen.generate import generate
+        from pfcgen.codegen.robots import get_robot
+
+        t0 = time.perf_counter()
+        generate(work / "with_cse", get_robot(robot), verbose=False)
+        t_on = time.perf_counter() - t0
+        exe_off, compile_off = compile_harness(gen_off, work, "-O2", tag="_nocse")
+        meta_off = json.loads((gen_off / f"{robot}_meta.json").read_text())
+        cse = {"on": {"generate_s": round(t_on, 3), "compile_s": round(compile_s, 3),
+                      "c_bytes": (gen / f"{robot}_functions.c").stat().st_size},
+               "off": {"generate_s": round(t_off, 3), "compile_s": round(compile_off, 3),
+                       "c_bytes": (gen_off / f"{robot}_functions.c").stat().st_size}}
+        for key, (_, _, _, infile) in captured.items():
+            cse["on"][key] = {"native_us": result[key]["native_us"], "sx_ops": result[key]["sx_ops"],
+                              "callgrind_instructions": result[key]["callgrind_instructions"]}
+            nat = native(exe_off, infile, count["opt_native"])
+            cse["off"][key] = {"native_us": nat["us"], "sx_ops": meta_off["functions"]["pfc_step"]["sx_ops"],
+                               "callgrind_instructions": callgrind(exe_off, infile, count["callgrind"], work,
+                                                                   robot=robot),
+                               "max_abs_diff_vs_cse_on": _max_diff(nat["outputs"], native_outputs[key])}
+        result["cse"] = cse
     result["targets"] = targets(result)
     return result
 
 
 def targets(result: dict) -> list[dict]:
+    """One robot's targets (its family's), met or missed."""
+    family = result["family"]
     out = []
     for key in MODES:
         r = result[key]
         values = {"native_median_us": r["native_us"]["median"], "runtime_median_us": r["runtime_us"]["median"],
                   "vm_over_runtime": r["vm_us"]["median"] / r["runtime_us"]["median"],
                   "sim_realtime_factor": r["sim_realtime_factor"]}
-        for name, what, unit, target, at_most in TARGETS:
+        for name, what, unit, target, at_most in TARGETS[family]:
             out.append(_target(f"{key}.{name}", f"{what} ({key})", unit, values[name], target, at_most))
-    out.append(_target("build_s", "clean generate + build", "s", result["build_s"], BUILD_TARGET_S, True))
+    out.append(_target("build_s", "clean generate + build", "s", result["build_s"], BUILD_TARGET_S[family], True))
     return out
 
 
@@ -549,31 +655,63 @@ def _fmt_stats(s) -> str:
     return "n/a" if s is None else f"{s['min']:.2f} / {s['median']:.2f} / {s['p99']:.2f}"
 
 
+def _target_text(family: str, name: str) -> str:
+    for n, _, unit, target, at_most in TARGETS[family]:
+        if n == name:
+            what = {"native_median_us": "us median", "runtime_median_us": "us median",
+                    "vm_over_runtime": "x runtime", "sim_realtime_factor": "x"}[name]
+            return f"{'<=' if at_most else '>='} {target:g}{'' if what.startswith('x') else ' '}{what}"
+    return ""
+
+
 def table(result: dict) -> str:
+    """The text report: one section per robot (the same rows for each), then, for several
+    robots, the medians side by side."""
     mach = result["machine"]
-    fs, cp = result["free_space"], result["compliance"]
     lines = [f"{result['command']}  on {mach['cpu']}, {mach['cores']} cores (load {mach['load_avg'][0]}), "
-             f"{mach['cc']}, CasADi {mach['casadi']}, Python {mach['python']}",
-             "", f"{'pfc_step':34s} {'free_space':>24s} {'compliance':>24s}   target",
+             f"{mach['cc']}, CasADi {mach['casadi']}, Python {mach['python']}"]
+    robots = result["robots"]
+    for name, r in robots.items():
+        if len(robots) > 1:
+            lines += ["", f"== {name}: {r['family']}, m = {r['m']}, m_r = {r['m_r']}, C symbol {r['symbol']} =="]
+        lines += robot_table(r)
+    if len(robots) > 1:
+        lines += ["", *side_by_side(robots)]
+    return "\n".join(lines)
+
+
+def robot_table(result: dict) -> list[str]:
+    fam = result["family"]
+    fs, cp = result["free_space"], result["compliance"]
+    lines = ["", f"{'pfc_step':34s} {'free_space':>24s} {'compliance':>24s}   target",
              f"{'  (min / median / p99, us)':34s}"]
-    rows = [("native C (-O2)", "native_us", "<= 1 us median"),
-            ("runtime Controller.step (ctypes)", "runtime_us", "<= 5 us median"),
+    rows = [("native C (-O2)", "native_us", _target_text(fam, "native_median_us")),
+            ("runtime Controller.step (ctypes)", "runtime_us", _target_text(fam, "runtime_median_us")),
             ("  bare ctypes call", "runtime_call_only_us", ""),
-            ("CasADi VM call", "vm_us", ">= 20x runtime"),
-            ("CasADi VM Function.buffer()", "vm_buffer_us", ""),
-            ("numpy NumpyStep.step", "numpy_us", "")]
+            ("CasADi VM call", "vm_us", _target_text(fam, "vm_over_runtime")),
+            ("CasADi VM Function.buffer()", "vm_buffer_us", "")]
+    if fs.get("numpy_note"):
+        rows += [(f"numpy: {fs['numpy_note']}", None, "")]
+        if fs.get("pinocchio_us") is not None:
+            rows += [("  Pinocchio FK, J, Jdot dq, M, h", "pinocchio_us", "(a part of any numpy step)")]
+    else:
+        rows += [("numpy NumpyStep.step", "numpy_us", "")]
     for label, key, tgt in rows:
+        if key is None:
+            lines.append(label)
+            continue
         lines.append(f"{label:34s} {_fmt_stats(fs.get(key)):>24s} {_fmt_stats(cp.get(key)):>24s}   {tgt}")
     ratio = [r["vm_us"]["median"] / r["runtime_us"]["median"] for r in (fs, cp)]
     lines.append(f"{'VM / runtime (medians)':34s} {ratio[0]:>23.1f}x {ratio[1]:>23.1f}x")
 
     def num(r, key, fmt):
         return "n/a" if r.get(key) is None else format(r[key], fmt)
+    sim_target = _target_text(fam, "sim_realtime_factor")
     lines += [f"{'callgrind instructions / step':34s} {num(fs, 'callgrind_instructions', ',.0f'):>24s} "
               f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}",
               f"{'SX operations':34s} {fs['sx_ops']:>24,d} {cp['sx_ops']:>24,d}",
               f"{'simulation real-time factor':34s} {fs['sim_realtime_factor']:>23.1f}x "
-              f"{cp['sim_realtime_factor']:>23.1f}x   >= 100x",
+              f"{cp['sim_realtime_factor']:>23.1f}x" + (f"   {sim_target}" if sim_target else ""),
               f"{'  loop us/step (plant_step)':34s} "
               f"{fs['sim']['loop_us_per_step']:>13.1f} ({fs['sim']['profile_us_per_step']['plant_step']:>6.1f}) "
               f"{cp['sim']['loop_us_per_step']:>15.1f} ({cp['sim']['profile_us_per_step']['plant_step']:>6.1f})",
@@ -583,7 +721,7 @@ def table(result: dict) -> str:
                    if "plant_step_native_us" in result[key]["sim"] else "")
                 for key in MODES),
               f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
-              f"compile {result['compile_s']:.2f} s)   target <= 30 s"]
+              f"compile {result['compile_s']:.2f} s)   target <= {BUILD_TARGET_S[fam]:g} s"]
     lines += ["", f"{'flags':14s} {'compile s':>9s} {'native free_space':>22s} {'native compliance':>22s} "
               f"{'instr fs':>9s} {'instr cp':>9s}"]
     for opt, e in result["opt_levels"].items():
@@ -605,11 +743,40 @@ def table(result: dict) -> str:
         status = "met" if t["met"] else f"MISSED by {t['missed_by']}"
         lines.append(f"  {t['what']:50s} {t['value']:>10.3f} {t['unit']:2s} "
                      f"({'<=' if t['at_most'] else '>='} {t['target']:g})  {status}")
-    return "\n".join(lines)
+    return lines
+
+
+def side_by_side(robots: dict) -> list[str]:
+    """Medians of every robot and mode in one table (us unless stated)."""
+    cols = [(name, key) for name in robots for key in MODES]
+    short = {"free_space": "fs", "compliance": "cp"}
+    head = "".join(f"{name + ' ' + short[key]:>13s}" for name, key in cols)
+    lines = [f"{'side by side (medians, us)':34s}{head}"]
+
+    def row(label, get, fmt):
+        cells = []
+        for name, key in cols:
+            v = get(robots[name], robots[name][key])
+            cells.append(f"{'n/a' if v is None else format(v, fmt):>13s}")
+        lines.append(f"{label:34s}" + "".join(cells))
+    med = lambda k: (lambda R, r: None if r.get(k) is None else r[k]["median"])
+    row("native C (-O2)", med("native_us"), ".2f")
+    row("runtime Controller.step", med("runtime_us"), ".2f")
+    row("CasADi VM call", med("vm_us"), ".1f")
+    row("CasADi VM Function.buffer()", med("vm_buffer_us"), ".2f")
+    row("numpy step", med("numpy_us"), ".0f")
+    row("callgrind instructions / step", lambda R, r: r["callgrind_instructions"], ",.0f")
+    row("SX operations", lambda R, r: r["sx_ops"], ",d")
+    row("simulation real-time factor (x)", lambda R, r: r["sim_realtime_factor"], ".1f")
+    row("clean generate + build (s)", lambda R, r: R["build_s"], ".1f")
+    missed = [f"{name}.{t['name']}" for name, R in robots.items() for t in R["targets"] if not t["met"]]
+    lines.append("targets missed: " + (", ".join(missed) if missed else "none"))
+    return lines
 
 
 def _cmd_bench(args):
-    result = run(quick=args.quick, log=(lambda *a: print(*a, file=sys.stderr, flush=True)))
+    robots = args.robot or list(ROBOTS)
+    result = run(quick=args.quick, log=(lambda *a: print(*a, file=sys.stderr, flush=True)), robots=robots)
     if args.json:
         print(json.dumps(result, indent=1, default=_json_default))
     else:
@@ -632,5 +799,7 @@ def add_parser(sub) -> None:
                        "instruction counts, simulation speed and build time")
     b.add_argument("--json", action="store_true", help="print the results as JSON on stdout (progress on stderr)")
     b.add_argument("--quick", action="store_true", help="fewer calls, no -O1/-O3 or cse comparison (a smoke run)")
+    b.add_argument("--robot", action="append", metavar="NAME",
+                   help=f"a generated robot to time; repeat for several (default: {' '.join(ROBOTS)}, side by side)")
     b.add_argument("--out", help="also write the JSON to this file")
     b.set_defaults(func=_cmd_bench)

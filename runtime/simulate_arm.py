@@ -290,7 +290,7 @@ class ArmSimulation:
         return log
 
     def _generated_plant(self, q0, dq0):
-        plant = CFunction("plant_step", self.robot.lib)
+        plant = self.plant = CFunction("plant_step", self.robot.lib)  # as Simulation.plant (bench, tests)
         for key, val in (("q", q0), ("dq", dq0), ("p_robot", self.p_plant), ("p_contact", self.p_contact),
                          ("dt", self.Ts), ("f_ext", 0.0), ("f_sensor", 0.0), ("f_noise", 0.0)):
             plant.input(key)[:] = val
