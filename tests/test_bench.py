@@ -1,46 +1,141 @@
-"""Smoke test of `pfcgen bench --quick --json`: it runs, prints JSON with every key the issue asks
-for, and each implementation computes the same step as the native C. No timing assertions:
-timings belong in the benchmark's output, not in tests."""
+"""Smoke test of `pfcgen bench --quick --json` (both bundled robots, side by side in one run): it
+runs, prints JSON with every key the issue asks for, per robot, and each implementation computes
+the same step as the native C. No timing assertions: timings belong in the benchmark's output,
+not in tests."""
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+
+from pfcgen.runtime import bench as benchmod
+from pfcgen.runtime.library import generated_robots
 
 MODES = ("free_space", "compliance")
 STATS = ("native_us", "runtime_us", "vm_us", "numpy_us")
+ARM_STATS = ("native_us", "runtime_us", "vm_us", "vm_buffer_us")
+STAT_KEYS = {"min", "median", "p99"}
+
+pytestmark = pytest.mark.skipif(not {"delta", "ur5"} <= set(generated_robots()),
+                                reason="needs the generated delta and ur5 (`make build`)")
 
 
 @pytest.fixture(scope="module")
 def bench():
+    # the ur5's clean generate + build alone takes up to a minute on a shared 2-core machine
     out = subprocess.run([sys.executable, "-m", "pfcgen.runtime.cli", "bench", "--quick", "--json"],
-                         check=True, capture_output=True, text=True, timeout=120)
+                         check=True, capture_output=True, text=True, timeout=900)
     return json.loads(out.stdout)
 
 
-def test_bench_json_has_every_key_per_mode(bench):
+@pytest.fixture(scope="module")
+def delta(bench):
+    return bench["robots"]["delta"]
+
+
+@pytest.fixture(scope="module")
+def ur5(bench):
+    return bench["robots"]["ur5"]
+
+
+def test_bench_runs_both_robots_in_one_run(bench):
+    assert list(bench["robots"]) == ["delta", "ur5"]
+    assert bench["command"] == "pfcgen bench --quick"
+    names = {t["name"] for t in bench["targets"]}
+    assert {"delta.build_s", "delta.free_space.native_median_us", "ur5.build_s",
+            "ur5.compliance.runtime_median_us"} <= names
+
+
+def test_bench_json_has_every_key_per_mode(delta):
     for mode in MODES:
-        r = bench[mode]
+        r = delta[mode]
         for key in STATS:
             s = r[key]
-            assert set(s) == {"min", "median", "p99"}, (mode, key)
+            assert set(s) == STAT_KEYS, (mode, key)
             assert 0 < s["min"] <= s["median"] <= s["p99"], (mode, key, s)
         assert r["sx_ops"] > 0
         assert r["sim_realtime_factor"] > 0
         assert r["callgrind_instructions"] is None or r["callgrind_instructions"] > r["sx_ops"]
-    assert bench["build_s"] > 0
-    assert {t["name"] for t in bench["targets"]} >= {"build_s", "free_space.native_median_us"}
+    assert delta["build_s"] > 0
+    assert {t["name"] for t in delta["targets"]} >= {"build_s", "free_space.native_median_us"}
 
 
-def test_bench_modes_are_the_two_control_modes(bench):
-    assert bench["compliance"]["state"]["f_meas"] != [0.0, 0.0, 0.0]  # compliance runs on a measured force
-    assert bench["free_space"]["state"]["tau"] != bench["compliance"]["state"]["tau"]
+def test_bench_modes_are_the_two_control_modes(delta):
+    assert delta["compliance"]["state"]["f_meas"] != [0.0, 0.0, 0.0]  # compliance runs on a measured force
+    assert delta["free_space"]["state"]["tau"] != delta["compliance"]["state"]["tau"]
 
 
 def test_bench_implementations_agree_with_native(bench):
+    for robot, r in bench["robots"].items():
+        for mode in MODES:
+            d = r[mode]["max_abs_diff_vs_native"]
+            assert d["runtime"] < 1e-12, (robot, mode, d)  # the same generated C, the same inputs
+            assert d["vm"] < 1e-9 and d.get("vm_buffer", 0.0) < 1e-9, (robot, mode, d)
+
+
+def test_bench_arm_has_the_deltas_fields(delta, ur5):
+    for key in ("free_space", "compliance", "build_s", "generate_s", "compile_s", "opt_levels", "targets"):
+        assert key in ur5, key
     for mode in MODES:
-        d = bench[mode]["max_abs_diff_vs_native"]
-        assert d["runtime"] < 1e-12  # the same generated C, the same inputs
-        assert d["vm"] < 1e-9 and d.get("vm_buffer", 0.0) < 1e-9, (mode, d)
+        # the arm reports every field the DELTA does, plus why numpy is missing and Pinocchio's part
+        assert set(delta[mode]) - {"numpy_note", "pinocchio_us"} <= set(ur5[mode]), mode
+    assert ur5["symbol"] == "ur5_pfc_step" and ur5["family"] == "urdf_arm" and (ur5["m"], ur5["m_r"]) == (6, 3)
+
+
+def test_bench_arm_timings_are_plausible(ur5, delta):
+    for mode in MODES:
+        r = ur5[mode]
+        for key in ARM_STATS:
+            s = r[key]
+            assert set(s) == STAT_KEYS and 0 < s["min"] <= s["median"] <= s["p99"], (mode, key, s)
+        # the runtime wraps the same C call, the VM interprets the same expression graph
+        assert r["runtime_us"]["min"] > r["native_us"]["min"], (mode, r["runtime_us"], r["native_us"])
+        assert r["vm_us"]["median"] > r["runtime_us"]["median"], mode
+        # one generated function, one count; the arm's step is the larger one (m = 6, rotation)
+        assert r["sx_ops"] == ur5["free_space"]["sx_ops"] > delta[mode]["sx_ops"]
+        assert r["callgrind_instructions"] is None or r["callgrind_instructions"] > r["sx_ops"]
+        assert 0 < r["sim_realtime_factor"] < 1e4
+        assert r["sim"]["plant_step_sx_ops"] > 0
+        assert np.isfinite(r["state"]["tau"]).all() and len(r["state"]["tau"]) == 6
+    assert 0 < ur5["generate_s"] < ur5["build_s"] and 0 < ur5["compile_s"] < ur5["build_s"]
+
+
+def test_bench_arm_numpy_is_reported_missing_not_faked(ur5):
+    for mode in MODES:
+        r = ur5[mode]
+        assert r["numpy_us"] is None
+        assert r["numpy_note"] == "not available for urdf_arm"
+        p = r["pinocchio_us"]  # Pinocchio is a test dependency: installed here
+        assert set(p) == STAT_KEYS and 0 < p["min"] <= p["median"] <= p["p99"]
+
+
+def test_bench_arm_modes_are_position_and_compliance_with_contact(ur5):
+    fs, cp = ur5["free_space"]["state"], ur5["compliance"]["state"]
+    assert len(fs["f_meas"]) == len(cp["f_meas"]) == 6  # a wrench at the flange
+    assert fs["tau"] != cp["tau"]
+    # both states on the path: the rotational error of a settled run is small (rad)
+    assert 0 <= fs["rot_error"] < 0.3 and 0 <= cp["rot_error"] < 0.3
+
+
+def test_bench_arm_targets_are_issue_8s(ur5):
+    t = {x["name"]: x for x in ur5["targets"]}
+    assert (t["free_space.native_median_us"]["target"], t["free_space.runtime_median_us"]["target"],
+            t["build_s"]["target"]) == (3.0, 6.0, 60.0)
+    assert all(x["at_most"] and x["met"] == (x["value"] <= x["target"]) for x in t.values())
+
+
+def test_bench_table_reports_both_robots_and_the_arms_missing_numpy(bench):
+    text = benchmod.table(bench)
+    assert "== delta: delta, m = 3" in text and "== ur5: urdf_arm, m = 6, m_r = 3, C symbol ur5_pfc_step ==" in text
+    assert "numpy: not available for urdf_arm" in text
+    assert "side by side (medians, us)" in text
+    side = text.split("side by side (medians, us)")[1]
+    for line in ("native C (-O2)", "runtime Controller.step", "callgrind instructions / step", "SX operations"):
+        assert text.count(line) == 3 and side.count(line) == 1, line  # a row per robot section and side by side
+    # the DELTA's section is the single-robot table, unchanged
+    alone = benchmod.table({**bench, "robots": {"delta": bench["robots"]["delta"]}})
+    section = text.split("== delta:")[1].split("== ur5:")[0].split("\n", 1)[1].rstrip("\n")
+    assert section == alone.split("\n", 1)[1]
