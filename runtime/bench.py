@@ -11,9 +11,10 @@ normal regime. At that state:
   runtime  Controller.step through ctypes, what the 1 ms loop pays (perf_counter_ns per call)
   vm       the same casadi.Function in CasADi's virtual machine: a plain call with numpy
            arguments, and Function.buffer() (`vm_buffer_us`)
-  numpy    pfcgen.runtime.reference_numpy.NumpyStep, the tests' independent implementation (the
-           DELTA only; for an arm `numpy_us` is null and `numpy_note` says so, with the time of
-           the Pinocchio terms alone that any numpy step of the arm would pay: `pinocchio_us`)
+  numpy    the tests' independent implementation: pfcgen.runtime.reference_numpy.NumpyStep (the
+           DELTA), reference_numpy_arm.NumpyArmStep (an arm: numpy, with M, h, FK, J, J-dot dq from
+           Pinocchio; `pinocchio_us` times those terms alone). Without Pinocchio an arm's
+           `numpy_us` is null and `numpy_note` says why
   callgrind_instructions  instructions of one step (valgrind --toggle-collect=<robot>_pfc_step)
   sx_ops   from <robot>_meta.json
   sim_realtime_factor     simulated time / wall time of Simulation.run (progress off)
@@ -322,22 +323,31 @@ def vm(inputs, n: int, n_buffer: int, robot: str = "delta") -> dict:
 
 
 def numpy_note(robot: str) -> str | None:
-    """Why a robot has no numpy step timing (None: it has one)."""
+    """Why a robot has no numpy step timing (None: it has one): an arm's needs Pinocchio."""
     family = meta(robot)["robot"]["family"]
-    return None if family == "delta" else f"not available for {family}"
+    if family == "delta":
+        return None
+    try:
+        import pinocchio  # noqa: F401
+    except ModuleNotFoundError:
+        return f"not available for {family}: the arm's numpy step needs pinocchio (pip install pin)"
+    return None
 
 
 def numpy_step(sim, names, inputs, n: int, robot: str = "delta") -> dict | None:
+    """The independent numpy step at the captured inputs: NumpyStep (the DELTA) or NumpyArmStep
+    (an arm: numpy with Pinocchio's M, h, FK, J, J-dot dq)."""
     if numpy_note(robot):
         return None
-    try:
-        from .reference_numpy import NumpyStep
-    except ModuleNotFoundError as exc:
-        if exc.name != "pfcgen.runtime.reference_numpy":
-            raise
-        return None
     v = dict(zip(names, inputs))
-    ns = NumpyStep(sim.path, v["p_ctrl"], v["p_robot"])
+    if meta(robot)["robot"]["family"] == "delta":
+        from .reference_numpy import NumpyStep
+
+        ns = NumpyStep(sim.path, v["p_ctrl"], v["p_robot"])
+    else:
+        from .reference_numpy_arm import NumpyArmStep
+
+        ns = NumpyArmStep(sim.path, v["p_ctrl"], v["p_robot"], robot)
     args = (v["q"], v["dq"], v["f_meas"], v["x"], v["ref"])
     out = ns.step(*(a.copy() for a in args))
     outputs = [np.asarray(o, dtype=float).ravel() for o in out]
@@ -351,38 +361,24 @@ def numpy_step(sim, names, inputs, n: int, robot: str = "delta") -> dict | None:
 
 
 def pinocchio_terms(names, inputs, n: int, robot: str) -> dict | None:
-    """An arm's rigid-body terms of (30) in Pinocchio at the captured state: FK, J (local world
-    aligned), J-dot dq (classical acceleration at ddq = 0), M (crba) and h (nonLinearEffects).
-    Not a step (no path, frame or rotational error): what any numpy step of the arm pays at
-    least. None without Pinocchio (a test dependency)."""
+    """The part of NumpyArmStep.step that Pinocchio computes (NumpyArm.terms: FK, J local world
+    aligned, J-dot dq, M by crba, h by nonLinearEffects, g) at the captured state, timed alone.
+    None without Pinocchio (a test dependency)."""
     try:
-        import pinocchio as pin
+        from .reference_numpy_arm import NumpyArm
+        arm = NumpyArm(dict(zip(names, inputs))["p_robot"], robot)
     except ModuleNotFoundError:
         return None
-    info = meta(robot)
-    model = pin.buildModelFromUrdf(info["urdf"])
-    if [model.names[i] for i in range(1, model.njoints)] != [j["name"] for j in info["joints"]]:
-        return None  # a reduced chain (locked joints): not the same model without reduction
-    data = model.createData()
-    frame = model.getFrameId(info["tool"], pin.BODY)
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     v = dict(zip(names, inputs))
-    q, dq, zero = v["q"], v["dq"], np.zeros(model.nv)
-
-    def terms():
-        pin.forwardKinematics(model, data, q, dq, zero)
-        pin.updateFramePlacement(model, data, frame)
-        J = pin.computeFrameJacobian(model, data, q, frame, lwa)
-        jd = pin.getFrameClassicalAcceleration(model, data, frame, lwa).vector
-        return J, jd, pin.crba(model, data, q), pin.nonLinearEffects(model, data, q, dq)
-    terms()
+    q, dq = v["q"], v["dq"]
+    arm.terms(q, dq)
     clock = time.perf_counter_ns
     dt = np.empty(n, dtype=np.int64)
     for k in range(n):
         t0 = clock()
-        terms()
+        arm.terms(q, dq)
         dt[k] = clock() - t0
-    return {"us": _stats(dt), "version": pin.__version__}
+    return {"us": _stats(dt)}
 
 
 # -- simulation ----------------------------------------------------------------------------------
@@ -492,8 +488,8 @@ def run(quick: bool = False, log=print, robots=ROBOTS) -> dict:
                              f"(timer overhead included: timer_ns), best of {REPEATS} runs by median",
                   "vm": f"pfc_step(*numpy arrays) in CasADi's VM, {count['vm']} calls; vm_buffer_us: "
                         f"Function.buffer(), {count['vm_buffer']} calls",
-                  "numpy": f"NumpyStep.step, {count['numpy']} calls (the DELTA; an arm: numpy_note, and "
-                           f"pinocchio_us: FK, J, J-dot dq, M, h in Pinocchio, {count['numpy']} calls)",
+                  "numpy": f"NumpyStep.step (the DELTA) or NumpyArmStep.step (an arm), {count['numpy']} calls; "
+                           f"pinocchio_us: the arm's FK, J, J-dot dq, M, h in Pinocchio alone, {count['numpy']} calls",
                   "callgrind": f"valgrind --tool=callgrind --toggle-collect=<robot>_pfc_step, {count['callgrind']} calls",
                   "sim": f"Simulation.run of the whole experiment, progress off, best of {count['sim_repeats']}; "
                          "profile: per-call cost of each part at the final state, the rest by difference",
@@ -554,6 +550,7 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
         r["numpy_us"] = npy["us"] if npy else None
         if numpy_note(robot):
             r["numpy_note"] = numpy_note(robot)
+        if result["family"] != "delta":  # of the arm's numpy step: Pinocchio's part alone
             pin_terms = pinocchio_terms(names, inputs, count["numpy"], robot)
             r["pinocchio_us"] = pin_terms["us"] if pin_terms else None
         log(f"{key}: callgrind ...")
@@ -692,10 +689,12 @@ def robot_table(result: dict) -> list[str]:
             ("CasADi VM Function.buffer()", "vm_buffer_us", "")]
     if fs.get("numpy_note"):
         rows += [(f"numpy: {fs['numpy_note']}", None, "")]
-        if fs.get("pinocchio_us") is not None:
-            rows += [("  Pinocchio FK, J, Jdot dq, M, h", "pinocchio_us", "(a part of any numpy step)")]
-    else:
+    elif fam == "delta":
         rows += [("numpy NumpyStep.step", "numpy_us", "")]
+    else:
+        rows += [("numpy NumpyArmStep.step", "numpy_us", "")]
+    if fs.get("pinocchio_us") is not None:
+        rows += [("  of it Pinocchio FK, J, Jdot dq, M, h", "pinocchio_us", "")]
     for label, key, tgt in rows:
         if key is None:
             lines.append(label)
