@@ -16,7 +16,7 @@ from pfcgen.runtime.library import generated_robots
 
 MODES = ("free_space", "compliance")
 STATS = ("native_us", "runtime_us", "vm_us", "numpy_us")
-ARM_STATS = ("native_us", "runtime_us", "vm_us", "vm_buffer_us")
+ARM_STATS = ("native_us", "runtime_us", "vm_us", "vm_buffer_us", "numpy_us", "pinocchio_us")
 STAT_KEYS = {"min", "median", "p99"}
 
 pytestmark = pytest.mark.skipif(not {"delta", "ur5"} <= set(generated_robots()),
@@ -80,8 +80,8 @@ def test_bench_arm_has_the_deltas_fields(delta, ur5):
     for key in ("free_space", "compliance", "build_s", "generate_s", "compile_s", "opt_levels", "targets"):
         assert key in ur5, key
     for mode in MODES:
-        # the arm reports every field the DELTA does, plus why numpy is missing and Pinocchio's part
-        assert set(delta[mode]) - {"numpy_note", "pinocchio_us"} <= set(ur5[mode]), mode
+        # the arm reports every field the DELTA does, plus Pinocchio's part of its numpy step
+        assert set(delta[mode]) <= set(ur5[mode]) and "pinocchio_us" in ur5[mode], mode
     assert ur5["symbol"] == "ur5_pfc_step" and ur5["family"] == "urdf_arm" and (ur5["m"], ur5["m_r"]) == (6, 3)
 
 
@@ -103,13 +103,30 @@ def test_bench_arm_timings_are_plausible(ur5, delta):
     assert 0 < ur5["generate_s"] < ur5["build_s"] and 0 < ur5["compile_s"] < ur5["build_s"]
 
 
-def test_bench_arm_numpy_is_reported_missing_not_faked(ur5):
+def test_bench_arm_numpy_step_is_the_same_step(ur5):
     for mode in MODES:
         r = ur5[mode]
-        assert r["numpy_us"] is None
-        assert r["numpy_note"] == "not available for urdf_arm"
-        p = r["pinocchio_us"]  # Pinocchio is a test dependency: installed here
-        assert set(p) == STAT_KEYS and 0 < p["min"] <= p["median"] <= p["p99"]
+        assert "numpy_note" not in r  # Pinocchio is a test dependency: installed here
+        d = r["max_abs_diff_vs_native"]
+        # tau ~ 10 N m through Pinocchio's RNEA/CRBA; eta1 by 12 against 8 Gauss points
+        assert d["numpy_tau"] < 1e-9 and d["numpy_x_next"] < 1e-10, (mode, d)
+        # the Pinocchio terms are a part of the numpy step
+        assert r["pinocchio_us"]["min"] < r["numpy_us"]["min"], mode
+
+
+def test_bench_arm_without_pinocchio_says_numpy_is_not_available(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_pinocchio(name, *args, **kwargs):
+        if name == "pinocchio":
+            raise ModuleNotFoundError("No module named 'pinocchio'", name="pinocchio")
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", no_pinocchio)
+    assert benchmod.numpy_note("ur5").startswith("not available for urdf_arm")
+    assert benchmod.numpy_note("delta") is None
+    assert benchmod.numpy_step(None, [], [], 1, "ur5") is None
 
 
 def test_bench_arm_modes_are_position_and_compliance_with_contact(ur5):
@@ -127,10 +144,15 @@ def test_bench_arm_targets_are_issue_8s(ur5):
     assert all(x["at_most"] and x["met"] == (x["value"] <= x["target"]) for x in t.values())
 
 
-def test_bench_table_reports_both_robots_and_the_arms_missing_numpy(bench):
+def test_bench_table_reports_both_robots(bench):
     text = benchmod.table(bench)
     assert "== delta: delta, m = 3" in text and "== ur5: urdf_arm, m = 6, m_r = 3, C symbol ur5_pfc_step ==" in text
-    assert "numpy: not available for urdf_arm" in text
+    assert "numpy NumpyStep.step" in text and "numpy NumpyArmStep.step" in text
+    # without Pinocchio the arm's row says so instead of a number
+    r = bench["robots"]["ur5"]
+    missing = {**r, **{m: {**r[m], "numpy_us": None, "numpy_note": "not available for urdf_arm: x",
+                           "pinocchio_us": None} for m in MODES}}
+    assert "numpy: not available for urdf_arm: x" in benchmod.table({**bench, "robots": {"ur5": missing}})
     assert "side by side (medians, us)" in text
     side = text.split("side by side (medians, us)")[1]
     for line in ("native C (-O2)", "runtime Controller.step", "callgrind instructions / step", "SX operations"):
