@@ -56,7 +56,8 @@ distclean: clean
 	rm -rf $(VENV) *.egg-info
 
 # `make bench`: the control step timed side by side (native C, ctypes runtime, CasADi VM, numpy),
-# callgrind instruction counts, simulation speed and build time; BENCH_ARGS=--json for JSON.
+# callgrind instruction counts, simulation speed and build time, for every robot (BENCH_ARGS="--robot ur5"
+# for one; --json for JSON).
 .PHONY: bench
 bench: build
 	$(PFCGEN) bench $(BENCH_ARGS)

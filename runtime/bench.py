@@ -504,6 +504,7 @@ def run(quick: bool = False, log=print, robots=ROBOTS) -> dict:
             work.mkdir()
             result["robots"][robot] = bench_robot(robot, quick, count, work, result["timer_ns"],
                                                   lambda msg, r=robot: log(f"bench {r}: {msg}"))
+    result["machine"]["load_avg_end"] = [round(x, 2) for x in os.getloadavg()]  # a shared machine's load drifts
     result["targets"] = [{**t, "name": f"{robot}.{t['name']}", "robot": robot}
                          for robot, r in result["robots"].items() for t in r["targets"]]
     return result
@@ -674,6 +675,8 @@ def table(result: dict) -> str:
         lines += robot_table(r)
     if len(robots) > 1:
         lines += ["", *side_by_side(robots)]
+    if load_line(result):
+        lines += ["", load_line(result)]
     return "\n".join(lines)
 
 
@@ -771,6 +774,12 @@ def side_by_side(robots: dict) -> list[str]:
     missed = [f"{name}.{t['name']}" for name, R in robots.items() for t in R["targets"] if not t["met"]]
     lines.append("targets missed: " + (", ".join(missed) if missed else "none"))
     return lines
+
+
+def load_line(result: dict) -> str:
+    mach = result["machine"]
+    end = mach.get("load_avg_end")
+    return f"load average (1, 5, 15 min): {mach['load_avg']} at the start, {end} at the end" if end else ""
 
 
 def _cmd_bench(args):

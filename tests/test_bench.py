@@ -160,4 +160,5 @@ def test_bench_table_reports_both_robots(bench):
     # the DELTA's section is the single-robot table, unchanged
     alone = benchmod.table({**bench, "robots": {"delta": bench["robots"]["delta"]}})
     section = text.split("== delta:")[1].split("== ur5:")[0].split("\n", 1)[1].rstrip("\n")
-    assert section == alone.split("\n", 1)[1]
+    assert section == alone.split("\n", 1)[1].split("\n\nload average")[0]
+    assert text.endswith(benchmod.load_line(bench)) and "at the end" in text
