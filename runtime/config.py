@@ -92,8 +92,19 @@ def _num_or_vec(v):
 
 _num_or_vec.__doc__ = "a number or a list of numbers (one per joint)"
 
+def _changes(v):
+    return isinstance(v, list) and all(
+        isinstance(c, dict) and _num(c.get("at")) and c["at"] >= 0 and _points(c.get("points"))
+        and len(c["points"]) > 0 and ("orientations" not in c or _quats(c["orientations"])
+                                      and len(c["orientations"]) == len(c["points"]))
+        and ("closed" not in c or _bool(c["closed"])) for c in v)
+
+
+_changes.__doc__ = ("a list of tables with at (s, >= 0), points, mode (\"swap\" or \"extend\"), optional "
+                    "orientations (one per point), policy (\"keep\" or \"reset\"), closed")
+
 SCHEMA = {
-    "path": {"points": _points, "closed": _bool, "orientations": _quats},
+    "path": {"points": _points, "closed": _bool, "orientations": _quats, "changes": _changes},
     "reference": {"start": _number, "end": _number, "v_max": _positive, "t_acc": _positive, "t_start": _nonneg},
     "initial": {"offset": _vec(3), "velocity": _nonneg, "rotation_offset": _vec(3)},
     "gains": {"a_eta": _vec(3), "a_xi": _vec(3), "a_r": _vec(3)},

@@ -17,6 +17,9 @@ from .robot import DeltaRobot
 MODES = {"position": 0.0, "compliance": 1.0}
 FRAMES = {"parallel-transport": "pfc_step", "frenet": "pfc_step_frenet"}  # generated entry points
 ON_FAULT = ("hold", "raise")
+POLICIES = ("keep", "reset")  # set_path: integrators and impedance states kept or reset
+AMBIGUITY_MARGIN = 1e-3  # m: set_path refuses when a second projection is less than this farther
+FRAME_KEEP_ANGLE = 30.0  # deg: set_path continues e_perp unless it is closer than this to the new tangent
 
 
 class ControllerError(PfcgenError):
@@ -128,16 +131,8 @@ class Controller:
         s = self._step
         s.input("p_ctrl")[:] = p
         s.input("p_robot")[:] = robot.p
-        if lib.m_r and not path.has_orientation:
-            raise ControllerError(f"robot {lib.name} controls the orientation too (m_r = {lib.m_r}): "
-                                  "its path needs orientations (Path.from_poses, [path] orientations)")
-        if not lib.m_r and path.has_orientation:
-            raise ControllerError(f"robot {lib.name} has no orientation output (m_r = 0): use a path of points "
-                                  "(Path.from_points); its orientations would be ignored")
-        for name, arr in path.table().items():
-            s.input(name)[:] = arr
-            if name in self._init.input_names:
-                self._init.input(name)[:] = arr
+        self._check_path_kind(path)
+        self._load_table(path)
         self._init.input("p_ctrl")[:] = p
         self._q, self._dq, self._f = s.input("q"), s.input("dq"), s.input("f_meas")
         self._x, self._ref = s.input("x"), s.input("ref")
@@ -197,6 +192,153 @@ class Controller:
         else:
             self._in_fault = False
         return self._tau
+
+    # -- paths that change while the robot moves ---------------------------------------------------
+    def _check_path_kind(self, path: Path) -> None:
+        lib = self.lib
+        if lib.m_r and not path.has_orientation:
+            raise ControllerError(f"robot {lib.name} controls the orientation too (m_r = {lib.m_r}): "
+                                  "its path needs orientations (Path.from_poses, [path] orientations)")
+        if not lib.m_r and path.has_orientation:
+            raise ControllerError(f"robot {lib.name} has no orientation output (m_r = 0): use a path of points "
+                                  "(Path.from_points); its orientations would be ignored")
+
+    def load_path(self, path: Path) -> None:
+        """Follow `path` from the next reset() on (no projection, the state untouched): for a new
+        run; while moving use set_path or extend_path."""
+        self._check_path_kind(path)
+        self._load_table(path)
+        self.path = path
+
+    def _load_table(self, path: Path) -> None:
+        """The path table into the step's and the init's input buffers (in place)."""
+        for name, arr in path.table().items():
+            self._step.input(name)[:] = arr
+            if name in self._init.input_names:
+                self._init.input(name)[:] = arr
+
+    def set_path(self, path: Path, policy: str = "keep", q=None, check_workspace: bool = True,
+                 ambiguity: float = AMBIGUITY_MARGIN) -> dict:
+        """Swap to another path between two steps; the next step follows `path`.
+
+        At the configuration q (default: the one of the latest step), as pfc_init does: a global
+        projection onto the new path (V-B 1) gives theta* and eta1 on it. The frame is continued:
+        the old e_perp stays in the state and the next step's (46) projects it onto the new normal
+        plane, unless the old e_perp is within FRAME_KEEP_ANGLE of the new tangent (then (39) from
+        e_ref). Integrators and impedance states: policy="keep" (default) leaves z, w, dw (and
+        z_r, w_r, dw_r) as they are, so the integral action keeps compensating what it has learned
+        (a mass error, friction) and a compliance deflection is not released; policy="reset" sets
+        them to zero, as after reset(). The tangential reference is the caller's: restart it from
+        the returned eta1 (runtime/path_changes.TangentialReference.restart).
+
+        Refused with a ControllerError, the old path and state staying, if the projection is
+        ambiguous (another local minimum of the distance less than `ambiguity` farther), if
+        pfc_init fails or its Newton refinement does not converge, or if a trial of the generated
+        step on the new path reports alpha >= alpha_max or a fault bit.
+        Returns {theta_star, eta1, eta1_old, distance, alpha, frame ("continued" or "reinit")}."""
+        if policy not in POLICIES:
+            raise ControllerError(f"set_path policy must be one of {POLICIES}, got {policy!r}")
+        self._check_path_kind(path)
+        if check_workspace:
+            self.robot.check_path(path)
+        if q is None:
+            if not self.steps and not np.any(self._x):
+                raise ControllerError("set_path needs the robot's configuration: call reset(q) or step first, "
+                                      "or pass q")
+            q = self._q.copy()
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.lib.m,) or not np.all(np.isfinite(q)):
+            raise ControllerError(f"set_path needs a finite configuration q of {self.lib.m} values, got {q.tolist()}")
+        y = np.asarray(self.robot.fk(q), dtype=float)[:3]
+        cands = path.projection_candidates(y)
+        if not cands:
+            raise ControllerError("set_path refused: no projection of the robot's position onto the new path")
+        d1, th1 = cands[0]
+        spacing = 4 * float(np.max(np.diff(path.knots))) / 32
+        for d2, th2 in cands[1:]:
+            far = abs(th2 - th1) > spacing
+            if path.closed:
+                period = path.theta_end - path.theta_0
+                far = min(abs(th2 - th1), period - abs(th2 - th1)) > spacing
+            if far and d2 - d1 < ambiguity:
+                raise ControllerError(f"set_path refused: the projection onto the new path is ambiguous, the robot "
+                                      f"at {np.round(y, 4).tolist()} is {d1 * 1e3:.2f} mm from theta = {th1:.4f} and "
+                                      f"{d2 * 1e3:.2f} mm from theta = {th2:.4f} (margin {ambiguity * 1e3:g} mm); "
+                                      f"the old path stays")
+        S, sl = self._step, self.state_layout
+        saved = {n: S.input(n).copy() for n in S.input_names if n.startswith("path_")}
+        x_old, q_old = self._x.copy(), self._q.copy()
+        out_old = (self._tau.copy(), self._x_next.copy(), self._diag.copy())
+
+        def restore():
+            for n, arr in saved.items():
+                S.input(n)[:] = arr
+                if n in self._init.input_names:
+                    self._init.input(n)[:] = arr
+            self._x[:], self._q[:] = x_old, q_old
+            self._tau[:], self._x_next[:], self._diag[:] = out_old
+
+        self._load_table(path)
+        self._init.input("q")[:] = q
+        self._init()
+        status = int(self._init.output("status")[0])
+        if status:
+            restore()
+            raise ControllerError(f"set_path refused: the projection onto the new path failed at q = "
+                                  f"{q.tolist()} ({', '.join(status_names(status, self.lib))}); the old path stays")
+        x0 = self._init.output("x0").copy()
+        x_new = x_old.copy()
+        i_th, i_eta, e_sl = sl.index("theta_star"), sl.index("eta1"), sl.slice("e_perp")
+        x_new[i_th], x_new[i_eta] = x0[i_th], x0[i_eta]
+        x_new[e_sl] = x_old[e_sl]
+        self._x[:] = x_new
+        self._q[:] = q
+        self._step()  # trial on the new path: alpha (12), the new tangent, the status word
+        diag = self.diag_layout.as_dict(self._diag)
+        alpha_max = float(self.p_ctrl[self.layout.index("alpha_max")])
+        fault = int(diag["status"]) & self._fault
+        if fault or not diag["alpha"] < alpha_max:
+            why = describe_status(fault, self.lib) if fault else f"alpha = {diag['alpha']:.3f} >= alpha_max = {alpha_max:g}"
+            restore()
+            raise ControllerError(f"set_path refused: the robot is outside the feasible neighbourhood of the new "
+                                  f"path ({why}); the old path stays")
+        e_par, e_old = np.asarray(diag["e_par"]), x_old[e_sl]
+        keep_frame = np.linalg.norm(e_old - (e_par @ e_old) * e_par) >= np.sin(np.radians(FRAME_KEEP_ANGLE))
+        if not keep_frame:
+            x_new[e_sl] = x0[e_sl]  # (39)
+        if policy == "reset":
+            x_new[sl.index("z"):] = 0.0  # z, w, dw (and z_r, w_r, dw_r): the entries after eta1
+        eta1_old = float(x_old[i_eta])
+        self._tau[:], self._x_next[:], self._diag[:] = out_old
+        self._x[:] = x_new
+        self._q[:] = q_old
+        self.path = path
+        return {"theta_star": float(x0[i_th]), "eta1": float(x0[i_eta]), "eta1_old": eta1_old,
+                "distance": d1, "alpha": float(diag["alpha"]), "frame": "continued" if keep_frame else "reinit"}
+
+    def extend_path(self, points, quaternions=None, drop_passed: bool = True, keep_behind: int = 2,
+                    check_workspace: bool = True) -> Path:
+        """Append taught points (and quaternions, for poses) behind the end of the open path being
+        followed, between two steps (Path.extend): the state (theta*, e_perp, eta1, integrators)
+        stays as it is, valid because no segment at or behind theta* changes and theta and the
+        arc lengths are absolute. With drop_passed (default) the segments more than keep_behind
+        segments behind theta*'s are dropped first (Path.drop_before, a ring buffer), so that an
+        endless stream of points fits into the compiled NSEG_MAX; without, or if the window still
+        does not fit, a PathError names the limit and the old path stays. Returns the new path."""
+        theta = float(self._x[self.state_layout.index("theta_star")])
+        base = self.path.drop_before(theta, keep=keep_behind) if drop_passed else self.path
+        new = base.extend(points, quaternions, theta_star=theta)
+        if check_workspace and self.robot.family == "delta":
+            first = base.n_seg - 1
+            th = np.linspace(new.knots[first], new.theta_end, 8 * (new.n_seg - first) + 1)
+            for t, p in zip(th, new.evaluate(th)):
+                ok, why = self.robot.reachable(p)
+                if not ok:
+                    raise ControllerError(f"extend_path refused: the extension at theta = {t:.4f} "
+                                          f"({np.round(p, 4).tolist()}) is not reachable: {why}")
+        self._load_table(new)
+        self.path = new
+        return new
 
     @property
     def diag(self) -> np.ndarray:

@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .library import PfcgenError, nseg_max
+import functools
+
+from .library import PfcgenError
+from .library import nseg_max as _nseg_max
 
 NEARLY_REPEATED = 1e-4  # consecutive points closer than this times the median chord are rejected
 REGULARITY_MIN = 1e-3  # min ||sigma'|| (chord-length parametrisation gives about 1)
@@ -33,6 +36,21 @@ SAME_POSE_ANGLE = 1e-6  # rad: a closed path's repeated last pose must repeat th
 
 class PathError(PfcgenError):
     pass
+
+
+@functools.lru_cache(maxsize=None)
+def _gauss(order):
+    return np.polynomial.legendre.leggauss(order)
+
+
+_NSEG = []
+
+
+def nseg_max() -> int:
+    """The compiled segment limit, read once (a stream of extensions asks for it each time)."""
+    if not _NSEG:
+        _NSEG.append(_nseg_max())
+    return _NSEG[0]
 
 
 def _falling(j, k):
@@ -167,6 +185,57 @@ def _unscale(b, h):
     return coeffs
 
 
+def _solve_quartic_tail(P, h, start, split=0):
+    """Extension of an open path (Path.extend): quartic segments from a joint on, C^3 there.
+
+    P (m+1, d): the joint's value P[0] and the taught points after it; h (m,) their spacings in
+    theta; start (3, d): sigma^(1..3) of the kept segment at the joint. Continuity C^1..C^3 at
+    the joint, interpolation of P[1:] and sigma'' = 0 at the new end are one condition more than
+    m quartics carry; segment `split` is therefore split into two halves at its middle (a knot
+    without a taught point, C^0..C^3 across it): 5 (m + 1) conditions for 5 (m + 1)
+    coefficients. Without the split the fit is an initial-value propagation from the joint, whose
+    error grows along the extension. Returns (spacings (m+1,), coeffs[s, column, j])."""
+    m, d = len(h), P.shape[1]
+    hs = np.concatenate([h[:split], [h[split] / 2, h[split] / 2], h[split + 1:]])
+    taught_end = np.ones(m + 1, dtype=bool)
+    taught_end[split] = False  # the first half ends at the split knot
+    point_of_end = np.cumsum(taught_end)  # the index in P of a taught end
+    T = m + 1
+    N = 5 * T
+    A = np.zeros((N, N))
+    rhs = np.zeros((N, d))
+    col = lambda s, j: 5 * s + j
+    row = 0
+    A[row, col(0, 0)] = 1.0  # the joint's value
+    rhs[row] = P[0]
+    row += 1
+    for k in (1, 2, 3):  # sigma^(k) of the kept segment: k! b_k / h_0^k
+        A[row, col(0, k)] = _FACT[k]
+        rhs[row] = start[k - 1] * hs[0] ** k
+        row += 1
+    for s in range(T):
+        if taught_end[s]:
+            A[row, col(s, 0):col(s, 0) + 5] = 1.0
+            rhs[row] = P[point_of_end[s]]
+            row += 1
+        if s + 1 < T:  # C^0..C^3 at the knot between s and s + 1
+            for k in range(4):
+                for j in range(k, 5):
+                    A[row, col(s, j)] = _falling(j, k)
+                A[row, col(s + 1, k)] = -_FACT[k] * (hs[s] / hs[s + 1]) ** k
+                row += 1
+    for j in range(2, 5):  # sigma''(new end) = 0
+        A[row, col(T - 1, j)] = _falling(j, 2)
+    row += 1
+    assert row == N
+    try:
+        b = np.linalg.solve(A, rhs).reshape(T, 5, d)
+    except np.linalg.LinAlgError:
+        raise PathError("the extension's spline has no unique solution (singular system): check the new "
+                        "points for repeats or a far different scale") from None
+    return hs, _unscale(b, hs)
+
+
 def _key_angle(a, b):
     """Rotation angle (rad) between the rotations of unit quaternions a and b, sign-invariant."""
     if np.dot(a, b) < 0:
@@ -246,7 +315,11 @@ class Path:
     """A regular C^3 path sigma_t(theta) of l quartic segments (47), optionally with an
     orientation sigma_R(theta) (quaternion spline at the same knots, see from_poses)."""
 
-    def __init__(self, knots, coeffs, closed, points, point_theta=None, quat_coeffs=None, quaternions=None):
+    def __init__(self, knots, coeffs, closed, points, point_theta=None, quat_coeffs=None, quaternions=None,
+                 arclen=None, checked_before: int = 0):
+        """arclen: the arc length at every knot when known (a window of a longer path keeps its
+        absolute values, see extend and drop_before); checked_before: segments below this index
+        are already checked (regularity, orientation) and their arc lengths are taken from arclen."""
         self.knots = np.asarray(knots, dtype=float)  # (l+1,)
         self.coeffs = np.asarray(coeffs, dtype=float)  # (l, 3, 5): [segment, axis, power]
         self.closed = bool(closed)
@@ -256,10 +329,16 @@ class Path:
         # orientation: (l, 4, 5) [segment, component x y z w, power]; the sign-aligned keys (N, 4)
         self.quat_coeffs = None if quat_coeffs is None else np.asarray(quat_coeffs, dtype=float)
         self.quaternions = None if quaternions is None else np.asarray(quaternions, dtype=float)
-        self.arclen = self._arc_lengths()
-        self._check_regular()
+        if arclen is not None and len(arclen) == self.n_seg + 1:
+            self.arclen = np.asarray(arclen, dtype=float)
+        else:  # arc length from the window's first knot on, after the given values (absolute)
+            known = 0 if arclen is None else max(0, min(len(arclen) - 1, self.n_seg))
+            first = np.asarray(arclen, dtype=float)[: known + 1] if known else np.zeros(1)
+            tail = self._segment_lengths(range(known, self.n_seg))
+            self.arclen = np.concatenate([first, first[-1] + np.cumsum(tail)])
+        self._check_regular(first=checked_before)
         if self.has_orientation:
-            self._check_orientation()
+            self._check_orientation(first=checked_before)
 
     @classmethod
     def from_points(cls, points, closed: bool = False) -> "Path":
@@ -314,6 +393,16 @@ class Path:
 
     @property
     def length(self) -> float:
+        """Arc length of the path (of the window, after drop_before)."""
+        return float(self.arclen[-1] - self.arclen[0])
+
+    @property
+    def eta1_0(self) -> float:
+        """Arc length at theta_0: 0, or what a ring buffer has dropped before the window (drop_before)."""
+        return float(self.arclen[0])
+
+    @property
+    def eta1_end(self) -> float:
         return float(self.arclen[-1])
 
     def segment_of(self, theta):
@@ -335,17 +424,18 @@ class Path:
             out += (_falling(j, der) * t ** (j - der))[..., None] * self.coeffs[s, :, j]
         return out
 
-    def _arc_lengths(self, sub=8, order=8):
-        xg, wg = np.polynomial.legendre.leggauss(order)
-        seg_len = np.zeros(self.n_seg)
-        for s in range(self.n_seg):
+    def _segment_lengths(self, segments, sub=8, order=8):
+        xg, wg = _gauss(order)
+        segments = list(segments)
+        seg_len = np.zeros(len(segments))
+        for i, s in enumerate(segments):
             a, b = self.knots[s], self.knots[s + 1]
             edges = np.linspace(a, b, sub + 1)
             mids, halves = (edges[1:] + edges[:-1]) / 2, (edges[1:] - edges[:-1]) / 2
             th = (mids[:, None] + halves[:, None] * xg[None, :]).ravel()
             d = self._segment_eval(s, th - a, 1)
-            seg_len[s] = np.sum(np.linalg.norm(d, axis=1).reshape(sub, order) * wg[None, :] * halves[:, None])
-        return np.concatenate([[0.0], np.cumsum(seg_len)])
+            seg_len[i] = np.sum(np.linalg.norm(d, axis=1).reshape(sub, order) * wg[None, :] * halves[:, None])
+        return seg_len
 
     def _segment_eval(self, s, t, der):
         """der-th derivative of segment s's own polynomial at local coordinates t (no lookup)."""
@@ -355,8 +445,8 @@ class Path:
             out += (_falling(j, der) * t ** (j - der))[..., None] * self.coeffs[s, :, j]
         return out
 
-    def _check_regular(self, samples=64):
-        for s in range(self.n_seg):
+    def _check_regular(self, samples=64, first=0):
+        for s in range(first, self.n_seg):
             t = np.linspace(0.0, self.knots[s + 1] - self.knots[s], samples)
             th = self.knots[s] + t
             d1, d2 = self._segment_eval(s, t, 1), self._segment_eval(s, t, 2)
@@ -375,10 +465,10 @@ class Path:
                 raise PathError(f"the path is not regular: radius of curvature {radius[i]:.3g} m < {MIN_RADIUS} m "
                                 f"at theta = {th[i]:.4g} {between}; a cusp or a reversal of direction")
 
-    def _check_orientation(self, samples=257):
+    def _check_orientation(self, samples=257, first=0):
         if self.quat_coeffs.shape != (self.n_seg, 4, 5):
             raise PathError(f"quaternion coefficients must have shape ({self.n_seg}, 4, 5), got {self.quat_coeffs.shape}")
-        for s in range(self.n_seg):
+        for s in range(first, self.n_seg):
             t = np.linspace(0.0, self.knots[s + 1] - self.knots[s], samples)
             nrm = np.linalg.norm(self._quat_segment_eval(s, t, 0), axis=1)
             if not np.all(np.isfinite(nrm)):
@@ -432,6 +522,103 @@ class Path:
         pts = (a + half)[..., None] + half[..., None] * xg
         speed = np.linalg.norm(self.evaluate(pts, 1), axis=-1)
         return self.arclen[s] + half * np.sum(speed * wg, axis=-1)
+
+    # -- paths that change while they are followed ---------------------------------------------
+    def extend(self, points, quaternions=None, theta_star=None) -> "Path":
+        """This open path with the taught points (and, for poses, the quaternions) appended behind
+        its end; returns a new Path, this one is unchanged.
+
+        Which segments change: at most the last one, and only if theta_star (the parameter the
+        controller is at) lies before it. The last segment is re-fitted together with the new ones
+        from its first knot on, with sigma', sigma'', sigma^(3) of the segment before as boundary
+        conditions, so the path stays C^3 there (_solve_quartic_tail; the re-fitted segment is
+        split in two halves). If theta_star is in the last segment already, no existing segment
+        changes and the first new segment is the split one. Segments before the last never change,
+        nor do theta, the arc length table (absolute values) or the taught points."""
+        if self.closed:
+            raise PathError("only an open path can be extended: a closed path has no end")
+        try:
+            P_new = np.asarray(points, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise PathError(f"path points must be numbers: {exc}") from None
+        if P_new.ndim != 2 or P_new.shape[1] != 3 or len(P_new) == 0:
+            raise PathError(f"extend needs new points of shape (N, 3), N >= 1, got {P_new.shape}")
+        _check_points(np.vstack([self.points[-2:], P_new]), False)  # finite, no repeats, scale
+        if self.has_orientation != (quaternions is not None):
+            raise PathError("a pose path is extended by points and quaternions" if self.has_orientation
+                            else "this path has no orientation: extend it by points only")
+        refit = bool(theta_star is None or float(theta_star) < self.knots[-2])
+        K = self.n_seg - 1 if refit else self.n_seg  # first knot of the re-fitted part: the joint
+        joint = self.knots[K]
+        chords = np.linalg.norm(np.diff(np.vstack([self.points[-1:], P_new]), axis=0), axis=1)
+        h = np.concatenate([[self.knots[-1] - joint], chords]) if refit else chords
+        n_new = K + len(h) + 1
+        nmax = nseg_max()
+        if n_new > nmax:
+            raise PathError(f"the extended path has {n_new} segments, more than the compiled maximum of {nmax} "
+                            f"(PFC_NSEG_MAX): drop the passed segments first (Path.drop_before; "
+                            f"Controller.extend_path does it) or regenerate with a larger NSEG_MAX")
+        s_fix = K - 1  # the kept segment that ends at the joint
+        t_fix = np.array(joint - self.knots[s_fix])
+
+        def tail(coef, seg_eval, values):
+            start = np.array([seg_eval(s_fix, t_fix, k) for k in (1, 2, 3)])
+            P_tail = np.vstack([seg_eval(s_fix, t_fix, 0)[None], values])
+            hs, c = _solve_quartic_tail(P_tail, h, start)
+            return hs, np.concatenate([coef[:K], c])
+
+        hs, coeffs = tail(self.coeffs, self._segment_eval, self.points[-1:].tolist() * refit + P_new.tolist())
+        new_theta = self.knots[-1] + np.cumsum(chords)  # the new taught points' theta (chord length)
+        taught = np.concatenate([[joint], [self.knots[-1]] if refit else [], new_theta])
+        knots = np.concatenate([self.knots[:K + 1], [(taught[0] + taught[1]) / 2], taught[1:]])  # the split
+        points = np.vstack([self.points, P_new])
+        point_theta = np.concatenate([self.point_theta, new_theta])
+        quat_coeffs = Q = None
+        if self.has_orientation:
+            Qn = _check_quaternions(quaternions, len(P_new), len(P_new), False)
+            Q = np.vstack([self.quaternions, Qn])
+            for i in range(len(self.quaternions), len(Q)):  # sign-align to the previous key
+                if np.dot(Q[i], Q[i - 1]) < 0:
+                    Q[i] = -Q[i]
+            _check_quaternions(Q[-len(Qn) - 1:], len(Qn) + 1, len(Qn) + 1, False)  # the turn from the old end
+            _, quat_coeffs = tail(self.quat_coeffs, self._quat_segment_eval, Q[-len(Qn) - (1 if refit else 0):])
+        return Path(knots, coeffs, False, points, point_theta, quat_coeffs, Q,
+                    arclen=self.arclen[:K + 1], checked_before=K)
+
+    def drop_before(self, theta, keep: int = 1) -> "Path":
+        """The window of this open path from the segment `keep` segments before theta's on (a ring
+        buffer of segments): knots, theta and the arc lengths keep their absolute values, so a
+        controller state (theta*, eta1) stays valid unchanged, and every kept segment keeps its
+        coefficients bit for bit. Returns this path if nothing is to drop."""
+        if self.closed:
+            raise PathError("drop_before is for open paths: a closed path keeps all its segments")
+        s, _ = self.segment_of(theta)
+        first = max(0, int(s) - int(keep))
+        if first == 0:
+            return self
+        knots = self.knots[first:]
+        kept = self.point_theta >= knots[0] - 1e-12 * max(1.0, abs(knots[0]))
+        return Path(knots, self.coeffs[first:], False, self.points[kept], self.point_theta[kept],
+                    None if self.quat_coeffs is None else self.quat_coeffs[first:],
+                    None if self.quaternions is None else self.quaternions[kept],
+                    arclen=self.arclen[first:], checked_before=self.n_seg - first)
+
+    def projection_candidates(self, y, samples_per_segment: int = 32):
+        """Local minima of the distance from the point y to the path over theta, nearest first:
+        a list of (distance, theta) from evenly spread samples (no refinement; the generated
+        pfc_init refines the nearest). Used to refuse ambiguous swaps."""
+        n = samples_per_segment
+        t = (np.arange(n) / n)[None, :] * np.diff(self.knots)[:, None] + self.knots[:-1, None]
+        th = t.ravel() if self.closed else np.concatenate([t.ravel(), [self.theta_end]])
+        d = np.linalg.norm(self.evaluate(th) - np.asarray(y, dtype=float), axis=1)
+        if self.closed:
+            prev, nxt = np.roll(d, 1), np.roll(d, -1)
+        else:
+            prev = np.concatenate([[np.inf], d[:-1]])
+            nxt = np.concatenate([d[1:], [np.inf]])
+        idx = np.flatnonzero((d <= prev) & (d < nxt))
+        order = idx[np.argsort(d[idx])]
+        return [(float(d[i]), float(th[i])) for i in order]
 
     # -- the generated code's input ----------------------------------------------------------
     def table(self) -> dict[str, np.ndarray]:

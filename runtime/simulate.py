@@ -15,6 +15,7 @@ from . import config as cfgmod
 from .controller import Controller, ControllerFault
 from .library import CFunction, Layout, PfcgenError, load
 from .path import Path
+from .path_changes import ChangeSchedule, TangentialReference, check_changes, final_length
 from .robot import DeltaRobot
 
 # Built-in "complex" taught path of experiment 1: a rising arc, a straight part along +y,
@@ -127,6 +128,7 @@ class Simulation:
         lib = self.robot.lib
         self.path = Path.from_points(c["path"]["points"], c["path"].get("closed", False))
         self._check_path_in_workspace()
+        self.changes = check_changes(c["path"].get("changes", []), has_orientation=False)
         ctrl_params = {"Ts": c["simulation"].get("Ts", 1e-3), **{k: tuple(v) for k, v in c.get("gains", {}).items()}}
         for key in ("mode", "tau_max", "alpha_max", "frame"):
             if key in c.get("control", {}):
@@ -139,12 +141,8 @@ class Simulation:
         self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
         self.p_contact = self.contact_parameters()
         self.plant = CFunction("plant_step", lib)
-        self.reference = CFunction("pfc_reference", lib)
-        pref = Layout("p_ref", lib)
-        p = pref.nominal()
-        for k, v in c["reference"].items():
-            p[pref.index(k)] = v
-        self.reference.input("p_ref")[:] = p
+        self.tangential = TangentialReference(lib, c["reference"])  # pfc_reference with a restart offset
+        self.reference = self.tangential.fn
         self.reference.input("t")[:] = 0.0
         self.reference()
         self.t_end_motion = float(self.reference.output("t_end")[0])
@@ -187,11 +185,12 @@ class Simulation:
         if self.path.closed:
             return
         length = self.path.length
-        for key in ("start", "end"):
+        end_length = final_length(self.path, self.changes) if self.changes else length
+        for key, top in (("start", length), ("end", end_length)):
             v = self.cfg["reference"].get(key)
-            if v is not None and not 0.0 <= v <= length:
+            if v is not None and not 0.0 <= v <= top:
                 raise PfcgenError(f"[reference] {key} = {v} m is outside the open path, whose arc length is "
-                                  f"{length:.4f} m")
+                                  f"{top:.4f} m" + (" after its changes" if top != length else ""))
 
     def _check_path_in_workspace(self):
         self.robot.check_path(self.path)
@@ -219,6 +218,8 @@ class Simulation:
         n = int(round(c["simulation"]["duration"] / Ts))
         q0, dq0 = self.initial_state()
         ctrl, plant, ref = self.ctrl, self.plant, self.reference
+        if ctrl.path is not self.path:  # a run before changed it ([[path.changes]])
+            ctrl.load_path(self.path)
         ctrl.reset(q0)
         q, dq = plant.input("q"), plant.input("dq")
         q[:], dq[:] = q0, dq0
@@ -237,9 +238,12 @@ class Simulation:
         noise_std = float(sensor.get("noise", 0.0))
         noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 3))
                  if noise_std > 0 else None)
-        t_in, eta_ref = ref.input("t"), ref.output("eta1_ref")
+        tangential = self.tangential
+        tangential.offset = 0.0
         ref_vec = np.zeros(Layout("ref", self.robot.lib).size)
         dl = ctrl.diag_layout
+        schedule = ChangeSchedule(self.changes, ctrl, tangential, Ts)
+        i_eta1 = dl.index("eta1")
         log = {
             "t": np.arange(n) * Ts, "q": np.zeros((n, 3)), "dq": np.zeros((n, 3)), "tau": np.zeros((n, 3)),
             "eta1_ref": np.zeros(n), "f_meas": np.zeros((n, 3)), "f_contact": np.zeros((n, 3)),
@@ -249,9 +253,13 @@ class Simulation:
         bar = Progress(n, f"simulate {self.experiment}", self.progress)
         stopped = ""
         for k in range(n):
-            t_in[0] = k * Ts
-            ref()
+            if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
+                schedule.apply(k, q, diag[i_eta1] if k else ctrl.state[ctrl.state_layout.index("eta1")],
+                               ref_vec[0] if k else tangential.plan(0.0)[0])
+            eta_ref = tangential.evaluate(k * Ts)
             ref_vec[:3] = eta_ref
+            if self.changes:
+                schedule.check_reference(k * Ts, eta_ref[0])
             try:
                 tau = ctrl.step(q, dq, f_sensor, ref_vec)  # the sensor's value at sample k
             except ControllerFault:
@@ -283,6 +291,8 @@ class Simulation:
         log["eta1_d"] = log["eta1_ref"]
         log["path_samples"] = self.path.sample(400)[1]
         log["path_points"] = self.path.points
+        if self.changes:
+            schedule.log(log)
         log["displacement"] = self.p_contact[Layout("p_contact", self.robot.lib).slice("displacement")]
         log["contact_enabled"] = np.array(self.p_contact[Layout("p_contact", self.robot.lib).index("enabled")])
         return log
