@@ -547,7 +547,7 @@ class Path:
         if self.has_orientation != (quaternions is not None):
             raise PathError("a pose path is extended by points and quaternions" if self.has_orientation
                             else "this path has no orientation: extend it by points only")
-        refit = bool(theta_star is None or float(theta_star) < self.knots[-2])
+        refit = bool(self.n_seg >= 2 and (theta_star is None or float(theta_star) < self.knots[-2]))
         K = self.n_seg - 1 if refit else self.n_seg  # first knot of the re-fitted part: the joint
         joint = self.knots[K]
         chords = np.linalg.norm(np.diff(np.vstack([self.points[-1:], P_new]), axis=0), axis=1)

@@ -22,6 +22,7 @@ from . import config as cfgmod
 from .controller import Controller, ControllerFault
 from .library import CFunction, Layout, PfcgenError
 from .path import Path
+from .path_changes import ChangeSchedule, TangentialReference, check_changes, final_length
 from .robot import ArmRobot
 
 PAYLOAD = {"mass": 0.5, "com": [0.0, 0.0, -0.04], "compensate": True}
@@ -116,11 +117,13 @@ class ArmSimulation:
             raise PfcgenError(f"robot {robot} needs [path] orientations (one [x, y, z, w] per point)")
         self.path = Path.from_poses(c["path"]["points"], c["path"]["orientations"], c["path"].get("closed", False))
         self.robot.check_path(self.path)
-        for key in ("start", "end"):
+        self.changes = check_changes(c["path"].get("changes", []), has_orientation=True)
+        end_length = final_length(self.path, self.changes) if self.changes else self.path.length
+        for key, top in (("start", self.path.length), ("end", end_length)):
             v = c["reference"].get(key)
-            if v is not None and not self.path.closed and not 0.0 <= v <= self.path.length:
+            if v is not None and not self.path.closed and not 0.0 <= v <= top:
                 raise PfcgenError(f"[reference] {key} = {v} m is outside the open path, whose arc length is "
-                                  f"{self.path.length:.4f} m")
+                                  f"{top:.4f} m" + (" after its changes" if top != self.path.length else ""))
         lib = self.robot.lib
         ctrl_params = {"Ts": c["simulation"].get("Ts", 1e-3), **{k: tuple(v) for k, v in c.get("gains", {}).items()}}
         for key in ("mode", "tau_max", "alpha_max", "frame"):
@@ -140,12 +143,8 @@ class ArmSimulation:
         if self.engine == "mujoco" and self.p_contact[Layout("p_contact", lib).index("enabled")] > 0.5:
             raise PfcgenError("[plant] engine = \"mujoco\" simulates free space only: the plate's contact is "
                               "modelled by the generated plant (engine = \"generated\")")
-        self.reference = CFunction("pfc_reference", lib)
-        pref = Layout("p_ref", lib)
-        p = pref.nominal()
-        for k, v in c["reference"].items():
-            p[pref.index(k)] = v
-        self.reference.input("p_ref")[:] = p
+        self.tangential = TangentialReference(lib, c["reference"])  # pfc_reference with a restart offset
+        self.reference = self.tangential.fn
 
     def _impedance_params(self) -> dict:
         imp = self.cfg.get("impedance", {})
@@ -243,26 +242,34 @@ class ArmSimulation:
         Ts, m = self.Ts, self.robot.m
         n = int(round(c["simulation"]["duration"] / Ts))
         q0, dq0 = self.initial_state()
-        ctrl, ref = self.ctrl, self.reference
+        ctrl, tangential = self.ctrl, self.tangential
+        if ctrl.path is not self.path:  # a run before changed it ([[path.changes]])
+            ctrl.load_path(self.path)
         ctrl.reset(q0)
+        tangential.offset = 0.0
         sensor = c.get("sensor", {})
         noise_std = float(sensor.get("noise", 0.0))
         noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 6))
                  if noise_std > 0 else None)
         step_plant = self._generated_plant(q0, dq0) if self.engine == "generated" else self._mujoco_plant(q0, dq0)
         q, dq, f_sensor, f_contact = np.array(q0), np.array(dq0), np.zeros(6), np.zeros(6)
-        t_in, eta_ref = ref.input("t"), ref.output("eta1_ref")
         ref_vec = np.zeros(Layout("ref", self.robot.lib).size)
         dl = ctrl.diag_layout
+        schedule = ChangeSchedule(self.changes, ctrl, tangential, Ts)
+        i_eta1 = dl.index("eta1")
         log = {"t": np.arange(n) * Ts, "q": np.zeros((n, m)), "dq": np.zeros((n, m)), "tau": np.zeros((n, m)),
                "eta1_ref": np.zeros(n), "f_meas": np.zeros((n, 6)), "f_contact": np.zeros((n, 6)),
                "diag": np.zeros((n, dl.size))}
         bar = Progress(n, f"simulate {self.experiment} ({self.robot.name})", self.progress)
         stopped = ""
         for k in range(n):
-            t_in[0] = k * Ts
-            ref()
+            if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
+                schedule.apply(k, q, ctrl.diag[i_eta1] if k else ctrl.state[ctrl.state_layout.index("eta1")],
+                               ref_vec[0] if k else tangential.plan(0.0)[0])
+            eta_ref = tangential.evaluate(k * Ts)
             ref_vec[:3] = eta_ref
+            if self.changes:
+                schedule.check_reference(k * Ts, eta_ref[0])
             try:
                 tau = ctrl.step(q, dq, f_sensor, ref_vec)
             except ControllerFault:
@@ -292,6 +299,8 @@ class ArmSimulation:
         th_s, pts, Rs = self.path.sample_poses(400)
         log["path_samples"], log["path_rotations"] = pts, Rs
         log["path_points"] = self.path.points
+        if self.changes:
+            schedule.log(log)
         lay = Layout("p_contact", self.robot.lib)
         log["contact_enabled"] = np.array(self.p_contact[lay.index("enabled")])
         log["plate_point"], log["plate_normal"] = self.p_contact[lay.slice("plate_point")], self.p_contact[lay.slice("plate_normal")]
