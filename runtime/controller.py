@@ -19,7 +19,7 @@ FRAMES = {"parallel-transport": "pfc_step", "frenet": "pfc_step_frenet"}  # gene
 ON_FAULT = ("hold", "raise")
 POLICIES = ("keep", "reset")  # set_path: integrators and impedance states kept or reset
 AMBIGUITY_MARGIN = 1e-3  # m: set_path refuses when a second projection is less than this farther
-FRAME_KEEP_ANGLE = 30.0  # deg: set_path continues e_perp unless it is closer than this to the new tangent
+FRAME_KEEP_SIN = 0.5  # sin 30 deg: set_path continues e_perp unless it is closer than 30 deg to the new tangent
 
 
 class ControllerError(PfcgenError):
@@ -224,7 +224,7 @@ class Controller:
         At the configuration q (default: the one of the latest step), as pfc_init does: a global
         projection onto the new path (V-B 1) gives theta* and eta1 on it. The frame is continued:
         the old e_perp stays in the state and the next step's (46) projects it onto the new normal
-        plane, unless the old e_perp is within FRAME_KEEP_ANGLE of the new tangent (then (39) from
+        plane, unless the old e_perp is within 30 deg of the new tangent (FRAME_KEEP_SIN) (then (39) from
         e_ref). Integrators and impedance states: policy="keep" (default) leaves z, w, dw (and
         z_r, w_r, dw_r) as they are, so the integral action keeps compensating what it has learned
         (a mass error, friction) and a compliance deflection is not released; policy="reset" sets
@@ -298,12 +298,13 @@ class Controller:
         alpha_max = float(self.p_ctrl[self.layout.index("alpha_max")])
         fault = int(diag["status"]) & self._fault
         if fault or not diag["alpha"] < alpha_max:
-            why = describe_status(fault, self.lib) if fault else f"alpha = {diag['alpha']:.3f} >= alpha_max = {alpha_max:g}"
+            why = f"alpha = {diag['alpha']:.3f}, alpha_max = {alpha_max:g}" + \
+                (f"; {describe_status(fault, self.lib)}" if fault else "")
             restore()
             raise ControllerError(f"set_path refused: the robot is outside the feasible neighbourhood of the new "
                                   f"path ({why}); the old path stays")
         e_par, e_old = np.asarray(diag["e_par"]), x_old[e_sl]
-        keep_frame = np.linalg.norm(e_old - (e_par @ e_old) * e_par) >= np.sin(np.radians(FRAME_KEEP_ANGLE))
+        keep_frame = np.linalg.norm(e_old - (e_par @ e_old) * e_par) >= FRAME_KEEP_SIN
         if not keep_frame:
             x_new[e_sl] = x0[e_sl]  # (39)
         if policy == "reset":

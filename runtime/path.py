@@ -603,6 +603,23 @@ class Path:
                     None if self.quaternions is None else self.quaternions[kept],
                     arclen=self.arclen[first:], checked_before=self.n_seg - first)
 
+    def rows_after(self, base: "Path") -> dict:
+        """What an extension changed against `base` (the path it extended, same first knot), as the
+        rows pfc_path_extend (runtime/embed_template/pfc_path.h) writes into base's table: first
+        (the first replaced segment), knots and arclen [first..n_seg], coeffs (and quat) of the
+        segments from first on."""
+        if base.knots[0] != self.knots[0]:
+            raise PathError("rows_after needs the path that was extended (the same first knot)")
+        first = 0
+        while (first < min(base.n_seg, self.n_seg) and base.knots[first + 1] == self.knots[first + 1]
+               and np.array_equal(base.coeffs[first], self.coeffs[first])):
+            first += 1
+        out = {"first": first, "knots": self.knots[first:], "arclen": self.arclen[first:],
+               "coeffs": self.coeffs[first:].reshape(-1)}
+        if self.has_orientation:
+            out["quat"] = self.quat_coeffs[first:].reshape(-1)
+        return out
+
     def projection_candidates(self, y, samples_per_segment: int = 32):
         """Local minima of the distance from the point y to the path over theta, nearest first:
         a list of (distance, theta) from evenly spread samples (no refinement; the generated

@@ -225,7 +225,12 @@ def demo_configs(robot_name: str) -> dict:
         swap = {"path": {"changes": [{"at": 2.0, "mode": "swap",
                                       "points": rnd(np.array(COMPLEX_PATH) + SWAP_SHIFT)}]}}
         P, Q = _delta_seam(STREAM_POINTS), None
-    period = 0.25  # s between two pieces: the taught end grows faster than the robot moves
+    from .path import Path
+
+    full = Path.from_poses(P, Q) if arm else Path.from_points(P)
+    length = full.length
+    # s between two pieces: the taught end grows a little faster than the robot moves
+    period = round(0.85 * length / STREAM_PIECES / STREAM_SPEED, 2)
     cuts = [0, 4] + [4 + 3 * j for j in range(1, STREAM_PIECES)]
     first = {"points": rnd(P[:4]), "closed": False}
     if arm:
@@ -237,10 +242,6 @@ def demo_configs(robot_name: str) -> dict:
             ch["orientations"] = rnd(Q[cuts[j]:cuts[j + 1]])
         changes.append(ch)
     first["changes"] = changes
-    from .path import Path
-
-    full = Path.from_poses(P, Q) if arm else Path.from_points(P)
-    length = full.length
     stream = {"path": first,
               "reference": {"start": 0.005, "end": round(length - 0.01, 4), "v_max": STREAM_SPEED, "t_acc": 0.3,
                             "t_start": 0.3},
@@ -287,8 +288,9 @@ def write_demo_configs(folder) -> list:
                          f"{[1e3 * s for s in SWAP_SHIFT]} mm away;\n# the controller moves onto the new path, the "
                          "reference restarts on it without a jump.\n",
                  "stream": f"# A seam taught in {STREAM_PIECES} pieces while the robot ({robot}) moves along it at "
-                           f"{STREAM_SPEED} m/s:\n# the first 4 points, then 3 more every 0.25 s (Path.extend behind "
-                           "the end, passed segments dropped).\n"}
+                           f"{STREAM_SPEED} m/s:\n# the first 4 points, then 3 more every "
+                           f"{cfgs['stream']['path']['changes'][0]['at']} s (Path.extend behind the end, passed "
+                           "segments dropped).\n"}
         for kind, cfg in cfgs.items():
             f = FsPath(folder) / f"{robot}_path_{kind}.toml"
             f.write_text(_toml(cfg, notes[kind] + "# Written by `python -m pfcgen.runtime.path_changes CONFIG_DIR`.\n"))

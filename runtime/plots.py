@@ -125,6 +125,12 @@ def compliance_figures(log: dict, outdir) -> list[FsPath]:
 
 
 def figures(experiment: str, log: dict, outdir) -> list[FsPath]:
+    if "path_change_t" in log:  # [[path.changes]]: the change figure, then the experiment's own
+        return path_change_figures(log, outdir) + _experiment_figures(experiment, log, outdir)
+    return _experiment_figures(experiment, log, outdir)
+
+
+def _experiment_figures(experiment: str, log: dict, outdir) -> list[FsPath]:
     if "rot_error" in log:  # an arm with orientation
         return (arm_free_space_figures if experiment == "free-space" else arm_compliance_figures)(log, outdir)
     if experiment == "free-space":
@@ -244,3 +250,68 @@ def arm_compliance_figures(log: dict, outdir) -> list[FsPath]:
     files.append(_save_signals(fig, ax, f"Compliant pose path following, {log['robot']} (cf. Fig. 7)",
                                out / "fig7_signals.png"))
     return files
+
+
+# -- paths that change while the robot moves ([[path.changes]]) -----------------------------------
+
+def path_change_figures(log: dict, outdir) -> list[FsPath]:
+    """One figure: the path versions and the output in 3-D, eta1 and its reference, the
+    transversal errors (log scale after a swap), the drive forces; change times as lines."""
+    out = FsPath(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    t, tc, modes = log["t"], log["path_change_t"], log["path_change_mode"]
+    swap = bool(np.any(modes == 0))
+    fig = plt.figure(figsize=(12, 8.5))
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    V = log["path_versions"]
+    versions = np.unique(V[:, 0]).astype(int)
+    for v in versions:
+        P = V[V[:, 0] == v, 1:]
+        style = ("k--" if v < versions[-1] else "C2-") if swap else "k--"
+        label = ("taught path" if v == 0 else "new path") if swap else "path, as extended"
+        ax3.plot(P[:, 0], P[:, 1], P[:, 2], style, lw=1.2, label=label)
+    pts = log["path_final_points"]
+    ax3.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=6, c="k", label="taught points")
+    y = log["y"]
+    ax3.plot(y[:, 0], y[:, 1], y[:, 2], "C0", lw=1.4, label="output $y$")
+    for tk in tc:
+        k = min(int(np.searchsorted(t, tk)), len(t) - 1)
+        ax3.scatter(*y[k], c="C3", s=14)
+    allp = np.vstack([V[:, 1:], y])
+    c, half = (allp.max(0) + allp.min(0)) / 2, max(np.max(allp.max(0) - allp.min(0)) / 2, 0.01)
+    for set_lim, ci in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), c):
+        set_lim(ci - half, ci + half)
+    ax3.set_xlabel("x / m")
+    ax3.set_ylabel("y / m")
+    ax3.set_zlabel("z / m")
+    ax3.legend(loc="upper left", fontsize=7)
+    ax = [fig.add_subplot(2, 2, i) for i in (2, 3, 4)]
+    ax[0].plot(t, log["eta1"], label=r"$\eta_1$")
+    ax[0].plot(t, log["eta1_ref"], "--", label=r"$\eta_1^p$")
+    ax[0].set_ylabel("m")
+    if swap:
+        ax[1].semilogy(t, 1e3 * np.abs(log["xi1"]) + 1e-9, label=r"$|\xi_1|$")
+        ax[1].semilogy(t, 1e3 * np.abs(log["xi3"]) + 1e-9, label=r"$|\xi_3|$")
+        ax[1].set_ylim(1e-5, 20)
+    else:
+        ax[1].plot(t, 1e3 * log["xi1"], label=r"$\xi_1$")
+        ax[1].plot(t, 1e3 * log["xi3"], label=r"$\xi_3$")
+    ax[1].set_ylabel("mm")
+    for i in range(log["tau"].shape[1]):
+        ax[2].plot(t, log["tau"][:, i], lw=1, label=rf"$\tau_{{{i + 1}}}$")
+    ax[2].set_ylabel("N" if log["tau"].shape[1] == 3 else "N, N m")
+    for a in ax:
+        for k, tk in enumerate(tc):
+            a.axvline(tk, color="C3" if modes[k] == 0 else "0.7", lw=0.8, ls=":",
+                      label=("swap" if modes[k] == 0 else "extension") if k == 0 else None)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="best", ncol=2)
+        a.set_xlabel("t / s")
+    robot = str(log.get("robot", "delta"))
+    kind = "a swap to a re-measured seam" if swap else f"a seam taught in {len(tc) + 1} pieces while moving"
+    fig.suptitle(f"Path change while moving, {robot}: {kind}")
+    fig.tight_layout()
+    f = out / "path_changes.png"
+    fig.savefig(f, dpi=100)
+    plt.close(fig)
+    return [f]
