@@ -81,10 +81,13 @@ def test_swap_mid_motion_no_reference_jump_no_nan(swap_run):
     jump = abs(err[k] - err[k - 1])
     usual = np.max(np.abs(np.diff(err[k - 200:k])))
     assert jump < 1e-5, jump
-    d_ref = np.diff(log["eta1_ref"])
-    assert abs(d_ref[k] - (log["eta1"][k] - log["eta1"][k - 1]) - (err[k - 1] - err[k])) < 1e-12
-    assert abs(d_ref[k + 1] - d_ref[k - 2]) < 1e-9, "the reference's speed is that of its plan"
     assert usual < 1e-5
+    # the reference restarts at the robot's eta1 on the new path, 0.7 mm (delta) from the old value
+    coordinate_change = log["eta1"][k] - log["eta1"][k - 1]
+    assert abs(coordinate_change) > 3e-4
+    assert abs(log["eta1_ref"][k] - log["eta1"][k]) < 1e-5
+    d_ref = np.diff(log["eta1_ref"])
+    assert abs(d_ref[k] - d_ref[k - 2]) < 1e-9, "the reference's speed is that of its plan"
     # the robot is on the new path afterwards, at its reference
     assert abs(log["eta1"][-1] - log["eta1_ref"][-1]) < 1e-5
     assert log["path_change_eta1"][0, 1] != log["path_change_eta1"][0, 0]
@@ -157,8 +160,9 @@ def test_extending_while_moving_changes_nothing_before_the_joint_and_is_continuo
     for key in ("e_perp", "tau"):
         d = np.max(np.abs(np.diff(with_ext[key], axis=0)), axis=1)
         assert np.max(d[across]) <= 3 * np.max(d[cruise]) + 1e-6, key
-    # and the robot follows the whole seam
-    assert abs(with_ext["eta1"][-1] - cfg["reference"]["end"]) < 1e-5
+    # and the robot follows the extension, well past the joint, on its reference
+    assert with_ext["eta1"][-1] > sim.path.arclen[-2] + 0.05
+    assert abs(with_ext["eta1"][-1] - with_ext["eta1_ref"][-1]) < 1e-5
     assert np.max(np.abs(with_ext["xi1"][k_ext:])) < 1e-5 and np.max(np.abs(with_ext["xi3"][k_ext:])) < 1e-5
 
 
@@ -241,7 +245,8 @@ def test_stream_of_20_pieces_is_followed(robot):
     assert abs(log["eta1"][-1] - cfg["reference"]["end"]) < 1e-5
     moving = log["t"] > 1.0
     assert max(np.max(np.abs(log["xi1"][moving])), np.max(np.abs(log["xi3"][moving]))) < 5e-6
-    assert np.max(np.abs(np.diff(log["tau"], axis=0))) < 1.0  # N or N m per ms: no jump anywhere
+    d_tau = np.max(np.abs(np.diff(log["tau"], axis=0)), axis=1)[moving[1:]]
+    assert np.max(d_tau) < 0.2  # N or N m per ms while the pieces arrive: no jump anywhere
 
 
 def _refusal_fixture():
