@@ -53,6 +53,9 @@ figures: build
 	$(PFCGEN) simulate free-space --robot ur5 --quiet --plot $(FIGURES)/ur5_free_space
 	$(PFCGEN) simulate compliance --robot ur5 --quiet --plot $(FIGURES)/ur5_compliance
 	$(PY) -m pfcgen.runtime.frames_compare --plot $(FIGURES)/frames
+	for r in $(ROBOTS); do for k in swap stream; do \
+	  $(PFCGEN) simulate free-space --robot $$r --config runtime/configs/$${r}_path_$$k.toml --quiet \
+	    --plot $(FIGURES)/path_changes/$${r}_$$k || exit 1; done; done
 
 clean:
 	find generated -mindepth 1 ! -name README.md -delete

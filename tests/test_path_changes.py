@@ -214,7 +214,8 @@ def test_endless_stream_of_10000_extensions_in_bounded_memory():
     ctrl = Controller(robot, Path.from_points([pt(a) for a in (0, step, 2 * step, 3 * step)]))
     ctrl.reset(robot.ik(np.array(pt(0.5))))
     ang, a_rob, ref = 3 * step, 0.5, np.zeros(ctrl.ref_layout.size)
-    sizes, mem = [], {}
+    n_seg_max = n_points_max = 0
+    mem = {}
     for i in range(10000):
         if i == 9700:
             tracemalloc.start()
@@ -224,10 +225,11 @@ def test_endless_stream_of_10000_extensions_in_bounded_memory():
         ctrl.extend_path([pt(ang)], check_workspace=False)
         a_rob += step
         ctrl.step(robot.ik(np.array(pt(a_rob))), np.zeros(3), np.zeros(3), ref)
-        sizes.append((ctrl.path.n_seg, len(ctrl.path.points)))
+        n_seg_max = max(n_seg_max, ctrl.path.n_seg)
+        n_points_max = max(n_points_max, len(ctrl.path.points))
     tracemalloc.stop()
-    assert max(s for s, _ in sizes) <= 10 and max(p for _, p in sizes) <= 10, "the table stays bounded"
-    assert mem[9999] - mem[9800] < 20_000, "no memory growth per extension"
+    assert n_seg_max <= 10 and n_points_max <= 10, "the table stays bounded"
+    assert mem[9999] - mem[9800] < 2_000, "no memory growth per extension (200 of them)"
     # the state is valid and absolute: theta* and eta1 have come 10,000 points along
     x = ctrl.state
     theta = x[ctrl.state_layout.index("theta_star")]
