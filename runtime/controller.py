@@ -325,7 +325,10 @@ class Controller:
         arc lengths are absolute. With drop_passed (default) the segments more than keep_behind
         segments behind theta*'s are dropped first (Path.drop_before, a ring buffer), so that an
         endless stream of points fits into the compiled NSEG_MAX; without, or if the window still
-        does not fit, a PathError names the limit and the old path stays. Returns the new path."""
+        does not fit, a PathError names the limit and the old path stays. For the DELTA the new part
+        is checked against the workspace (samples of the new segments, WorkspaceError); for an arm
+        it is not (its check is an IK continuation along the path, too slow between two steps).
+        Returns the new path."""
         theta = float(self._x[self.state_layout.index("theta_star")])
         base = self.path.drop_before(theta, keep=keep_behind) if drop_passed else self.path
         new = base.extend(points, quaternions, theta_star=theta)
