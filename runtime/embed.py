@@ -21,17 +21,31 @@ import numpy as np
 from .library import Layout, PfcgenError, meta, robot_dir
 
 TEMPLATE = FsPath(__file__).resolve().parent / "embed_template"
-ROBOT = "delta"  # the robot whose closed loop the folder runs
+DEFAULT_ROBOT = "delta"
+LOOP_FUNCTIONS = ("pfc_init", "pfc_reference", "pfc_step", "plant_step")  # what pfc_loop.c calls
 
 
-def generated_files(robot: str = ROBOT) -> tuple[str, ...]:
+def generated_files(robot: str = DEFAULT_ROBOT) -> tuple[str, ...]:
     return (f"{robot}_functions.c", f"{robot}_functions.h", f"{robot}.h", "pfcgen.h")
 
 TEMPLATE_FILES = ("main.c", "main_m7.c", "startup_m7.c", "mps2_an500.ld", "pfc_loop.c", "pfc_loop.h",
                   "Makefile", "README.md")
-LOG_COLUMNS = ("t", "q0", "q1", "q2", "dq0", "dq1", "dq2", "tau0", "tau1", "tau2", "theta", "eta1", "xi1",
-               "xi3", "eta1_ref", "alpha", "f_meas0", "f_meas1", "f_meas2", "status")
 ANALYSIS_TARGETS = ("host", "aarch64", "m7")
+
+
+def log_columns(m: int, f_size: int, rotation: bool) -> tuple[str, ...]:
+    """The columns of pfc_loop's log (pfc_log_groups in pfc_loop.c) for a robot of m joints."""
+    vec = lambda name, n: tuple(f"{name}{i}" for i in range(n))  # noqa: E731
+    return ("t", *vec("q", m), *vec("dq", m), *vec("tau", m), "theta", "eta1", "xi1", "xi3", "eta1_ref",
+            "alpha", *(("rot_error",) if rotation else ()), *vec("f_meas", f_size), "status")
+
+
+def robot_log_columns(robot: str = DEFAULT_ROBOT) -> tuple[str, ...]:
+    r = meta(robot)["robot"]
+    return log_columns(r["m"], r["f_size"], r["m_r"] > 0)
+
+
+LOG_COLUMNS = log_columns(3, 3, False)  # the DELTA's
 
 
 def c_double(v: float) -> str:
@@ -63,39 +77,81 @@ def _entry_names(lay: Layout) -> list[str]:
     return out
 
 
-def run_inputs(experiment: str = "free-space", cfg: dict | None = None) -> dict:
-    """Every input of the closed loop, from the same Simulation setup as `pfcgen simulate`."""
+# Plant states that the Python loop starts at an entry of the controller's initial state x0
+# (runtime/simulate.py: the DELTA's contact parameter theta_c at theta*_0), when the plant has them.
+PLANT_STATE_FROM_X0 = {"theta_c": "theta_star"}
+
+
+def run_inputs(experiment: str = "free-space", cfg: dict | None = None, robot: str = DEFAULT_ROBOT) -> dict:
+    """Every input of the closed loop, from the same Simulation (or ArmSimulation) setup as
+    `pfcgen simulate --robot ROBOT`."""
     from .simulate import Simulation
 
-    sim = Simulation(cfg or {}, experiment, progress=False)
+    sim = Simulation(cfg or {}, experiment, progress=False, robot=robot)
     c = sim.cfg
     n = int(round(c["simulation"]["duration"] / sim.Ts))
     q0, dq0 = sim.initial_state()
+    f_size = meta(robot)["robot"]["f_size"]
     sensor = c.get("sensor", {})
     noise_std = float(sensor.get("noise", 0.0))
-    noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 3))
-             if noise_std > 0 else None)  # the same draw as Simulation.run
+    noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, f_size))
+             if noise_std > 0 else None)  # the same draw as Simulation.run / ArmSimulation.run
     return {
-        "sim": sim, "experiment": experiment, "steps": n, "Ts": sim.Ts, "q0": q0, "dq0": dq0,
+        "sim": sim, "robot": robot, "experiment": experiment, "steps": n, "Ts": sim.Ts, "q0": q0, "dq0": dq0,
         "p_ctrl": sim.ctrl.p_ctrl, "p_robot": sim.robot.p, "p_plant": sim.p_plant, "p_contact": sim.p_contact,
         "p_ref": sim.reference.input("p_ref").copy(), "path": sim.path.table(), "noise": noise,
     }
 
 
+# size macro (pfcgen.h) and layout of each constant input, by its name in the generated functions
+PARAM_SIZES = {"p_ctrl": ("PFC_P_SIZE", "p_ctrl"), "p_robot": ("PFC_ROBOT_SIZE", "p_robot"),
+               "p_contact": ("PFC_CONTACT_SIZE", "p_contact"), "p_ref": ("PFC_PREF_SIZE", "p_ref")}
+TABLE_SIZES = {"path_knots": ("PFC_NSEG_MAX + 1", lambda n: n + 1), "path_arclen": ("PFC_NSEG_MAX + 1", lambda n: n + 1),
+               "path_coeffs": ("15 * PFC_NSEG_MAX", lambda n: 15 * n), "path_info": ("PFC_PATH_INFO_SIZE", lambda n: 5),
+               "path_quat": ("20 * PFC_NSEG_MAX", lambda n: 20 * n)}
+
+
+def _signal_counts(functions: dict, constants: set) -> tuple[int, int]:
+    """(names, doubles) of the loop's signals: every input and output of the loop's functions
+    that is not run data (f_meas and f_sensor counted apart: an upper bound)."""
+    sizes: dict[str, int] = {}
+    for role in LOOP_FUNCTIONS:
+        f = functions[role]
+        for name, r, c in f["outputs"] + [a for a in f["inputs"] if a[0] not in constants]:
+            sizes[name] = max(sizes.get(name, 0), r * c)
+    return len(sizes), sum(sizes.values())
+
+
 def run_data_sources(inp: dict) -> tuple[str, str]:
-    m = meta()
-    nmax = m["nseg_max"]
-    sizes = {"p_ctrl": ("PFC_P_SIZE", "p_ctrl"), "p_robot": ("PFC_ROBOT_SIZE", "p_robot"),
-             "p_plant": ("PFC_ROBOT_SIZE", "p_robot"), "p_contact": ("PFC_CONTACT_SIZE", "p_contact"),
-             "p_ref": ("PFC_PREF_SIZE", "p_ref")}
-    for key, (_, lay) in sizes.items():
+    robot = inp.get("robot", DEFAULT_ROBOT)
+    m = meta(robot)
+    nmax, r = m["nseg_max"], m["robot"]
+    M, F = r["m"], r["f_size"]
+    funs = m["functions"]
+    missing = [f for f in LOOP_FUNCTIONS if f not in funs]
+    if missing:
+        raise PfcgenError(f"robot {robot} has no {', '.join(missing)}: pfc_loop needs {', '.join(LOOP_FUNCTIONS)}")
+    # constant inputs: (role or None, name in the functions, C array, size macro, values, entry names)
+    consts = [("plant_step", "p_robot", "pfc_run_p_plant", "PFC_ROBOT_SIZE", inp["p_plant"],
+               _entry_names(Layout("p_robot", robot)))]
+    for key, (macro, lay) in PARAM_SIZES.items():
         if len(inp[key]) != m["layouts"][lay]["size"]:
             raise PfcgenError(f"run data {key} has {len(inp[key])} values, the layout {lay} {m['layouts'][lay]['size']}")
-    tables = {"path_knots": ("PFC_NSEG_MAX + 1", nmax + 1), "path_arclen": ("PFC_NSEG_MAX + 1", nmax + 1),
-              "path_coeffs": ("15 * PFC_NSEG_MAX", 15 * nmax), "path_info": ("PFC_PATH_INFO_SIZE", 5)}
-    for key, (_, size) in tables.items():
-        if len(inp["path"][key]) != size:
-            raise PfcgenError(f"path table {key} has {len(inp['path'][key])} values, expected {size}")
+        consts.append((None, key, f"pfc_run_{key}", macro, inp[key], _entry_names(Layout(lay, robot))))
+    for key, values in inp["path"].items():
+        macro, size = TABLE_SIZES[key]
+        if len(values) != size(nmax):
+            raise PfcgenError(f"path table {key} has {len(values)} values, expected {size(nmax)}")
+        consts.append((None, key, f"pfc_run_{key}", macro, values,
+                       _entry_names(Layout("path_info", robot)) if key == "path_info" else None))
+    for role in LOOP_FUNCTIONS:  # every constant has the size its function expects (bound as pfc_loop.c does)
+        for name, r_, c_ in funs[role]["inputs"]:
+            bound = [k for k in consts if k[1] == name and k[0] == role] or [k for k in consts if k[1] == name and k[0] is None]
+            if bound and len(bound[0][4]) != r_ * c_:
+                raise PfcgenError(f"run data {name} has {len(bound[0][4])} values, {role} expects {r_ * c_}")
+    names, doubles = _signal_counts(funs, {c[1] for c in consts})
+    plant_inputs = [a[0] for a in funs["plant_step"]["inputs"]]
+    from_x0 = [(s, x) for s, x in PLANT_STATE_FROM_X0.items() if s in plant_inputs]
     has_noise = inp["noise"] is not None
     h = [
         "/* run_data.h - inputs of one closed-loop run, written by `pfcgen embed`; do not edit. */",
@@ -107,60 +163,87 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
         f"#define PFC_RUN_STEPS {inp['steps']}",
         f"#define PFC_RUN_TS {c_double(inp['Ts'])}  /* {inp['Ts']!r} s */",
         f"#define PFC_RUN_HAS_NOISE {int(has_noise)}",
+        f"#define PFC_RUN_SIGNALS {names}  /* inputs and outputs of {', '.join(LOOP_FUNCTIONS)} that are not run data */",
+        f"#define PFC_RUN_SIGNAL_DOUBLES {doubles}  /* their doubles (an upper bound) */",
         "",
-        "extern const double pfc_run_q0[3];  /* initial drive positions (m) */",
-        "extern const double pfc_run_dq0[3];  /* initial drive velocities (m/s) */",
-        "extern const double pfc_run_p_ctrl[PFC_P_SIZE];  /* controller parameters, layout p_ctrl */",
-        "extern const double pfc_run_p_robot[PFC_ROBOT_SIZE];  /* robot model of the controller (nominal) */",
-        "extern const double pfc_run_p_plant[PFC_ROBOT_SIZE];  /* robot parameters of the simulated plant */",
-        "extern const double pfc_run_p_contact[PFC_CONTACT_SIZE];  /* workpiece and sensor of the plant */",
-        "extern const double pfc_run_p_ref[PFC_PREF_SIZE];  /* reference trajectory eta1^d(t) */",
-        "extern const double pfc_run_path_knots[PFC_NSEG_MAX + 1];",
-        "extern const double pfc_run_path_arclen[PFC_NSEG_MAX + 1];",
-        "extern const double pfc_run_path_coeffs[15 * PFC_NSEG_MAX];",
-        "extern const double pfc_run_path_info[PFC_PATH_INFO_SIZE];",
+        "/* A constant input of the generated functions, by name; role 0: of every function. */",
+        "struct pfc_run_input {",
+        "  const char *role;",
+        "  const char *name;",
+        "  const double *data;",
+        "  long size;",
+        "};",
+        "extern const struct pfc_run_input pfc_run_inputs[];  /* ends with a null name */",
+        "/* A plant state that starts at an entry of the controller's initial state x0. */",
+        "struct pfc_run_state {",
+        "  const char *name;",
+        "  int x_index;",
+        "};",
+        "extern const struct pfc_run_state pfc_run_state_from_x0[];  /* ends with a null name */",
+        "",
+        f"extern const double pfc_run_q0[PFC_M];  /* initial joint positions ({r['units']['q']}) */",
+        f"extern const double pfc_run_dq0[PFC_M];  /* initial joint velocities ({r['units']['dq']}) */",
     ]
+    docs = {"p_ctrl": "controller parameters, layout p_ctrl", "p_robot": "robot model of the controller (nominal)",
+            "p_plant": "robot parameters of the simulated plant", "p_contact": "workpiece and sensor of the plant",
+            "p_ref": "reference trajectory eta1^d(t)"}
+    for _, _, cname, macro, _, _ in consts:
+        key = cname[len("pfc_run_"):]
+        h.append(f"extern const double {cname}[{macro}];" + (f"  /* {docs[key]} */" if key in docs else ""))
     if has_noise:
-        h.append("extern const double pfc_run_f_noise[PFC_RUN_STEPS][3];  /* sensor noise of each step (N) */")
+        h.append("extern const double pfc_run_f_noise[PFC_RUN_STEPS][PFC_F_SIZE];  /* sensor noise of each step */")
     h += ["", "#endif /* PFC_RUN_DATA_H */", ""]
     c = [
-        f"/* run_data.c - inputs of the {inp['experiment']} run ({inp['steps']} steps of {inp['Ts']!r} s), "
-        "written by `pfcgen embed`",
+        f"/* run_data.c - inputs of the {inp['experiment']} run of robot {robot} ({inp['steps']} steps of "
+        f"{inp['Ts']!r} s), written by `pfcgen embed`",
         " * from the same Simulation setup as `pfcgen simulate`; hex floats are exact. Do not edit. */",
         '#include "run_data.h"',
         "",
-        _array("pfc_run_q0", "3", inp["q0"], ["q0[0]", "q0[1]", "q0[2]"]),
-        _array("pfc_run_dq0", "3", inp["dq0"], ["dq0[0]", "dq0[1]", "dq0[2]"]),
+        _array("pfc_run_q0", "PFC_M", inp["q0"], [f"q0[{i}]" for i in range(M)]),
+        _array("pfc_run_dq0", "PFC_M", inp["dq0"], [f"dq0[{i}]" for i in range(M)]),
     ]
-    for key, (macro, lay) in sizes.items():
-        c.append(_array(f"pfc_run_{key}", macro, inp[key], _entry_names(Layout(lay))))
-    for key, (macro, _) in tables.items():
-        names = _entry_names(Layout("path_info")) if key == "path_info" else None
-        c.append(_array(f"pfc_run_{key}", macro, inp["path"][key], names))
+    if len(inp["q0"]) != M or len(inp["dq0"]) != M:
+        raise PfcgenError(f"run data q0, dq0 must have {M} values")
+    for _, _, cname, macro, values, names_ in consts:
+        c.append(_array(cname, macro, values, names_))
+    c.append("const struct pfc_run_input pfc_run_inputs[] = {")
+    for scope, name, cname, macro, _, _ in consts:
+        c.append(f'  {{{f"{chr(34)}{scope}{chr(34)}" if scope else "0"}, "{name}", {cname}, {macro}}},')
+    c += ["  {0, 0, 0, 0}};",
+          "const struct pfc_run_state pfc_run_state_from_x0[] = {",
+          *[f'  {{"{s}", PFC_X_{x.upper()}}},' for s, x in from_x0],
+          "  {0, 0}};"]
     if has_noise:
-        rows = ",\n".join("  {" + ", ".join(c_double(v) for v in r) + "}" for r in inp["noise"])
-        c.append(f"const double pfc_run_f_noise[PFC_RUN_STEPS][3] = {{\n{rows}\n}};")
+        if inp["noise"].shape[1] != F:
+            raise PfcgenError(f"sensor noise must have {F} columns")
+        rows = ",\n".join("  {" + ", ".join(c_double(v) for v in row) + "}" for row in inp["noise"])
+        c.append(f"const double pfc_run_f_noise[PFC_RUN_STEPS][PFC_F_SIZE] = {{\n{rows}\n}};")
     return "\n".join(h), "\n".join(c) + "\n"
 
 
-def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, verbose: bool = True) -> dict:
-    """Write the standalone folder `out`; return the run inputs (with the Simulation in 'sim')."""
-    gen = robot_dir(ROBOT)
-    missing = [f for f in generated_files() if not (gen / f).exists()]
+def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, verbose: bool = True,
+          robot: str = DEFAULT_ROBOT) -> dict:
+    """Write the standalone folder `out` for `robot`; return the run inputs (with the Simulation in 'sim')."""
+    gen = robot_dir(robot)
+    missing = [f for f in generated_files(robot) if not (gen / f).exists()]
     if missing:
-        raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or `pfcgen generate`) first")
-    inp = run_inputs(experiment, cfg)
+        raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or "
+                          f"`pfcgen generate --robot {robot}`) first")
+    inp = run_inputs(experiment, cfg, robot)
+    h, c = run_data_sources(inp)
     out.mkdir(parents=True, exist_ok=True)
-    for f in generated_files():
+    for old in out.glob("*_functions.[ch]"):  # a folder written before for another robot
+        if not old.name.startswith(f"{robot}_"):
+            old.unlink()
+    for f in generated_files(robot):
         shutil.copyfile(gen / f, out / f)
-    (out / "robot.mk").write_text(f"ROBOT = {ROBOT}\n")
+    (out / "robot.mk").write_text(f"ROBOT = {robot}\n")
     for f in TEMPLATE_FILES:
         shutil.copyfile(TEMPLATE / f, out / f)
-    h, c = run_data_sources(inp)
     (out / "run_data.h").write_text(h)
     (out / "run_data.c").write_text(c)
     if verbose:
-        print(f"wrote {out}: {inp['experiment']}, {inp['steps']} steps of {inp['Ts']} s; "
+        print(f"wrote {out}: robot {robot}, {inp['experiment']}, {inp['steps']} steps of {inp['Ts']} s; "
               f"`make -C {out} run` runs it at 1 kHz")
     return inp
 
@@ -176,18 +259,20 @@ def read_log(path: FsPath) -> dict[str, np.ndarray]:
 
 
 def python_log_columns(log: dict) -> dict[str, np.ndarray]:
-    """Simulation.run's log under the CSV's column names."""
+    """Simulation.run's (or ArmSimulation.run's) log under the CSV's column names."""
     out = {"t": log["t"], "theta": log["theta"], "eta1": log["eta1"], "xi1": log["xi1"], "xi3": log["xi3"],
            "eta1_ref": log["eta1_ref"], "alpha": log["alpha"], "status": log["status"].astype(float)}
+    if "rot_error" in log:
+        out["rot_error"] = log["rot_error"]
     for key in ("q", "dq", "tau", "f_meas"):
-        for i in range(3):
+        for i in range(log[key].shape[1]):
             out[f"{key}{i}"] = log[key][:, i]
     return out
 
 
-def max_errors(a: dict, b: dict, n: int | None = None) -> dict[str, float]:
+def max_errors(a: dict, b: dict, n: int | None = None, columns=LOG_COLUMNS) -> dict[str, float]:
     """Largest |a - b| per log column over the first n rows."""
-    return {k: float(np.max(np.abs(a[k][:n] - b[k][:n]))) for k in LOG_COLUMNS}
+    return {k: float(np.max(np.abs(a[k][:n] - b[k][:n]))) for k in columns}
 
 
 _CI_NODE = re.compile(r'node:\s*\{\s*title:\s*"([^"]+)"\s*label:\s*"([^"]*)"')
@@ -313,7 +398,7 @@ def _cmd_embed(args):
     cfg = cfgmod.load(args.config) if args.config else {}
     if args.duration is not None:
         cfg.setdefault("simulation", {})["duration"] = args.duration
-    embed(out, args.experiment, cfg)
+    embed(out, args.experiment, cfg, robot=args.robot)
     return 0
 
 
@@ -321,6 +406,7 @@ def add_parser(sub) -> None:
     e = sub.add_parser("embed", help="write a standalone C folder (generated C, run data, main, Makefile) "
                        "that runs the closed loop at 1 kHz without Python")
     e.add_argument("dir", nargs="?", default="embed", help="output folder (default: embed/)")
+    e.add_argument("--robot", default=DEFAULT_ROBOT, help="a generated robot (default: delta; e.g. ur5)")
     e.add_argument("--experiment", choices=["free-space", "compliance"], default="free-space")
     e.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate)")
     e.add_argument("--duration", type=float, help="simulated time in s (default: the experiment's)")

@@ -3,13 +3,16 @@
 #   make            build ./pfc_loop (host, gcc)         make run       periodic 1 kHz run -> log.csv
 #   make CC=clang   the same with clang                  make run-fast  as fast as possible
 #   make valgrind   memcheck on a short run              make aarch64 / run-aarch64 (qemu-aarch64-static)
-#   make m7 / run-m7   Cortex-M7 bare metal under qemu-system-arm -M mps2-an500 (semihosting)
+#   make m7 / run-m7   Cortex-M7 bare metal under qemu-system-arm -M mps2-an500 (semihosting);
+#                      M7_STEPS=n runs n periods (default 100)
 #   make analysis      objects with -fstack-usage/-fcallgraph-info for host, aarch64, m7 in build/
 include robot.mk  # ROBOT = the robot whose generated C this folder holds (written by pfcgen embed)
 CC       = cc
 OPT      = -O2
 CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off
-LIB_SRC  = $(ROBOT)_functions.c run_data.c pfc_loop.c
+FN       = $(ROBOT)_functions
+LOOP_SRC = run_data.c pfc_loop.c
+LIB_SRC  = $(FN).c $(LOOP_SRC)
 HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h
 STEPS    =
 
@@ -38,17 +41,18 @@ valgrind: pfc_loop
 
 aarch64: pfc_loop.aarch64
 
-pfc_loop.aarch64: main.c $(LIB_SRC) $(HDR)
-	$(AARCH64_CC) $(CSTD) $(OPT) -static main.c $(LIB_SRC) -o $@ -lm
+# The cross targets link the very objects `make analysis` measures (one compile of the generated C each).
+pfc_loop.aarch64: main.c $(LOOP_SRC) $(HDR) build/aarch64/$(FN).o
+	$(AARCH64_CC) $(CSTD) $(OPT) -static main.c $(LOOP_SRC) build/aarch64/$(FN).o -o $@ -lm
 
 run-aarch64: pfc_loop.aarch64
 	$(QEMU_AARCH64) ./pfc_loop.aarch64 --fast -o log_aarch64.csv $(if $(STEPS),-n $(STEPS))
 
 m7: pfc_m7.elf
 
-pfc_m7.elf: main_m7.c startup_m7.c mps2_an500.ld $(LIB_SRC) $(HDR)
-	$(M7_CC) $(CSTD) $(OPT) $(M7_FLAGS) --specs=rdimon.specs -T mps2_an500.ld \
-	  main_m7.c startup_m7.c $(LIB_SRC) -o $@ -lm
+pfc_m7.elf: main_m7.c startup_m7.c mps2_an500.ld $(LOOP_SRC) $(HDR) build/m7/$(FN).o
+	$(M7_CC) $(CSTD) $(OPT) $(M7_FLAGS) $(if $(M7_STEPS),-DPFC_M7_STEPS=$(M7_STEPS)) --specs=rdimon.specs \
+	  -T mps2_an500.ld main_m7.c startup_m7.c $(LOOP_SRC) build/m7/$(FN).o -o $@ -lm
 
 run-m7: pfc_m7.elf
 	$(QEMU_ARM) -M mps2-an500 -nographic -monitor none -serial none \
@@ -59,7 +63,6 @@ run-m7: pfc_m7.elf
 # $(ROBOT)_functions.o (one section per function), .su (frame of every function) and .ci
 # (call graph with frames, to add up the deepest chain below pfc_step).
 ANALYSIS_FLAGS = $(CSTD) $(OPT) -ffunction-sections -fstack-usage -fcallgraph-info=su
-FN = $(ROBOT)_functions
 analysis: build/host/$(FN).o build/aarch64/$(FN).o build/m7/$(FN).o
 
 build/host/$(FN).o: $(FN).c $(FN).h

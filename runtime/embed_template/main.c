@@ -22,14 +22,10 @@
 
 #define NS_PER_S 1000000000LL
 
-enum { C_T, C_Q, C_DQ = C_Q + 3, C_TAU = C_DQ + 3, C_THETA = C_TAU + 3, C_ETA1, C_XI1, C_XI3,
-       C_ETA1_REF, C_ALPHA, C_F_MEAS, C_STATUS = C_F_MEAS + 3, N_COLS };
-static const char CSV_HEADER[] =
-    "k,t,q0,q1,q2,dq0,dq1,dq2,tau0,tau1,tau2,theta,eta1,xi1,xi3,eta1_ref,alpha,f_meas0,f_meas1,f_meas2,"
-    "status,step_ns,plant_ns,wake_late_ns";
+
 
 static struct pfc_loop L;
-static double log_rows[PFC_RUN_STEPS][N_COLS];
+static double log_rows[PFC_RUN_STEPS][PFC_LOG_SIZE];
 static long long step_ns[PFC_RUN_STEPS], plant_ns[PFC_RUN_STEPS], wake_ns[PFC_RUN_STEPS],
     late_ns[PFC_RUN_STEPS], scratch[PFC_RUN_STEPS];
 
@@ -58,38 +54,25 @@ static void print_stats(const char *name, const long long *v, long n, const char
          scratch[n - 1] / 1e3, what);
 }
 
-static void record(long k) {
-  double *r = log_rows[k];
-  int i;
-  r[C_T] = L.t;
-  for (i = 0; i < 3; ++i) {
-    r[C_Q + i] = L.q[i];
-    r[C_DQ + i] = L.dq[i];
-    r[C_TAU + i] = L.tau[i];
-    r[C_F_MEAS + i] = L.f_sensor[i];
-  }
-  r[C_THETA] = L.diag[PFC_DIAG_THETA_STAR];
-  r[C_ETA1] = L.diag[PFC_DIAG_ETA1];
-  r[C_XI1] = L.diag[PFC_DIAG_XI1];
-  r[C_XI3] = L.diag[PFC_DIAG_XI3];
-  r[C_ETA1_REF] = L.eta1_ref[0];
-  r[C_ALPHA] = L.diag[PFC_DIAG_ALPHA];
-  r[C_STATUS] = L.diag[PFC_DIAG_STATUS];
-}
-
 static int write_csv(const char *path, long n) {
   FILE *f = fopen(path, "w");
+  const struct pfc_log_group *g;
   long k;
   int j;
   if (!f) {
     perror(path);
     return 1;
   }
-  fprintf(f, "%s\n", CSV_HEADER);
+  fprintf(f, "k");
+  for (g = pfc_log_groups; g->name; ++g) {
+    if (g->count == 1) fprintf(f, ",%s", g->name);
+    for (j = 0; g->count > 1 && j < g->count; ++j) fprintf(f, ",%s%d", g->name, j);
+  }
+  fprintf(f, ",step_ns,plant_ns,wake_late_ns\n");
   for (k = 0; k < n; ++k) {
     fprintf(f, "%ld", k);
-    for (j = 0; j < N_COLS; ++j) {
-      if (j == C_STATUS)
+    for (j = 0; j < PFC_LOG_SIZE; ++j) {
+      if (j == PFC_LOG_SIZE - 1)  /* status, an integer */
         fprintf(f, ",%ld", (long)log_rows[k][j]);
       else
         fprintf(f, ",%.17g", log_rows[k][j]);
@@ -144,7 +127,8 @@ int main(int argc, char **argv) {
   }
   rc = pfc_loop_init(&L);
   if (rc) {
-    fprintf(stderr, "pfc_loop_init failed (%d), init status %g\n", rc, L.init_status);
+    fprintf(stderr, "pfc_loop_init failed (%d) at %s, init status %g\n", rc, L.error_name ? L.error_name : "-",
+            L.init_status ? L.init_status[0] : 0.0);
     return 1;
   }
 
@@ -165,7 +149,7 @@ int main(int argc, char **argv) {
       return 1;
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);
-    record(k);
+    pfc_loop_record(&L, log_rows[k]);
     if (pfc_loop_plant(&L, k)) {
       fprintf(stderr, "plant step %ld failed\n", k);
       return 1;
@@ -181,7 +165,7 @@ int main(int argc, char **argv) {
   }
 
   if (!quiet) {
-    printf("pfc_loop: %s, %ld steps, Ts = %g s, %s\n", PFC_RUN_EXPERIMENT, n, PFC_RUN_TS,
+    printf("pfc_loop: %s, %s, %ld steps, Ts = %g s, %s\n", PFC_ROBOT_NAME, PFC_RUN_EXPERIMENT, n, PFC_RUN_TS,
            fast ? "--fast (no sleeping)" : "periodic (clock_nanosleep CLOCK_MONOTONIC TIMER_ABSTIME)");
     print_stats("control_step", step_ns, n, "pfc_reference + pfc_step");
     print_stats("plant_step", plant_ns, n, "simulated robot, not part of the controller");

@@ -13,31 +13,28 @@
 #endif
 
 static struct pfc_loop L;
-
-static void row(long k) {
-  int i;
-  printf("%ld,%.17g", k, L.t);
-  for (i = 0; i < 3; ++i) printf(",%.17g", L.q[i]);
-  for (i = 0; i < 3; ++i) printf(",%.17g", L.dq[i]);
-  for (i = 0; i < 3; ++i) printf(",%.17g", L.tau[i]);
-  printf(",%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", L.diag[PFC_DIAG_THETA_STAR], L.diag[PFC_DIAG_ETA1],
-         L.diag[PFC_DIAG_XI1], L.diag[PFC_DIAG_XI3], L.eta1_ref[0], L.diag[PFC_DIAG_ALPHA]);
-  for (i = 0; i < 3; ++i) printf(",%.17g", L.f_sensor[i]);
-  printf(",%ld,0,0,0\n", (long)L.diag[PFC_DIAG_STATUS]);
-}
+static double row[PFC_LOG_SIZE];
 
 int main(void) {
+  const struct pfc_log_group *g;
   long k, n = PFC_M7_STEPS < PFC_RUN_STEPS ? PFC_M7_STEPS : PFC_RUN_STEPS;
-  int rc = pfc_loop_init(&L);
+  int j, rc = pfc_loop_init(&L);
   if (rc) {
-    printf("pfc_loop_init failed (%d)\n", rc);
+    printf("pfc_loop_init failed (%d) at %s\n", rc, L.error_name ? L.error_name : "-");
     return 1;
   }
-  printf("k,t,q0,q1,q2,dq0,dq1,dq2,tau0,tau1,tau2,theta,eta1,xi1,xi3,eta1_ref,alpha,f_meas0,f_meas1,f_meas2,"
-         "status,step_ns,plant_ns,wake_late_ns\n");
+  printf("k");
+  for (g = pfc_log_groups; g->name; ++g) {
+    if (g->count == 1) printf(",%s", g->name);
+    for (j = 0; g->count > 1 && j < g->count; ++j) printf(",%s%d", g->name, j);
+  }
+  printf(",step_ns,plant_ns,wake_late_ns\n");
   for (k = 0; k < n; ++k) {
     if (pfc_loop_control(&L, k)) return 1;
-    row(k);
+    pfc_loop_record(&L, row);
+    printf("%ld", k);
+    for (j = 0; j < PFC_LOG_SIZE - 1; ++j) printf(",%.17g", row[j]);
+    printf(",%ld,0,0,0\n", (long)row[PFC_LOG_SIZE - 1]);
     if (pfc_loop_plant(&L, k)) return 1;
   }
   return 0;

@@ -1,142 +1,269 @@
-/* pfc_loop.c - the closed loop of Simulation.run (runtime/simulate.py) in C. See pfc_loop.h. */
+/* pfc_loop.c - the closed loop of the Python runtime (Simulation.run, ArmSimulation.run) in C,
+ * for any generated robot. See pfc_loop.h for the binding of arguments by name. */
 #include <string.h>
 
 #include "pfc_loop.h"
-#include "run_data.h"
-
-typedef const char *(*pfc_name_fn)(casadi_int);
-
-/* The order of inputs and outputs this file relies on; checked against the generated names. */
-static const char *const STEP_IN[] = {"q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot",
-                                      "path_knots", "path_arclen", "path_coeffs", "path_info"};
-static const char *const STEP_OUT[] = {"tau", "x_next", "diag"};
-static const char *const INIT_IN[] = {"q", "p_ctrl", "path_knots", "path_arclen", "path_coeffs", "path_info"};
-static const char *const INIT_OUT[] = {"x0", "status"};
-static const char *const REF_IN[] = {"t", "p_ref"};
-static const char *const REF_OUT[] = {"eta1_ref", "t_end"};
-static const char *const PLANT_IN[] = {"q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots",
-                                       "path_coeffs", "path_info", "theta_c", "f_sensor", "f_noise", "dt"};
-static const char *const PLANT_OUT[] = {"q_next", "dq_next", "theta_c_next", "f_sensor_next", "f_contact"};
 
 #define COUNT(a) ((casadi_int)(sizeof(a) / sizeof((a)[0])))
+#define NEXT "_next"
 
-static int same_names(pfc_name_fn name, casadi_int n, const char *const *expected, casadi_int n_expected) {
-  casadi_int i;
-  if (n != n_expected) return 0;
-  for (i = 0; i < n; ++i) {
-    const char *s = name(i);
-    if (s == 0 || strcmp(s, expected[i]) != 0) return 0;
+/* Everything the loop needs to know of one generated function, from its generated symbols. */
+struct pfc_fun_info {
+  const char *role;
+  int (*eval)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+  casadi_int (*n_in)(void);
+  casadi_int (*n_out)(void);
+  const char *(*name_in)(casadi_int);
+  const char *(*name_out)(casadi_int);
+  const casadi_int *(*sparsity_in)(casadi_int);
+  const casadi_int *(*sparsity_out)(casadi_int);
+  int (*work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+};
+
+#define FUN_INFO(F) \
+  { #F, F, F##_n_in, F##_n_out, F##_name_in, F##_name_out, F##_sparsity_in, F##_sparsity_out, F##_work }
+static const struct pfc_fun_info FUNS[PFC_LOOP_N_FUN] = {FUN_INFO(pfc_init), FUN_INFO(pfc_reference),
+                                                         FUN_INFO(pfc_step), FUN_INFO(plant_step)};
+
+/* The signals the loop owns, with the sizes it relies on; every other one is sized by its function. */
+struct pfc_own {
+  const char *name;
+  casadi_int size;
+};
+static const struct pfc_own OWN[] = {
+    {"q", PFC_M},        {"dq", PFC_M},           {"f_sensor", PFC_F_SIZE}, {"tau", PFC_M},
+    {"x", PFC_X_SIZE},   {"x_next", PFC_X_SIZE},  {"ref", PFC_REF_SIZE},    {"diag", PFC_DIAG_SIZE},
+    {"x0", PFC_X_SIZE},  {"status", 1},           {"t", 1},                 {"dt", 1},
+    {"f_ext", PFC_F_SIZE}, {"f_noise", PFC_F_SIZE}};
+
+/* Another name of a signal: the controller's measured force is the sensor's reading. */
+static const char *signal_name(const char *name) { return strcmp(name, "f_meas") == 0 ? "f_sensor" : name; }
+
+/* nonzeros of a CasADi sparsity pattern, -1 unless dense ({nrow, ncol, 1} in CasADi's compact form) */
+static casadi_int dense_size(const casadi_int *sp) {
+  if (sp == 0) return -1;
+  if (sp[2] == 1) return sp[0] * sp[1];
+  return sp[2 + sp[1]] == sp[0] * sp[1] ? sp[0] * sp[1] : -1;
+}
+
+static struct pfc_signal *find_signal(struct pfc_loop *L, const char *name) {
+  int i;
+  name = signal_name(name);
+  for (i = 0; i < L->n_signal; ++i)
+    if (strcmp(L->signal[i].name, name) == 0) return &L->signal[i];
+  return 0;
+}
+
+static struct pfc_signal *new_signal(struct pfc_loop *L, const char *name, casadi_int size) {
+  struct pfc_signal *s;
+  if (L->n_signal >= COUNT(L->signal) || L->pool_used + size > COUNT(L->pool)) return 0;
+  s = &L->signal[L->n_signal++];
+  s->name = signal_name(name);
+  s->data = L->pool + L->pool_used;
+  s->size = size;
+  L->pool_used += size;
+  return s;
+}
+
+/* Constant run data for input `name` of function `role`: an entry scoped to the role first. */
+static const struct pfc_run_input *find_run_input(const char *role, const char *name) {
+  const struct pfc_run_input *r, *any = 0;
+  for (r = pfc_run_inputs; r->name; ++r) {
+    if (strcmp(r->name, name) != 0) continue;
+    if (r->role && strcmp(r->role, role) == 0) return r;
+    if (!r->role && !any) any = r;
   }
-  return 1;
+  return any;
 }
 
-static int fits(int (*work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *), casadi_int arg,
-                casadi_int res, casadi_int iw, casadi_int w) {
-  casadi_int a, r, i, ww;
-  if (work(&a, &r, &i, &ww) != 0) return 0;
-  return a <= arg && r <= res && i <= iw && ww <= w;
+static int has_output(const struct pfc_fun_info *f, const char *name) {
+  casadi_int i;
+  size_t n = strlen(name);
+  for (i = 0; i < f->n_out(); ++i) {
+    const char *o = f->name_out(i);
+    if (o && strncmp(o, name, n) == 0 && strcmp(o + n, NEXT) == 0) return 1;
+  }
+  return 0;
 }
 
-#define SIGNATURE_OK(F, IN, OUT) \
-  (same_names(F##_name_in, F##_n_in(), IN, COUNT(IN)) && same_names(F##_name_out, F##_n_out(), OUT, COUNT(OUT)))
-#define WORK_OK(F, P) \
-  fits(F##_work, COUNT(L->P##_arg), COUNT(L->P##_res), COUNT(L->P##_iw), COUNT(L->P##_w))
+static int fail(struct pfc_loop *L, int code, const char *name) {
+  L->error_name = name;
+  return code;
+}
+
+static int bind(struct pfc_loop *L, int which) {
+  const struct pfc_fun_info *f = &FUNS[which];
+  struct pfc_fun *F = &L->fun[which];
+  casadi_int i, sz_arg, sz_res, sz_iw, sz_w;
+  if (f->work(&sz_arg, &sz_res, &sz_iw, &sz_w) != 0) return fail(L, PFC_LOOP_E_WORK, f->role);
+  F->role = f->role;
+  F->eval = f->eval;
+  switch (which) {
+#define WIRE(P)                                                                                        \
+  F->arg = L->P##_arg;                                                                                    \
+  F->res = L->P##_res;                                                                                    \
+  F->carry = L->P##_carry;                                                                                \
+  F->carry_size = L->P##_carry_size;                                                                      \
+  F->iw = L->P##_iw;                                                                                      \
+  F->w = L->P##_w;                                                                                        \
+  if (sz_arg > COUNT(L->P##_arg) || sz_res > COUNT(L->P##_res) || sz_iw > COUNT(L->P##_iw) ||            \
+      sz_w > COUNT(L->P##_w))                                                                             \
+    return fail(L, PFC_LOOP_E_WORK, f->role);                                                             \
+  break;
+    case PFC_LOOP_INIT: WIRE(init)
+    case PFC_LOOP_REFERENCE: WIRE(ref)
+    case PFC_LOOP_STEP: WIRE(step)
+    default: WIRE(plant)
+#undef WIRE
+  }
+  for (i = 0; i < f->n_in(); ++i) {
+    const char *name = f->name_in(i);
+    casadi_int n = dense_size(f->sparsity_in(i));
+    const struct pfc_run_input *r;
+    struct pfc_signal *s;
+    if (name == 0 || n < 0) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+    if ((r = find_run_input(f->role, name)) != 0) {
+      if (r->size != n) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+      F->arg[i] = r->data;
+      continue;
+    }
+    s = find_signal(L, name);
+    if (s == 0 && has_output(f, name) && (s = new_signal(L, name, n)) == 0) return fail(L, PFC_LOOP_E_POOL, name);
+    if (s == 0) return fail(L, PFC_LOOP_E_UNBOUND, name);
+    if (s->size != n) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+    F->arg[i] = s->data;
+  }
+  for (i = 0; i < f->n_out(); ++i) {
+    const char *name = f->name_out(i);
+    casadi_int n = dense_size(f->sparsity_out(i));
+    struct pfc_signal *s;
+    size_t len;
+    if (name == 0 || n < 0) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+    s = find_signal(L, name);
+    if (s == 0 && (s = new_signal(L, name, n)) == 0) return fail(L, PFC_LOOP_E_POOL, name);
+    if (s->size != n) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+    F->res[i] = s->data;
+    F->carry[i] = 0;
+    F->carry_size[i] = 0;
+    len = strlen(name);
+    if (len > strlen(NEXT) && strcmp(name + len - strlen(NEXT), NEXT) == 0) {
+      /* "<state>_next" -> "<state>": the state this function carries to its next call */
+      casadi_int j;
+      for (j = 0; j < f->n_in(); ++j) {
+        const char *in = f->name_in(j);
+        if (strlen(in) == len - strlen(NEXT) && strncmp(in, name, len - strlen(NEXT)) == 0) {
+          struct pfc_signal *dst = find_signal(L, in);
+          if (dst == 0 || dst->size != n) return fail(L, PFC_LOOP_E_SIGNATURE, name);
+          F->carry[i] = dst->data;
+          F->carry_size[i] = n;
+        }
+      }
+    }
+  }
+  return 0;
+}
+
+static int call(struct pfc_loop *L, int which) {
+  struct pfc_fun *F = &L->fun[which];
+  casadi_int i, n_out = FUNS[which].n_out();
+  if (F->eval(F->arg, F->res, F->iw, F->w, 0) != 0) return PFC_LOOP_E_CALL;
+  for (i = 0; i < n_out; ++i)
+    if (F->carry[i]) memcpy(F->carry[i], F->res[i], (size_t)F->carry_size[i] * sizeof(double));
+  return 0;
+}
+
+static double *signal_data(struct pfc_loop *L, const char *name) {
+  struct pfc_signal *s = find_signal(L, name);
+  return s ? s->data : 0;
+}
 
 int pfc_loop_init(struct pfc_loop *L) {
-  int i;
-  if (!SIGNATURE_OK(pfc_step, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
-      !SIGNATURE_OK(pfc_reference, REF_IN, REF_OUT) || !SIGNATURE_OK(plant_step, PLANT_IN, PLANT_OUT))
-    return PFC_LOOP_E_SIGNATURE;
-  if (!WORK_OK(pfc_step, step) || !WORK_OK(pfc_init, init) || !WORK_OK(pfc_reference, ref) ||
-      !WORK_OK(plant_step, plant))
-    return PFC_LOOP_E_WORK;
-
+  int i, rc;
+  const struct pfc_run_state *st;
+  struct pfc_signal *s;
   memset(L, 0, sizeof *L);
-  L->step_arg[0] = L->q;
-  L->step_arg[1] = L->dq;
-  L->step_arg[2] = L->f_sensor;
-  L->step_arg[3] = L->x;
-  L->step_arg[4] = L->ref;
-  L->step_arg[5] = pfc_run_p_ctrl;
-  L->step_arg[6] = pfc_run_p_robot;
-  L->step_arg[7] = pfc_run_path_knots;
-  L->step_arg[8] = pfc_run_path_arclen;
-  L->step_arg[9] = pfc_run_path_coeffs;
-  L->step_arg[10] = pfc_run_path_info;
-  L->step_res[0] = L->tau;
-  L->step_res[1] = L->x_next;
-  L->step_res[2] = L->diag;
+  for (i = 0; i < (int)COUNT(OWN); ++i)
+    if (new_signal(L, OWN[i].name, OWN[i].size) == 0) return fail(L, PFC_LOOP_E_POOL, OWN[i].name);
+  for (i = 0; i < PFC_LOOP_N_FUN; ++i)
+    if ((rc = bind(L, i)) != 0) return rc;
+  L->q = signal_data(L, "q");
+  L->dq = signal_data(L, "dq");
+  L->f_sensor = signal_data(L, "f_sensor");
+  L->tau = signal_data(L, "tau");
+  L->x = signal_data(L, "x");
+  L->ref = signal_data(L, "ref");
+  L->diag = signal_data(L, "diag");
+  L->x0 = signal_data(L, "x0");
+  L->init_status = signal_data(L, "status");
+  L->t = signal_data(L, "t");
+  L->dt = signal_data(L, "dt");
+  L->f_ext = signal_data(L, "f_ext");
+  L->f_noise = signal_data(L, "f_noise");
+  /* eta1^d and its derivatives fill the reference's first entries, as in the Python loop */
+  if ((s = find_signal(L, "eta1_ref")) == 0) return fail(L, PFC_LOOP_E_UNBOUND, "eta1_ref");
+  if (PFC_REF_ETA1 + s->size > PFC_REF_SIZE) return fail(L, PFC_LOOP_E_SIGNATURE, "eta1_ref");
+  L->eta1_ref = s->data;
+  L->eta1_ref_size = s->size;
 
-  L->init_arg[0] = L->q;
-  L->init_arg[1] = pfc_run_p_ctrl;
-  L->init_arg[2] = pfc_run_path_knots;
-  L->init_arg[3] = pfc_run_path_arclen;
-  L->init_arg[4] = pfc_run_path_coeffs;
-  L->init_arg[5] = pfc_run_path_info;
-  L->init_res[0] = L->x0;
-  L->init_res[1] = &L->init_status;
-
-  L->ref_arg[0] = &L->t;
-  L->ref_arg[1] = pfc_run_p_ref;
-  L->ref_res[0] = L->eta1_ref;
-  L->ref_res[1] = &L->t_end;
-
-  L->plant_arg[0] = L->q;
-  L->plant_arg[1] = L->dq;
-  L->plant_arg[2] = L->tau;
-  L->plant_arg[3] = L->f_ext;
-  L->plant_arg[4] = pfc_run_p_plant;
-  L->plant_arg[5] = pfc_run_p_contact;
-  L->plant_arg[6] = pfc_run_path_knots;
-  L->plant_arg[7] = pfc_run_path_coeffs;
-  L->plant_arg[8] = pfc_run_path_info;
-  L->plant_arg[9] = &L->theta_c;
-  L->plant_arg[10] = L->f_sensor;
-  L->plant_arg[11] = L->f_noise;
-  L->plant_arg[12] = &L->dt;
-  L->plant_res[0] = L->q_next;
-  L->plant_res[1] = L->dq_next;
-  L->plant_res[2] = &L->theta_c_next;
-  L->plant_res[3] = L->f_sensor_next;
-  L->plant_res[4] = L->f_contact;
-
-  for (i = 0; i < 3; ++i) {
+  for (i = 0; i < PFC_M; ++i) {
     L->q[i] = pfc_run_q0[i];
     L->dq[i] = pfc_run_dq0[i];
   }
-  L->dt = PFC_RUN_TS;
+  L->dt[0] = PFC_RUN_TS;
   /* global initialisation (V-B 1) at q0, as Controller.reset */
-  if (pfc_init(L->init_arg, L->init_res, L->init_iw, L->init_w, 0) != 0) return PFC_LOOP_E_CALL;
-  if (L->init_status != 0.0) return PFC_LOOP_E_INIT;
-  memcpy(L->x, L->x0, sizeof L->x);
-  L->theta_c = L->x0[PFC_X_THETA_STAR];  /* the plant's contact parameter starts at theta*_0 */
+  if (call(L, PFC_LOOP_INIT) != 0) return PFC_LOOP_E_CALL;
+  if (L->init_status[0] != 0.0) return PFC_LOOP_E_INIT;
+  memcpy(L->x, L->x0, PFC_X_SIZE * sizeof(double));
+  for (st = pfc_run_state_from_x0; st->name; ++st) {  /* e.g. the DELTA's contact parameter at theta*_0 */
+    if ((s = find_signal(L, st->name)) == 0 || s->size != 1) return fail(L, PFC_LOOP_E_UNBOUND, st->name);
+    s->data[0] = L->x0[st->x_index];
+  }
   return 0;
 }
 
 int pfc_loop_control(struct pfc_loop *L, long k) {
-  L->t = (double)k * PFC_RUN_TS;
-  if (pfc_reference(L->ref_arg, L->ref_res, L->ref_iw, L->ref_w, 0) != 0) return PFC_LOOP_E_CALL;
-  L->ref[PFC_REF_ETA1] = L->eta1_ref[0];
-  L->ref[PFC_REF_DETA1] = L->eta1_ref[1];
-  L->ref[PFC_REF_DDETA1] = L->eta1_ref[2];
-  if (pfc_step(L->step_arg, L->step_res, L->step_iw, L->step_w, 0) != 0) return PFC_LOOP_E_CALL;
-  memcpy(L->x, L->x_next, sizeof L->x);
-  return 0;
+  casadi_int i;
+  L->t[0] = (double)k * PFC_RUN_TS;
+  if (call(L, PFC_LOOP_REFERENCE) != 0) return PFC_LOOP_E_CALL;
+  for (i = 0; i < L->eta1_ref_size; ++i) L->ref[PFC_REF_ETA1 + i] = L->eta1_ref[i];
+  return call(L, PFC_LOOP_STEP);  /* then x = x_next */
 }
 
 int pfc_loop_plant(struct pfc_loop *L, long k) {
-  int i;
 #if PFC_RUN_HAS_NOISE
-  for (i = 0; i < 3; ++i) L->f_noise[i] = pfc_run_f_noise[k][i];
+  int i;
+  for (i = 0; i < PFC_F_SIZE; ++i) L->f_noise[i] = pfc_run_f_noise[k][i];
 #else
   (void)k;
 #endif
-  if (plant_step(L->plant_arg, L->plant_res, L->plant_iw, L->plant_w, 0) != 0) return PFC_LOOP_E_CALL;
-  for (i = 0; i < 3; ++i) {
-    L->q[i] = L->q_next[i];
-    L->dq[i] = L->dq_next[i];
-    L->f_sensor[i] = L->f_sensor_next[i];
-  }
-  L->theta_c = L->theta_c_next;
-  return 0;
+  return call(L, PFC_LOOP_PLANT);  /* then q, dq, f_sensor, ... = their "_next" */
+}
+
+/* -- the log ------------------------------------------------------------------------------------ */
+
+const struct pfc_log_group pfc_log_groups[] = {
+    {"t", 1},   {"q", PFC_M},     {"dq", PFC_M},         {"tau", PFC_M},    {"theta", 1},
+    {"eta1", 1}, {"xi1", 1},      {"xi3", 1},            {"eta1_ref", 1},   {"alpha", 1},
+#ifdef PFC_DIAG_ROT_ERROR
+    {"rot_error", 1},
+#endif
+    {"f_meas", PFC_F_SIZE}, {"status", 1}, {0, 0}};
+
+void pfc_loop_record(const struct pfc_loop *L, double *row) {
+  int i;
+  *row++ = L->t[0];
+  for (i = 0; i < PFC_M; ++i) *row++ = L->q[i];
+  for (i = 0; i < PFC_M; ++i) *row++ = L->dq[i];
+  for (i = 0; i < PFC_M; ++i) *row++ = L->tau[i];
+  *row++ = L->diag[PFC_DIAG_THETA_STAR];
+  *row++ = L->diag[PFC_DIAG_ETA1];
+  *row++ = L->diag[PFC_DIAG_XI1];
+  *row++ = L->diag[PFC_DIAG_XI3];
+  *row++ = L->eta1_ref[0];
+  *row++ = L->diag[PFC_DIAG_ALPHA];
+#ifdef PFC_DIAG_ROT_ERROR
+  *row++ = L->diag[PFC_DIAG_ROT_ERROR];
+#endif
+  for (i = 0; i < PFC_F_SIZE; ++i) *row++ = L->f_sensor[i];
+  *row = L->diag[PFC_DIAG_STATUS];
 }

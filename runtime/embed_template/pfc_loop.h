@@ -1,60 +1,114 @@
 /* pfc_loop.h - one closed-loop period of the pfcgen example: reference, controller, plant.
  *
- * Portable C99, no OS calls, no allocation: every buffer of the four generated functions
- * lives in struct pfc_loop (declare it static). Sizes come from the CasADi header
- * (F_SZ_ARG, F_SZ_RES, F_SZ_IW, F_SZ_W). The run's inputs come from run_data.h.
+ * Portable C99, no OS calls, no allocation, nothing robot-specific: the loop knows the four
+ * generated functions by their roles (pfc_init, pfc_reference, pfc_step, plant_step, through
+ * pfcgen.h) and binds every input and output by its CasADi name at init:
+ *   - run data (run_data.h, pfc_run_inputs): constant inputs such as p_ctrl, p_robot, the path
+ *     tables; an entry may be scoped to one function (the plant's p_robot is the simulated robot);
+ *   - the loop's signals (q, dq, f_sensor, tau, x, ref, diag, ...), sized from the PFC_* macros;
+ *     the controller's measured force f_meas is the sensor's reading f_sensor;
+ *   - any other output, and any input that has an output "<name>_next" (a state the function
+ *     carries, e.g. the plant's contact parameter), gets a zeroed slice of a static pool.
+ * An input bound to none of these is an error (PFC_LOOP_E_UNBOUND, name in L->error_name).
+ * After every call the outputs "<name>_next" are copied into "<name>" (x_next -> x for the
+ * controller; q_next -> q, dq_next -> dq, f_sensor_next -> f_sensor, ... for the plant).
+ * Every buffer lives in struct pfc_loop (declare it static); the CasADi work arrays are sized
+ * from the generated F_SZ_ARG, F_SZ_RES, F_SZ_IW, F_SZ_W.
  */
 #ifndef PFC_LOOP_H
 #define PFC_LOOP_H
 #include "pfcgen.h"
+#include "run_data.h"
 
 /* CasADi allows a size of 0; C99 does not allow an array of length 0. */
 #define PFC_BUF(n) ((n) > 0 ? (n) : 1)
 
+/* The loop's functions, in the order they are bound (pfc_init first: it sees q before the step). */
+enum { PFC_LOOP_INIT, PFC_LOOP_REFERENCE, PFC_LOOP_STEP, PFC_LOOP_PLANT, PFC_LOOP_N_FUN };
+
+/* A named buffer of the loop (a signal) and a bound generated function. */
+struct pfc_signal {
+  const char *name;
+  double *data;
+  casadi_int size;
+};
+
+struct pfc_fun {
+  const char *role;
+  int (*eval)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+  const double **arg;
+  double **res;
+  double **carry;          /* carry[i]: where output i ("<name>_next") is copied after a call, or 0 */
+  casadi_int *carry_size;
+  casadi_int *iw;
+  double *w;
+};
+
 struct pfc_loop {
-  /* controller (pfc_step) inputs and outputs, in the header's order */
-  double q[3], dq[3], f_sensor[3], x[PFC_X_SIZE], ref[PFC_REF_SIZE];
-  double tau[3], x_next[PFC_X_SIZE], diag[PFC_DIAG_SIZE];
-  /* initialisation (pfc_init) */
-  double x0[PFC_X_SIZE], init_status;
-  /* reference (pfc_reference) */
-  double t, eta1_ref[3], t_end;
-  /* plant (plant_step) */
-  double f_ext[3], theta_c, f_noise[3], dt;
-  double q_next[3], dq_next[3], theta_c_next, f_sensor_next[3], f_contact[3];
-  /* CasADi argument, result and work arrays, sized once from the generated header */
-  const double *step_arg[PFC_BUF(pfc_step_SZ_ARG)];
-  double *step_res[PFC_BUF(pfc_step_SZ_RES)];
-  casadi_int step_iw[PFC_BUF(pfc_step_SZ_IW)];
-  double step_w[PFC_BUF(pfc_step_SZ_W)];
+  /* the signals the loop reads or writes itself (pointers into pool, bound by name) */
+  double *q, *dq, *f_sensor, *tau, *x, *ref, *diag;  /* measurements, controller in/out */
+  double *x0, *init_status;                          /* pfc_init */
+  double *t, *eta1_ref;                              /* pfc_reference */
+  double *f_ext, *f_noise, *dt;                      /* plant inputs set by the loop */
+  casadi_int eta1_ref_size;
+  struct pfc_fun fun[PFC_LOOP_N_FUN];
+  struct pfc_signal signal[PFC_RUN_SIGNALS];
+  int n_signal;
+  casadi_int pool_used;
+  const char *error_name;  /* the input or output an init error is about */
+  double pool[PFC_RUN_SIGNAL_DOUBLES];
+  /* CasADi argument, result and work arrays of each function, sized from the generated header */
   const double *init_arg[PFC_BUF(pfc_init_SZ_ARG)];
-  double *init_res[PFC_BUF(pfc_init_SZ_RES)];
-  casadi_int init_iw[PFC_BUF(pfc_init_SZ_IW)];
+  double *init_res[PFC_BUF(pfc_init_SZ_RES)], *init_carry[PFC_BUF(pfc_init_SZ_RES)];
+  casadi_int init_carry_size[PFC_BUF(pfc_init_SZ_RES)], init_iw[PFC_BUF(pfc_init_SZ_IW)];
   double init_w[PFC_BUF(pfc_init_SZ_W)];
   const double *ref_arg[PFC_BUF(pfc_reference_SZ_ARG)];
-  double *ref_res[PFC_BUF(pfc_reference_SZ_RES)];
-  casadi_int ref_iw[PFC_BUF(pfc_reference_SZ_IW)];
+  double *ref_res[PFC_BUF(pfc_reference_SZ_RES)], *ref_carry[PFC_BUF(pfc_reference_SZ_RES)];
+  casadi_int ref_carry_size[PFC_BUF(pfc_reference_SZ_RES)], ref_iw[PFC_BUF(pfc_reference_SZ_IW)];
   double ref_w[PFC_BUF(pfc_reference_SZ_W)];
+  const double *step_arg[PFC_BUF(pfc_step_SZ_ARG)];
+  double *step_res[PFC_BUF(pfc_step_SZ_RES)], *step_carry[PFC_BUF(pfc_step_SZ_RES)];
+  casadi_int step_carry_size[PFC_BUF(pfc_step_SZ_RES)], step_iw[PFC_BUF(pfc_step_SZ_IW)];
+  double step_w[PFC_BUF(pfc_step_SZ_W)];
   const double *plant_arg[PFC_BUF(plant_step_SZ_ARG)];
-  double *plant_res[PFC_BUF(plant_step_SZ_RES)];
-  casadi_int plant_iw[PFC_BUF(plant_step_SZ_IW)];
+  double *plant_res[PFC_BUF(plant_step_SZ_RES)], *plant_carry[PFC_BUF(plant_step_SZ_RES)];
+  casadi_int plant_carry_size[PFC_BUF(plant_step_SZ_RES)], plant_iw[PFC_BUF(plant_step_SZ_IW)];
   double plant_w[PFC_BUF(plant_step_SZ_W)];
 };
 
 /* Error codes of pfc_loop_init / pfc_loop_step (0 is success). */
-#define PFC_LOOP_E_SIGNATURE 1  /* a generated function's inputs/outputs differ from what this file expects */
+#define PFC_LOOP_E_SIGNATURE 1  /* an argument is not dense or its size differs from its buffer's */
 #define PFC_LOOP_E_WORK 2       /* F_work reports larger buffers than F_SZ_* */
 #define PFC_LOOP_E_INIT 3       /* pfc_init reported a nonzero status (see L->init_status) */
 #define PFC_LOOP_E_CALL 4       /* a generated function returned nonzero */
+#define PFC_LOOP_E_UNBOUND 5    /* an input has no run data, no loop signal and is no carried state */
+#define PFC_LOOP_E_POOL 6       /* the signals need more than PFC_RUN_SIGNAL_DOUBLES / PFC_RUN_SIGNALS */
 
-/* Wire the buffers, check the generated signatures, load run_data (q0, dq0, parameters,
- * path table) and initialise the controller state with pfc_init (V-B 1). */
+/* Bind every argument by name, check sizes, load run_data (q0, dq0, Ts) and initialise the
+ * controller state with pfc_init (V-B 1); plant states listed in pfc_run_state_from_x0 start at
+ * their entry of x0. */
 int pfc_loop_init(struct pfc_loop *L);
 
-/* Period k: t = k Ts; eta1_ref = pfc_reference(t); tau = pfc_step(q, dq, f_sensor, x, ref);
+/* Period k: t = k Ts; eta1_ref = pfc_reference(t); tau = pfc_step(q, dq, f_sensor, x, ref, ...);
  * x = x_next; then the plant over one period (zero-order hold on tau). Afterwards L->tau,
  * L->diag hold step k's output and L->q, L->dq, L->f_sensor the measurements of step k + 1. */
 int pfc_loop_control(struct pfc_loop *L, long k);
 int pfc_loop_plant(struct pfc_loop *L, long k);
+
+/* The log: one row per period, columns in groups of 1, PFC_M or PFC_F_SIZE values (a group of
+ * n > 1 values named "q" is written as q0 .. q{n-1}); the table ends with a null name. */
+struct pfc_log_group {
+  const char *name;
+  int count;
+};
+extern const struct pfc_log_group pfc_log_groups[];
+#ifdef PFC_DIAG_ROT_ERROR
+#define PFC_LOG_ROT 1  /* robots with an orientation output log its error angle too */
+#else
+#define PFC_LOG_ROT 0
+#endif
+#define PFC_LOG_SIZE (3 * PFC_M + PFC_F_SIZE + PFC_LOG_ROT + 8)
+/* row[0 .. PFC_LOG_SIZE - 1] = the log row of the period whose control step just ran */
+void pfc_loop_record(const struct pfc_loop *L, double *row);
 
 #endif /* PFC_LOOP_H */
