@@ -1,8 +1,10 @@
-"""`pfcgen embed`: the standalone C folder runs the same closed loop as the Python runtime, on the
-host (gcc, clang), on aarch64 under qemu-aarch64 and on a Cortex-M7 under qemu-system-arm, and
-is memcheck-clean. Timings are printed by the loop but never asserted here."""
+"""`pfcgen embed --robot ROBOT`: the standalone C folder runs the same closed loop as the Python
+runtime (Simulation for the DELTA, ArmSimulation for the UR5), on the host (gcc, clang), on aarch64
+under qemu-aarch64 and on a Cortex-M7 under qemu-system-arm, and is memcheck-clean; its loop core
+is the same file for every robot. Timings are printed by the loop but never asserted here."""
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -11,9 +13,12 @@ import numpy as np
 import pytest
 
 from pfcgen.runtime import embed
+from pfcgen.runtime.library import generated_robots
 from pfcgen.runtime.simulate import Simulation
 
-EXPERIMENT = "free-space"  # the whole 4.5 s run: rest, acceleration, the motion, rest
+EXPERIMENT = "free-space"  # the whole run: rest, acceleration, the motion, rest (DELTA 4.5 s, UR5 5.5 s)
+ROBOTS = ("delta", "ur5")
+FINAL_ETA1 = {"delta": 0.31, "ur5": 0.40}  # the reference's end (runtime/simulate.py, simulate_arm.py)
 
 
 def need(*tools):
@@ -33,15 +38,23 @@ def make(folder, *targets, timeout=600, **var):
 def close(a, b, rtol):
     """max over log columns of |a - b| / max(1, |b|)."""
     n = min(len(a["t"]), len(b["t"]))
-    return max(float(np.max(np.abs(a[k][:n] - b[k][:n]) / np.maximum(1.0, np.abs(b[k][:n]))))
-               for k in embed.LOG_COLUMNS) <= rtol
+    cols = [k for k in a if k not in ("k", "step_ns", "plant_ns", "wake_late_ns")]
+    assert set(cols) <= set(b), set(cols) - set(b)
+    return max(float(np.max(np.abs(a[k][:n] - b[k][:n]) / np.maximum(1.0, np.abs(b[k][:n])))) for k in cols) <= rtol
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request):
+    if request.param not in generated_robots():
+        pytest.skip(f"robot {request.param} not generated (make generate ROBOTS=\"{' '.join(ROBOTS)}\")")
+    return request.param
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory):
+def folder(tmp_path_factory, robot):
     need("gcc", "make")
-    out = tmp_path_factory.mktemp("embed")
-    embed.embed(out, EXPERIMENT, verbose=False)
+    out = tmp_path_factory.mktemp(f"embed_{robot}")
+    embed.embed(out, EXPERIMENT, verbose=False, robot=robot)
     make(out, "pfc_loop", CC="gcc")
     return out
 
@@ -49,20 +62,20 @@ def folder(tmp_path_factory):
 @pytest.fixture(scope="module")
 def host_log(folder):
     r = subprocess.run([str(folder / "pfc_loop"), "--fast", "-o", "log.csv"], cwd=folder, capture_output=True,
-                       text=True, timeout=120)
+                       text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     return embed.read_log(folder / "log.csv")
 
 
 @pytest.fixture(scope="module")
-def python_log():
-    return embed.python_log_columns(Simulation({}, EXPERIMENT, progress=False).run())
+def python_log(robot):
+    return embed.python_log_columns(Simulation({}, EXPERIMENT, progress=False, robot=robot).run())
 
 
-def test_embed_folder_is_standalone_c(folder):
+def test_embed_folder_is_standalone_c(folder, robot):
     names = {p.name for p in folder.iterdir()}
-    assert {"delta_functions.c", "delta_functions.h", "delta.h", "pfcgen.h", "robot.mk", "run_data.c", "run_data.h", "pfc_loop.c",
-            "main.c", "Makefile"} <= names
+    assert {f"{robot}_functions.c", f"{robot}_functions.h", f"{robot}.h", "pfcgen.h", "robot.mk", "run_data.c",
+            "run_data.h", "pfc_loop.c", "main.c", "Makefile"} <= names
     assert not [n for n in names if n.endswith((".py", ".npz", ".so"))]
     recipes = [ln for ln in (folder / "Makefile").read_text().splitlines() if ln.startswith("\t")]
     assert recipes and not [ln for ln in recipes if "python" in ln or ".py" in ln or "pfcgen " in ln]
@@ -75,12 +88,23 @@ def test_run_data_literals_are_exact(rng):
         assert float.fromhex(lit) == v and np.signbit(float.fromhex(lit)) == np.signbit(v), (v, lit)
 
 
-def test_c_loop_matches_python_runtime(host_log, python_log):
-    assert len(host_log["t"]) == len(python_log["t"]) == 4500
+def test_log_columns_are_sized_by_the_robot(host_log, robot):
+    assert tuple(k for k in host_log if k not in ("k", "step_ns", "plant_ns", "wake_late_ns")) == \
+        embed.robot_log_columns(robot)
+    m = {"delta": 3, "ur5": 6}[robot]
+    assert f"q{m - 1}" in host_log and f"q{m}" not in host_log and f"f_meas{m - 1}" in host_log
+    assert ("rot_error" in host_log) == (robot == "ur5")
+
+
+def test_c_loop_matches_python_runtime(host_log, python_log, robot):
+    assert len(host_log["t"]) == len(python_log["t"]) == {"delta": 4500, "ur5": 5500}[robot]
     assert np.all(host_log["status"] == python_log["status"])
-    assert close(host_log, python_log, 1e-9), embed.max_errors(host_log, python_log)
+    assert close(host_log, python_log, 1e-9), embed.max_errors(host_log, python_log,
+                                                               columns=embed.robot_log_columns(robot))
     # and the run did what it should: eta1 went from rest to rest at the end of the reference
-    assert abs(host_log["eta1"][-1] - 0.31) < 1e-6
+    assert abs(host_log["eta1"][-1] - FINAL_ETA1[robot]) < 1e-6
+    if robot == "ur5":  # started 10 degrees off, the orientation error has converged
+        assert python_log["rot_error"][0] > np.radians(9.0) and host_log["rot_error"][-1] < 1e-6
 
 
 def test_periodic_loop_reproduces_fast_loop(folder, host_log):
@@ -91,14 +115,44 @@ def test_periodic_loop_reproduces_fast_loop(folder, host_log):
         assert key in r.stdout, r.stdout
     log = embed.read_log(folder / "periodic.csv")
     assert len(log["t"]) == 50
-    assert all(np.array_equal(log[k], host_log[k][:50]) for k in embed.LOG_COLUMNS)
+    assert all(np.array_equal(log[k], host_log[k][:50]) for k in embed.robot_log_columns(_folder_robot(folder)))
 
 
-def test_cli_writes_folder_of_given_duration(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "pfcgen.runtime.cli", "embed", str(tmp_path / "e"), "--duration", "0.25"],
-                       capture_output=True, text=True, timeout=120)
+def _folder_robot(folder):
+    return re.search(r"ROBOT = (\w+)", (folder / "robot.mk").read_text()).group(1)
+
+
+def test_cli_writes_folder_of_given_duration(tmp_path, robot):
+    r = subprocess.run([sys.executable, "-m", "pfcgen.runtime.cli", "embed", str(tmp_path / "e"), "--duration", "0.25",
+                        "--robot", robot], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "#define PFC_RUN_STEPS 250\n" in (tmp_path / "e" / "run_data.h").read_text()
+    assert (tmp_path / "e" / "robot.mk").read_text() == f"ROBOT = {robot}\n"
+
+
+def test_loop_core_is_the_same_for_every_robot_and_free_of_robot_literals():
+    """pfc_loop.c/.h know no joint count, force size or plant signature: every size is a PFC_*
+    macro or comes from the generated function, every argument is bound by its name."""
+    for name in ("pfc_loop.c", "pfc_loop.h"):
+        code = re.sub(r"/\*.*?\*/", "", (embed.TEMPLATE / name).read_text(), flags=re.S)  # no comments
+        for word in ("theta_c", "path_", "p_robot", "p_plant", "p_contact", "delta", "ur5", "DELTA", "UR5"):
+            assert word not in code, f"{name} names {word}"
+        code = re.sub(r'"(?:[^"\\]|\\.)*"', '""', code)  # no strings
+        code = "\n".join(ln for ln in code.splitlines() if not ln.lstrip().startswith("#define PFC_LOOP_E_"))
+        literals = {int(v) for v in re.findall(r"(?<![\w.])(\d+)(?![\w.])", code)}
+        assert literals <= {0, 1}, f"{name}: integer literals {sorted(literals - {0, 1})}"
+
+
+def test_init_names_an_unbound_input(folder, tmp_path):
+    """A constant input missing from the run data is an error naming it, not a silent zero."""
+    other = tmp_path / "unbound"
+    shutil.copytree(folder, other, ignore=shutil.ignore_patterns("pfc_loop", "*.csv", "build", "*.aarch64", "*.elf"))
+    c = (other / "run_data.c").read_text()
+    (other / "run_data.c").write_text(c.replace('{0, "p_ctrl", pfc_run_p_ctrl', '{0, "p_ctrl_renamed", pfc_run_p_ctrl'))
+    make(other, "pfc_loop", CC="gcc")
+    r = subprocess.run([str(other / "pfc_loop"), "--fast", "-q", "-n", "1", "-o", "x.csv"], cwd=other,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "pfc_loop_init failed (5) at p_ctrl" in r.stderr, r.stderr
 
 
 def test_clang_build_matches_gcc(folder, host_log, tmp_path):
@@ -106,7 +160,7 @@ def test_clang_build_matches_gcc(folder, host_log, tmp_path):
     other = tmp_path / "clang"
     shutil.copytree(folder, other, ignore=shutil.ignore_patterns("pfc_loop", "*.csv", "build"))
     make(other, "pfc_loop", CC="clang")
-    subprocess.run([str(other / "pfc_loop"), "--fast", "-q", "-o", "log.csv"], cwd=other, check=True, timeout=120)
+    subprocess.run([str(other / "pfc_loop"), "--fast", "-q", "-o", "log.csv"], cwd=other, check=True, timeout=300)
     assert close(embed.read_log(other / "log.csv"), host_log, 1e-12)
 
 
@@ -138,9 +192,9 @@ def test_cortex_m7_under_qemu_matches_host(folder, host_log):
 
 
 @pytest.mark.parametrize("target,tools", [("host", ("gcc",)), ("m7", ("arm-none-eabi-gcc", "arm-none-eabi-nm"))])
-def test_step_stack_use_is_static_and_bounded(folder, target, tools):
+def test_step_stack_use_is_static_and_bounded(folder, robot, target, tools):
     need(*tools)
-    make(folder, f"build/{target}/delta_functions.o")
+    make(folder, f"build/{target}/{robot}_functions.o")
     r = embed.report(folder)[target]
     for fname in ("pfc_step", "plant_step"):
         v = r[fname]

@@ -72,7 +72,7 @@ static int write_csv(const char *path, long n) {
   for (k = 0; k < n; ++k) {
     fprintf(f, "%ld", k);
     for (j = 0; j < PFC_LOG_SIZE; ++j) {
-      if (j == PFC_LOG_SIZE - 1)  /* status, an integer */
+      if (j == PFC_LOG_STATUS)
         fprintf(f, ",%ld", (long)log_rows[k][j]);
       else
         fprintf(f, ",%.17g", log_rows[k][j]);

@@ -33,8 +33,13 @@ int main(void) {
     if (pfc_loop_control(&L, k)) return 1;
     pfc_loop_record(&L, row);
     printf("%ld", k);
-    for (j = 0; j < PFC_LOG_SIZE - 1; ++j) printf(",%.17g", row[j]);
-    printf(",%ld,0,0,0\n", (long)row[PFC_LOG_SIZE - 1]);
+    for (j = 0; j < PFC_LOG_SIZE; ++j) {
+      if (j == PFC_LOG_STATUS)
+        printf(",%ld", (long)row[j]);
+      else
+        printf(",%.17g", row[j]);
+    }
+    printf(",0,0,0\n");
     if (pfc_loop_plant(&L, k)) return 1;
   }
   return 0;

@@ -39,11 +39,17 @@ static const struct pfc_own OWN[] = {
 /* Another name of a signal: the controller's measured force is the sensor's reading. */
 static const char *signal_name(const char *name) { return strcmp(name, "f_meas") == 0 ? "f_sensor" : name; }
 
-/* nonzeros of a CasADi sparsity pattern, -1 unless dense ({nrow, ncol, 1} in CasADi's compact form) */
+/* A CasADi sparsity pattern: nrow, ncol, colind[ncol + 1], row[nnz]; dense ones are written
+ * compactly as {nrow, ncol, 1}. */
+enum { SP_NROW, SP_NCOL, SP_COLIND };
+
+/* the number of entries of a dense argument, -1 if it is not dense */
 static casadi_int dense_size(const casadi_int *sp) {
+  casadi_int n;
   if (sp == 0) return -1;
-  if (sp[2] == 1) return sp[0] * sp[1];
-  return sp[2 + sp[1]] == sp[0] * sp[1] ? sp[0] * sp[1] : -1;
+  n = sp[SP_NROW] * sp[SP_NCOL];
+  if (sp[SP_COLIND] == 1) return n;
+  return sp[SP_COLIND + sp[SP_NCOL]] == n ? n : -1;
 }
 
 static struct pfc_signal *find_signal(struct pfc_loop *L, const char *name) {
@@ -251,19 +257,21 @@ const struct pfc_log_group pfc_log_groups[] = {
 
 void pfc_loop_record(const struct pfc_loop *L, double *row) {
   int i;
-  *row++ = L->t[0];
-  for (i = 0; i < PFC_M; ++i) *row++ = L->q[i];
-  for (i = 0; i < PFC_M; ++i) *row++ = L->dq[i];
-  for (i = 0; i < PFC_M; ++i) *row++ = L->tau[i];
-  *row++ = L->diag[PFC_DIAG_THETA_STAR];
-  *row++ = L->diag[PFC_DIAG_ETA1];
-  *row++ = L->diag[PFC_DIAG_XI1];
-  *row++ = L->diag[PFC_DIAG_XI3];
-  *row++ = L->eta1_ref[0];
-  *row++ = L->diag[PFC_DIAG_ALPHA];
+  row[PFC_LOG_T] = L->t[0];
+  for (i = 0; i < PFC_M; ++i) {
+    row[PFC_LOG_Q + i] = L->q[i];
+    row[PFC_LOG_DQ + i] = L->dq[i];
+    row[PFC_LOG_TAU + i] = L->tau[i];
+  }
+  row[PFC_LOG_THETA] = L->diag[PFC_DIAG_THETA_STAR];
+  row[PFC_LOG_ETA1] = L->diag[PFC_DIAG_ETA1];
+  row[PFC_LOG_XI1] = L->diag[PFC_DIAG_XI1];
+  row[PFC_LOG_XI3] = L->diag[PFC_DIAG_XI3];
+  row[PFC_LOG_ETA1_REF] = L->eta1_ref[0];
+  row[PFC_LOG_ALPHA] = L->diag[PFC_DIAG_ALPHA];
 #ifdef PFC_DIAG_ROT_ERROR
-  *row++ = L->diag[PFC_DIAG_ROT_ERROR];
+  row[PFC_LOG_ROT_ERROR] = L->diag[PFC_DIAG_ROT_ERROR];
 #endif
-  for (i = 0; i < PFC_F_SIZE; ++i) *row++ = L->f_sensor[i];
-  *row = L->diag[PFC_DIAG_STATUS];
+  for (i = 0; i < PFC_F_SIZE; ++i) row[PFC_LOG_F_MEAS + i] = L->f_sensor[i];
+  row[PFC_LOG_STATUS] = L->diag[PFC_DIAG_STATUS];
 }

@@ -102,12 +102,25 @@ struct pfc_log_group {
   int count;
 };
 extern const struct pfc_log_group pfc_log_groups[];
+/* column offsets of a log row; robots with an orientation output log its error angle too */
+enum {
+  PFC_LOG_T,
+  PFC_LOG_Q,
+  PFC_LOG_DQ = PFC_LOG_Q + PFC_M,
+  PFC_LOG_TAU = PFC_LOG_DQ + PFC_M,
+  PFC_LOG_THETA = PFC_LOG_TAU + PFC_M,
+  PFC_LOG_ETA1,
+  PFC_LOG_XI1,
+  PFC_LOG_XI3,
+  PFC_LOG_ETA1_REF,
+  PFC_LOG_ALPHA,
 #ifdef PFC_DIAG_ROT_ERROR
-#define PFC_LOG_ROT 1  /* robots with an orientation output log its error angle too */
-#else
-#define PFC_LOG_ROT 0
+  PFC_LOG_ROT_ERROR,
 #endif
-#define PFC_LOG_SIZE (3 * PFC_M + PFC_F_SIZE + PFC_LOG_ROT + 8)
+  PFC_LOG_F_MEAS,
+  PFC_LOG_STATUS = PFC_LOG_F_MEAS + PFC_F_SIZE,
+  PFC_LOG_SIZE
+};
 /* row[0 .. PFC_LOG_SIZE - 1] = the log row of the period whose control step just ran */
 void pfc_loop_record(const struct pfc_loop *L, double *row);
 
