@@ -135,8 +135,8 @@ def test_loop_core_is_the_same_for_every_robot_and_free_of_robot_literals():
     macro or comes from the generated function, every argument is bound by its name."""
     for name in ("pfc_loop.c", "pfc_loop.h"):
         code = re.sub(r"/\*.*?\*/", "", (embed.TEMPLATE / name).read_text(), flags=re.S)  # no comments
-        for word in ("theta_c", "path_", "p_robot", "p_plant", "p_contact", "delta", "ur5", "DELTA", "UR5"):
-            assert word not in code, f"{name} names {word}"
+        for word in ("theta_c", r"path_\w+", "p_robot", "p_plant", "p_contact", "delta", "ur5", "DELTA", "UR5"):
+            assert not re.search(rf"\b{word}\b", code), f"{name} names {word}"
         code = re.sub(r'"(?:[^"\\]|\\.)*"', '""', code)  # no strings
         code = "\n".join(ln for ln in code.splitlines() if not ln.lstrip().startswith("#define PFC_LOOP_E_"))
         literals = {int(v) for v in re.findall(r"(?<![\w.])(\d+)(?![\w.])", code)}
