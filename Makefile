@@ -62,17 +62,19 @@ bench: build
 	$(PFCGEN) bench $(BENCH_ARGS)
 
 # -- embeddable C (runtime/embed.py, runtime/embed_template/) ---------------------------------
-# `make embed` writes the standalone folder $(EMBED) (generated C, run data, main, Makefile) and
-# builds it; `make cross` also builds and runs it on aarch64 (qemu-aarch64-static) and a Cortex-M7
-# (qemu-system-arm), and prints code size and stack use per target; `make check-c` compiles the
-# generated C with -Werror -pedantic under gcc and clang.
+# `make embed` writes the standalone folder $(EMBED) (generated C, run data, main, Makefile) of
+# the robot $(EMBED_ROBOT) (EMBED_ROBOT=ur5 EMBED=embed_ur5 for the arm) and builds it; `make cross`
+# also builds and runs it on aarch64 (qemu-aarch64-static) and a Cortex-M7 (qemu-system-arm), and
+# prints code size and stack use per target; `make check-c` compiles the generated C with -Werror
+# -pedantic under gcc and clang.
 EMBED ?= embed
+EMBED_ROBOT ?= delta
 C_STRICT := -std=c99 -Wall -Wextra -Werror -pedantic
 
 .PHONY: embed cross check-c
 
 embed: build
-	$(PFCGEN) embed $(EMBED)
+	$(PFCGEN) embed $(EMBED) --robot $(EMBED_ROBOT)
 	$(MAKE) -C $(EMBED)
 
 cross: embed
