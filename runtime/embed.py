@@ -1,9 +1,11 @@
-"""`pfcgen embed DIR`: a standalone C folder that runs the closed loop of Simulation.run.
+"""`pfcgen embed DIR [--robot NAME]`: a standalone C folder that runs the closed loop of
+Simulation.run (the DELTA) or ArmSimulation.run (a serial arm).
 
-The folder holds the generated C and headers, run_data.c/.h (every input of the run,
-written from the same Simulation setup as the Python runtime, as exact C99 hex floats),
-the loop core pfc_loop.c, a Linux main (periodic 1 kHz loop), a Cortex-M7 main with
-semihosting, and its own Makefile. Nothing in it needs Python.
+The folder holds the robot's generated C and headers, run_data.c/.h (every input of the run,
+written from the same Simulation setup as the Python runtime, as exact C99 hex floats, and a
+table of the constant inputs by name), the loop core pfc_loop.c (the same file for every robot:
+it binds the generated functions' arguments by name), a Linux main (periodic 1 kHz loop), a
+Cortex-M7 main with semihosting, and its own Makefile. Nothing in it needs Python.
 
 `pfcgen embed DIR --report` reads the objects that `make -C DIR analysis` builds and prints
 each target's code size and worst-case stack depth of pfc_step (and plant_step).
