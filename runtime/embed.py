@@ -299,19 +299,26 @@ def _short(title: str) -> str:
     return title.split(":")[-1]
 
 
-def stack_depth(ci: FsPath, root: str) -> tuple[int, list[str], bool]:
-    """Deepest stack below `root` (sum of frames along the worst call chain), the chain, and whether
-    every frame on it is static (a bound, not an estimate). External callees (libm) count 0."""
+# gcc's -fstack-usage qualifiers: "static" frames are exact; "dynamic,bounded" ones adjust the
+# stack in the body (e.g. around calls) by an amount bounded at compile time, and the reported
+# size is an upper bound; plain "dynamic" ones are not bounded.
+BOUNDED_FRAMES = ("static", "dynamic,bounded", "external")
+
+
+def stack_depth(ci: FsPath, root: str) -> tuple[int, list[str], bool, bool]:
+    """Deepest stack below `root` (sum of frames along the worst call chain), the chain, whether
+    every frame on it is static, and whether every frame is bounded (the sum is then a bound,
+    not an estimate). External callees (libm) count 0."""
     frames, edges, quals = call_graph(ci)
     by_name = {_short(t): t for t in frames}
     if root not in by_name:
         raise PfcgenError(f"{root} not in the call graph {ci}")
-    memo: dict[str, tuple[int, list[str], bool]] = {}
+    memo: dict[str, tuple[int, list[str], bool, bool]] = {}
 
     def walk(t, seen):
         if t in memo:
             return memo[t]
-        best = (0, [], True)
+        best = (0, [], True, True)
         for c in edges.get(t, ()):
             if c in seen:
                 raise PfcgenError(f"recursion through {_short(c)} in {ci}")
@@ -319,7 +326,8 @@ def stack_depth(ci: FsPath, root: str) -> tuple[int, list[str], bool]:
             if d[0] > best[0]:
                 best = d
         q = quals.get(t, "external")
-        res = (frames.get(t, 0) + best[0], [_short(t)] + best[1], best[2] and q in ("static", "external"))
+        res = (frames.get(t, 0) + best[0], [_short(t)] + best[1], best[2] and q in ("static", "external"),
+               best[3] and q in BOUNDED_FRAMES)
         memo[t] = res
         return res
 
@@ -371,9 +379,9 @@ def report(folder: FsPath, roots=("pfc_step", "plant_step")) -> dict:
             continue
         res[target] = {}
         for root in roots:
-            depth, chain, bounded = stack_depth(ci, f"{robot}_{root}")
+            depth, chain, static, bounded = stack_depth(ci, f"{robot}_{root}")
             text, total = text_size(obj, ci, f"{robot}_{root}", NM[target] if shutil.which(NM[target]) else "nm")
-            res[target][root] = {"text_bytes": text, "stack_bytes": depth, "stack_static": bounded,
+            res[target][root] = {"text_bytes": text, "stack_bytes": depth, "stack_static": static, "stack_bounded": bounded,
                                  "stack_chain": chain, "object_text_bytes": total}
     if not res:
         raise PfcgenError(f"no analysis objects in {folder}/build: run `make -C {folder} analysis` first")
@@ -390,7 +398,8 @@ def _cmd_embed(args):
             print(f"{'target':8s} {'function':11s} {'.text (B)':>10s} {'stack (B)':>10s}  deepest chain")
             for target, funcs in r.items():
                 for name, v in funcs.items():
-                    flag = "" if v["stack_static"] else " (dynamic frame)"
+                    flag = "" if v["stack_static"] else " (dynamic frame, bounded)" if v["stack_bounded"] \
+                        else " (dynamic frame, unbounded)"
                     print(f"{target:8s} {name:11s} {v['text_bytes']:10d} {v['stack_bytes']:10d}  "
                           f"{' -> '.join(v['stack_chain'])}{flag}")
                 print(f"{target:8s} {'(object)':11s} {next(iter(funcs.values()))['object_text_bytes']:10d}")

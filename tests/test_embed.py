@@ -198,6 +198,9 @@ def test_step_stack_use_is_static_and_bounded(folder, robot, target, tools):
     r = embed.report(folder)[target]
     for fname in ("pfc_step", "plant_step"):
         v = r[fname]
-        assert v["stack_static"], f"{target} {fname}: a dynamic frame on {v['stack_chain']}"
+        assert v["stack_bounded"], f"{target} {fname}: an unbounded frame on {v['stack_chain']}"
+        # the DELTA's frames are all static; gcc gives the UR5's huge plant_step on x86-64 a frame
+        # that adjusts the stack around calls, "dynamic,bounded": its size is still an upper bound
+        assert v["stack_static"] or (robot, target, fname) == ("ur5", "host", "plant_step"), v
         assert 0 < v["stack_bytes"] < 8192, v  # fits a Cortex-M main stack with room to spare
         assert 0 < v["text_bytes"] < v["object_text_bytes"], v
