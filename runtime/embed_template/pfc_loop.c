@@ -105,16 +105,16 @@ static int bind(struct pfc_loop *L, int which) {
   F->role = f->role;
   F->eval = f->eval;
   switch (which) {
-#define WIRE(P)                                                                                        \
-  F->arg = L->P##_arg;                                                                                    \
-  F->res = L->P##_res;                                                                                    \
-  F->carry = L->P##_carry;                                                                                \
-  F->carry_size = L->P##_carry_size;                                                                      \
-  F->iw = L->P##_iw;                                                                                      \
-  F->w = L->P##_w;                                                                                        \
-  if (sz_arg > COUNT(L->P##_arg) || sz_res > COUNT(L->P##_res) || sz_iw > COUNT(L->P##_iw) ||            \
-      sz_w > COUNT(L->P##_w))                                                                             \
-    return fail(L, PFC_LOOP_E_WORK, f->role);                                                             \
+#define WIRE(P)                                                                                         \
+  F->arg = L->P##_arg;                                                                                  \
+  F->res = L->P##_res;                                                                                  \
+  F->carry = L->P##_carry;                                                                              \
+  F->carry_size = L->P##_carry_size;                                                                    \
+  F->iw = L->P##_iw;                                                                                    \
+  F->w = L->P##_w;                                                                                      \
+  if (sz_arg > COUNT(L->P##_arg) || sz_res > COUNT(L->P##_res) || sz_iw > COUNT(L->P##_iw) ||           \
+      sz_w > COUNT(L->P##_w))                                                                           \
+    return fail(L, PFC_LOOP_E_WORK, f->role);                                                           \
   break;
     case PFC_LOOP_INIT: WIRE(init)
     case PFC_LOOP_REFERENCE: WIRE(ref)
