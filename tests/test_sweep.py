@@ -129,7 +129,7 @@ def test_two_workers_give_the_table_of_one_and_build_the_library_once(cluster, t
     assert two["workers"] == 2 and two["executed"] == 8 and two["failed"] == 0
     # the workers' generated folder was empty: exactly one of the two built it, under the file lock
     assert len(cluster.builds()) == 1, cluster.builds()
-    assert (cluster.trace.parent / "generated" / "libpfcgen.so").exists()
+    assert (cluster.trace.parent / "generated" / "delta" / "libpfcgen_delta.so").exists()
     one = sweep.sweep(study, tmp_path / "one", workers=1, progress=False)
     assert one["workers"] == 1 and one["executed"] == 8
     a, b = pd.read_parquet(two["table"]), pd.read_parquet(one["table"])
