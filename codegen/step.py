@@ -16,7 +16,7 @@ from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
 from .layout import (ARC_GAUSS_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
-                     NEWTON_ITERS, NSEG_MAX, Layouts, status_bit)
+                     NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts, status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
@@ -24,6 +24,14 @@ from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_der
                           table_symbols, wrap_theta)
 
 BIG = 1e150  # |x| <= BIG counts as finite; anything beyond is treated like Inf
+SWITCHES: dict = {}  # name of a generated branch (CasADi Switch) -> (common branch, rare branch)
+
+
+def switch(name, common, rare):
+    """A C if/else between two functions of the same signature: `common` where the condition
+    is 1. Recorded so that the operation count can follow either branch."""
+    SWITCHES[name] = (common, rare)
+    return ca.Function.if_else(name, common, rare)
 
 
 def is_finite(x):
@@ -291,35 +299,89 @@ def law_function(model: Model, frenet: bool = False):
                     ["tau", "x_next", "diag"])
 
 
-def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
-    """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
-    separate entry point so that the production step does not evaluate the baseline)."""
+def inputs_ok_function(model: Model):
+    """1 where every measured, carried and parameter input is finite and within +-BIG: one sum
+    of |entries| (a sum of non-negative doubles is at least each term, and NaN or Inf makes it
+    NaN or Inf), so the common case pays one add per entry and no per-entry replacement."""
+    ins = step_inputs(ca.SX, model)
+    total = 0
+    for v in ins:
+        total = total + ca.sum1(ca.fabs(v))
+    return function(f"{model.name}_inputs_ok", list(ins), [total <= BIG],
+                    ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot"], ["ok"])
+
+
+def newton_in_segment_function():
+    """NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic as
+    pfc_newton; in_segment = 1 when every iterate stays in that segment, i.e. when a segment
+    lookup at each iterate (knots strictly increasing) would have returned the same segment."""
+    y = ca.SX.sym("y_t", 3)
+    c = ca.SX.sym("c", N_COEF)
+    ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
+    _, _, _, p_info = table_symbols(ca.SX)
+    step_max, th_next, first, last = ca.SX.sym("step_max"), ca.SX.sym("theta_next_knot"), ca.SX.sym("first"), ca.SX.sym("last")
+    newton = newton_function()
+    th0, in_seg, step = th, 1, 0
+    for _ in range(NEWTON_ITERS):
+        th, step = newton(y, c, ths, th, p_info, step_max)
+        in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
+    return function("pfc_newton_in_segment", [y, c, ths, th0, p_info, step_max, th_next, first, last],
+                    [th, step, in_seg],
+                    ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"],
+                    ["theta_next", "step", "in_segment"])
+
+
+def _newton_branches(newton, name):
+    """The two branches after the in-segment Newton iterations: keep their result (the common
+    case), or redo (37) with a segment lookup at each iterate (an iterate left the segment)."""
+    y_t, theta0 = ca.MX.sym("y_t", 3), ca.MX.sym("theta0")
+    knots, _, coeffs, p_info = table_symbols(ca.MX)
+    step_max = ca.MX.sym("step_max")
+    c0, ths0, idx0 = ca.MX.sym("c0", N_COEF), ca.MX.sym("theta_s0"), ca.MX.sym("idx0")
+    th_f, step_f = ca.MX.sym("theta_f"), ca.MX.sym("step_f")
+    ins = [y_t, theta0, knots, coeffs, p_info, step_max, c0, ths0, idx0, th_f, step_f]
+    names = ["y_t", "theta0", "path_knots", "path_coeffs", "path_info", "step_max", "c0", "theta_s0", "idx0",
+             "theta_f", "step_f"]
+    outs = ["theta_star", "step", "c", "theta_s", "idx"]
+    keep = function("pfc_newton_keep", ins, [th_f, step_f, c0, ths0, idx0], names, outs)
+    theta, c, ths = theta0, c0, ths0
+    step = ca.MX(0)
+    for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
+        if i > 0:  # the first iteration starts in theta*_{k-1}'s segment, looked up before
+            _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+        theta, step = newton(y_t, c, ths, theta, p_info, step_max)
+    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    relookup = function("pfc_newton_lookup", ins, [theta, step, c, ths, idx], names, outs)
+    return switch(name, keep, relookup)
+
+
+def step_core_function(model: Model, frenet: bool = False):
+    """Everything after the inputs are known to be finite: y = h(q), Newton (37), the arc
+    length (38) and pfc_law. flags_in carries the sanitizer's bits (0 on the common path)."""
     L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
-    sanitize = sanitize_function(model)
     output = output_function(model)
     newton = newton_function()
     law = law_function(model, frenet)
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    flags = ca.MX.sym("flags_in")
     rot = model.R is not None
     path_quat = quat_table_symbol(ca.MX) if rot else None
-    qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
-                                                       ca.DM(q_nominal), ca.DM(p_robot_nominal))
-    y_t, _ = output(qs)
-    theta = clamp_theta(wrap_theta(xs[STATE.index("theta_star")], p_info), p_info)
+    y_t, _ = output(q)
+    theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
     arc = arc_length_function()
-    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-    s_prev = arc(c, ths, arclen[idx], theta)
-    step_max = pcs[CONTROL.index("theta_step_max")]
-    step = ca.MX(0)
-    for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
-        if i > 0:  # the first iteration starts in theta*_{k-1}'s segment, looked up above
-            _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-        theta, step = newton(y_t, c, ths, theta, p_info, step_max)
-    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
+    s_prev = arc(c0, ths0, arclen[idx0], theta0)
+    step_max = p_ctrl[CONTROL.index("theta_step_max")]
+    # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
+    first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
+    th_f, step_f, in_seg = newton_in_segment_function()(y_t, c0, ths0, theta0, p_info, step_max,
+                                                        knots[idx0 + 1], first, last)
+    theta, step, c, ths, idx = _newton_branches(newton, f"{model.name}_pfc_newton_switch{'_frenet' if frenet else ''}")(in_seg, y_t, theta0, knots, coeffs, p_info, step_max,
+                                                         c0, ths0, idx0, th_f, step_f)
     s_k = arc(c, ths, arclen[idx], theta)
-    law_args = [qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags]
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, s_prev, s_k, p_info, step, flags]
     ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
              "path_info"]
@@ -328,8 +390,38 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
         ins.append(path_quat)
         names.append("path_quat")
     tau, x_next, diag = law(*law_args)
-    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, [tau, x_next, diag], names,
-                    ["tau", "x_next", "diag"])
+    return function("pfc_step_core_frenet" if frenet else "pfc_step_core", ins + [flags], [tau, x_next, diag],
+                    names + ["flags_in"], ["tau", "x_next", "diag"])
+
+
+def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
+    """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
+    separate entry point so that the production step does not evaluate the baseline).
+
+    One finiteness test of all inputs selects the branch (CasADi's Switch, a C if/else): the
+    common one runs the core on the inputs as they are; the rare one replaces every non-finite
+    entry first and reports it. Both give the numbers today's always-sanitising step gives."""
+    sanitize = sanitize_function(model)
+    core = step_core_function(model, frenet)
+    q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
+    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    rot = model.R is not None
+    ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
+    names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
+             "path_info"]
+    if rot:
+        ins.append(quat_table_symbol(ca.MX))
+        names.append("path_quat")
+    tables = ins[7:]
+    outs = ["tau", "x_next", "diag"]
+    tag = "_frenet" if frenet else ""
+    clean = function("pfc_step_as_is" + tag, ins, core(*ins, ca.MX(0.0)), names, outs)
+    qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
+                                                       ca.DM(q_nominal), ca.DM(p_robot_nominal))
+    dirty = function("pfc_step_sanitized" + tag, ins, core(qs, dqs, fs, xs, refs, pcs, prs, *tables, flags), names, outs)
+    branch = switch(prefix + "pfc_step_switch" + tag, clean, dirty)
+    ok = inputs_ok_function(model)(q, dq, f, x, ref, p_ctrl, p_robot)
+    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, branch(ok, *ins), names, outs)
 
 
 def _gauss_legendre(n):
