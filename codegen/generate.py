@@ -136,7 +136,8 @@ def meta(spec: RobotSpec, functions):
                 "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
                 "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
                 "sx_ops": _op_count(f),
-                "sx_ops_rare": _op_count(f, rare=True),
+                "sx_ops_compliance": _op_count(f, compliance=True),
+                "sx_ops_rare": _op_count(f, rare=True, compliance=True),
             }
             for f in functions
         },
@@ -147,18 +148,21 @@ def library_name(spec: RobotSpec) -> str:
     return f"libpfcgen_{spec.name}.so"
 
 
-def _op_count(f, rare=False):
+def _op_count(f, rare=False, compliance=False):
     """Scalar operations of one evaluation: SX instructions, summed through the calls of an
     MX function (a mapaccum over N counts N times its body); through a branch (step.SWITCHES)
-    the common one, or with rare=True the rare one (non-finite input, Newton leaving its segment)."""
+    the one taken in position mode (compliance=True: in compliance mode) and in the common case
+    (rare=True: the rare one, a non-finite input or a Newton iterate leaving its segment)."""
     if f.is_a("SXFunction"):
         return int(f.n_instructions())
     if f.name() in step.SWITCHES:
-        return 1 + _op_count(step.SWITCHES[f.name()][1 if rare else 0], rare)
+        if_true, if_false, kind = step.SWITCHES[f.name()]
+        taken = if_true if (compliance if kind == "mode" else not rare) else if_false
+        return 1 + _op_count(taken, rare, compliance)
     total = 0
     for k in range(f.n_instructions()):
         if f.instruction_id(k) == ca.OP_CALL:
-            total += _op_count(f.instruction_MX(k).which_function(), rare)
+            total += _op_count(f.instruction_MX(k).which_function(), rare, compliance)
         else:
             total += 1
     return total

@@ -41,3 +41,19 @@ def impedance_zoh(m, d, k, Ts):
 def impedance_accel(w, dw, f, m, d, k):
     """(35): w'' = f/m - (d/m) w' - (k/m) w."""
     return f / m - d / m * dw - k / m * w
+
+
+ZOH_SIZE = 6  # per channel: Phi column-major (2x2), then Gamma (2)
+
+
+def zoh_entries(m, d, k, Ts):
+    """Phi and Gamma of impedance_zoh as ZOH_SIZE entries (Phi column-major, then Gamma)."""
+    Phi, Gamma = impedance_zoh(m, d, k, Ts)
+    return [Phi[0, 0], Phi[1, 0], Phi[0, 1], Phi[1, 1], Gamma[0], Gamma[1]]
+
+
+def zoh_next(zoh, i, w, dw, f):
+    """[w, w'] after one period of channel i, from its ZOH_SIZE entries in zoh (35)."""
+    e = zoh[ZOH_SIZE * i: ZOH_SIZE * (i + 1)]
+    Phi = ca.horzcat(ca.vertcat(e[0], e[1]), ca.vertcat(e[2], e[3]))
+    return Phi @ ca.vertcat(w, dw) + ca.vertcat(e[4], e[5]) * f

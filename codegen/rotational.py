@@ -16,7 +16,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .controller import inner_loop, position_control
-from .impedance import impedance_accel, impedance_zoh
+from .impedance import impedance_accel, zoh_next
 
 
 def sensor_wrench(R, f_meas, payload_mass, payload_com, g):
@@ -44,13 +44,12 @@ def rotational_rows(zeta, dzeta, ref_pos, ref_vel, ref_acc, z_prev, w, dw, tau_r
     return {"v_r": ca.if_else(compliant, v_comp, v_pos), "zeta_p": zeta_p, "z": z, "w": w, "dw": dw}
 
 
-def impedance_next(w, dw, tau_r, P, Ts):
-    """(35d) over one period, exact for the sampled and held torque (impedance.impedance_zoh)."""
-    m_r, d_r, k_r = P("m_r_d"), P("d_r_d"), P("k_r_d")
+def impedance_next(w, dw, tau_r, zoh, first):
+    """(35d) over one period, exact for the sampled and held torque (impedance.impedance_zoh):
+    channel i's Phi and Gamma are entries first + i of zoh (impedance.zoh_next)."""
     w_next, dw_next = [], []
     for i in range(w.numel()):
-        Ph, Ga = impedance_zoh(m_r[i], d_r[i], k_r[i], Ts)
-        s = Ph @ ca.vertcat(w[i], dw[i]) + Ga * tau_r[i]
+        s = zoh_next(zoh, first + i, w[i], dw[i], tau_r[i])
         w_next.append(s[0])
         dw_next.append(s[1])
     return ca.vertcat(*w_next), ca.vertcat(*dw_next)

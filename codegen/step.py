@@ -24,14 +24,15 @@ from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_der
                           table_symbols, wrap_theta)
 
 BIG = 1e150  # |x| <= BIG counts as finite; anything beyond is treated like Inf
-SWITCHES: dict = {}  # name of a generated branch (CasADi Switch) -> (common branch, rare branch)
+SWITCHES: dict = {}  # name of a generated branch (CasADi Switch) -> (if 1, if 0, kind)
 
 
-def switch(name, common, rare):
-    """A C if/else between two functions of the same signature: `common` where the condition
-    is 1. Recorded so that the operation count can follow either branch."""
-    SWITCHES[name] = (common, rare)
-    return ca.Function.if_else(name, common, rare)
+def switch(name, if_true, if_false, kind="rare"):
+    """A C if/else between two functions of the same signature, if_true where the condition is
+    1. kind "rare": if_false is the rare branch; "mode": if_true is compliance mode. Recorded so
+    that the operation count can follow each branch."""
+    SWITCHES[name] = (if_true, if_false, kind)
+    return ca.Function.if_else(name, if_true, if_false)
 
 
 def is_finite(x):
@@ -125,6 +126,7 @@ def law_function(model: Model, frenet: bool = False):
     _, _, _, p_info = table_symbols(ca.SX)
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
+    zoh = ca.SX.sym("zoh", impedance.ZOH_SIZE * (3 + model.m_r))  # (35) over one period: zoh_function
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
@@ -243,8 +245,7 @@ def law_function(model: Model, frenet: bool = False):
     # next state: integrators frozen while saturated or in fault (anti-windup), reset in compliance mode
     w_next, dw_next = [], []
     for i in range(3):
-        Ph, Ga = impedance.impedance_zoh(m_d[i], d_d[i], k_d[i], Ts)
-        xi_next = Ph @ ca.vertcat(w[i], dw[i]) + Ga * f_proj[i]
+        xi_next = impedance.zoh_next(zoh, i, w[i], dw[i], f_proj[i])
         w_next.append(xi_next[0])
         dw_next.append(xi_next[1])
     w_next = ca.if_else(compliant, ca.vertcat(*w_next), ca.DM.zeros(3))
@@ -260,7 +261,7 @@ def law_function(model: Model, frenet: bool = False):
                         z_next, w_next, dw_next)
     if rot:  # the rotational integrators and impedance under the same policy as the translational
         z_r_prev, w_r, dw_r = blk(x, STATE, "z_r"), rr["w"], rr["dw"]
-        wr_next, dwr_next = rotational.impedance_next(w_r, dw_r, tau_r, P, Ts)
+        wr_next, dwr_next = rotational.impedance_next(w_r, dw_r, tau_r, zoh, 3)
         wr_next = ca.if_else(compliant, wr_next, ca.DM.zeros(3))
         dwr_next = ca.if_else(compliant, dwr_next, ca.DM.zeros(3))
         zr_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
@@ -290,9 +291,9 @@ def law_function(model: Model, frenet: bool = False):
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
     tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in]
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in, zoh]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "s_prev", "s_k", "path_info", "newton_step", "flags_in"]
+             "s_prev", "s_k", "path_info", "newton_step", "flags_in", "zoh"]
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
@@ -355,43 +356,63 @@ def _newton_branches(newton, name):
     return switch(name, keep, relookup)
 
 
-def step_core_function(model: Model, frenet: bool = False):
-    """Everything after the inputs are known to be finite: y = h(q), Newton (37), the arc
-    length (38) and pfc_law. flags_in carries the sanitizer's bits (0 on the common path)."""
+def zoh_function(model: Model):
+    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
+    channel: a few exponentials each, evaluated only in compliance mode (a branch)."""
+    L = layouts_of(model)
+    CONTROL = L.ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    Ts = P("Ts")
+    out = []
+    for i in range(3):
+        out += impedance.zoh_entries(P("m_d")[i], P("d_d")[i], P("k_d")[i], Ts)
+    for i in range(model.m_r):
+        out += impedance.zoh_entries(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i], Ts)
+    compliance = function(f"{model.name}_impedance_zoh", [p], [ca.vertcat(*out)], ["p_ctrl"], ["zoh"])
+    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(len(out))], ["p_ctrl"], ["zoh"])
+    return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
+
+
+class StepParts:
+    """The functions a step's branches call, built once so that the C holds each once."""
+
+    def __init__(self, model: Model, frenet: bool):
+        tag = "_frenet" if frenet else ""
+        self.model = model
+        self.output = output_function(model)
+        self.newton = newton_function()
+        self.newton_in_segment = newton_in_segment_function()
+        self.newton_branches = _newton_branches(self.newton, f"{model.name}_pfc_newton_switch{tag}")
+        self.arc = arc_length_function()
+        self.zoh = zoh_function(model)
+        self.law = law_function(model, frenet)
+
+
+def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
+    """Everything after the inputs are known to be finite (MX expressions): y = h(q), Newton
+    (37), the arc length (38), the impedance's ZOH and pfc_law. flags: the sanitizer's bits."""
+    model = parts.model
     L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
-    output = output_function(model)
-    newton = newton_function()
-    law = law_function(model, frenet)
-    q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
-    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
-    flags = ca.MX.sym("flags_in")
-    rot = model.R is not None
-    path_quat = quat_table_symbol(ca.MX) if rot else None
-    y_t, _ = output(q)
+    y_t, _ = parts.output(q)
     theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
-    arc = arc_length_function()
     idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
-    s_prev = arc(c0, ths0, arclen[idx0], theta0)
+    s_prev = parts.arc(c0, ths0, arclen[idx0], theta0)
     step_max = p_ctrl[CONTROL.index("theta_step_max")]
     # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
     first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
-    th_f, step_f, in_seg = newton_in_segment_function()(y_t, c0, ths0, theta0, p_info, step_max,
-                                                        knots[idx0 + 1], first, last)
-    theta, step, c, ths, idx = _newton_branches(newton, f"{model.name}_pfc_newton_switch{'_frenet' if frenet else ''}")(in_seg, y_t, theta0, knots, coeffs, p_info, step_max,
-                                                         c0, ths0, idx0, th_f, step_f)
-    s_k = arc(c, ths, arclen[idx], theta)
-    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, s_prev, s_k, p_info, step, flags]
-    ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
-    names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
-             "path_info"]
-    if rot:  # the orientation's segment: same knots, same index as the position's
+    th_f, step_f, in_seg = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
+                                                   knots[idx0 + 1], first, last)
+    theta, step, c, ths, idx = parts.newton_branches(in_seg, y_t, theta0, knots, coeffs, p_info, step_max,
+                                                     c0, ths0, idx0, th_f, step_f)
+    s_k = parts.arc(c, ths, arclen[idx], theta)
+    compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
+    zoh = parts.zoh(compliant, p_ctrl)
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, s_prev, s_k, p_info, step, flags, zoh]
+    if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
-        ins.append(path_quat)
-        names.append("path_quat")
-    tau, x_next, diag = law(*law_args)
-    return function("pfc_step_core_frenet" if frenet else "pfc_step_core", ins + [flags], [tau, x_next, diag],
-                    names + ["flags_in"], ["tau", "x_next", "diag"])
+    return parts.law(*law_args)
 
 
 def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
@@ -399,26 +420,29 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
     separate entry point so that the production step does not evaluate the baseline).
 
     One finiteness test of all inputs selects the branch (CasADi's Switch, a C if/else): the
-    common one runs the core on the inputs as they are; the rare one replaces every non-finite
-    entry first and reports it. Both give the numbers today's always-sanitising step gives."""
+    common one runs the step on the inputs as they are; the rare one replaces every non-finite
+    entry first and reports it. Both give the numbers of an always-sanitising step."""
+    parts = StepParts(model, frenet)
     sanitize = sanitize_function(model)
-    core = step_core_function(model, frenet)
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     rot = model.R is not None
+    path_quat = quat_table_symbol(ca.MX) if rot else None
     ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
              "path_info"]
     if rot:
-        ins.append(quat_table_symbol(ca.MX))
+        ins.append(path_quat)
         names.append("path_quat")
-    tables = ins[7:]
+    tables = (knots, arclen, coeffs, p_info, path_quat)
     outs = ["tau", "x_next", "diag"]
     tag = "_frenet" if frenet else ""
-    clean = function("pfc_step_as_is" + tag, ins, core(*ins, ca.MX(0.0)), names, outs)
+    clean = function("pfc_step_as_is" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
+                                                              ca.MX(0.0)), names, outs)
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
-    dirty = function("pfc_step_sanitized" + tag, ins, core(qs, dqs, fs, xs, refs, pcs, prs, *tables, flags), names, outs)
+    dirty = function("pfc_step_sanitized" + tag, ins, step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables,
+                                                                  flags), names, outs)
     branch = switch(prefix + "pfc_step_switch" + tag, clean, dirty)
     ok = inputs_ok_function(model)(q, dq, f, x, ref, p_ctrl, p_robot)
     return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, branch(ok, *ins), names, outs)
