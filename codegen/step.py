@@ -122,7 +122,7 @@ def law_function(model: Model, frenet: bool = False):
     c = ca.SX.sym("c", N_COEF)
     c_r = ca.SX.sym("c_r", N_COEF_R)  # the orientation's segment (m_r = 3 only)
     ths = ca.SX.sym("theta_s")
-    s_prev, s_k = ca.SX.sym("s_prev"), ca.SX.sym("s_k")  # (13) at theta*_{k-1} and theta*_k, from the table
+    d_s_in = ca.SX.sym("d_s")  # arc length from theta*_{k-1} to theta*_k along the path (38), unwrapped
     _, _, _, p_info = table_symbols(ca.SX)
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
@@ -154,10 +154,11 @@ def law_function(model: Model, frenet: bool = False):
     law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext, c_r if rot else None)
 
     # (38) with the exact increment: the rectangle rule (theta*_k - theta*_{k-1}) ||sigma_t'(theta*_k)||
-    # drifts against the arc length; s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta]
-    # does not. For a closed path the increment is wrapped into [-length/2, length/2).
+    # drifts against the arc length; Gauss-Legendre over [theta*_{k-1}, theta*_k] (one segment) or
+    # s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta] at both ends (else) does
+    # not. For a closed path the increment is wrapped into [-length/2, length/2).
     length = info(p_info, "length")
-    d_s = s_k - s_prev
+    d_s = d_s_in
     d_s = ca.if_else(info(p_info, "closed") > 0.5,
                      d_s - length * ca.floor(d_s / ca.if_else(length > 0, length, 1.0) + 0.5), d_s)
     eta1 = blk(x, STATE, "eta1") + d_s
@@ -291,9 +292,9 @@ def law_function(model: Model, frenet: bool = False):
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
     tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in, zoh]
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "s_prev", "s_k", "path_info", "newton_step", "flags_in", "zoh"]
+             "d_s", "path_info", "newton_step", "flags_in", "zoh"]
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
@@ -315,7 +316,8 @@ def inputs_ok_function(model: Model):
 def newton_in_segment_function():
     """NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic as
     pfc_newton; in_segment = 1 when every iterate stays in that segment, i.e. when a segment
-    lookup at each iterate (knots strictly increasing) would have returned the same segment."""
+    lookup at each iterate (knots strictly increasing) would have returned the same segment;
+    d_s: the arc length from theta to the last iterate in that segment (38)."""
     y = ca.SX.sym("y_t", 3)
     c = ca.SX.sym("c", N_COEF)
     ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
@@ -326,25 +328,27 @@ def newton_in_segment_function():
     for _ in range(NEWTON_ITERS):
         th, step = newton(y, c, ths, th, p_info, step_max)
         in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
+    d_s = arc_length_between(c, ths, th0, th)
     return function("pfc_newton_in_segment", [y, c, ths, th0, p_info, step_max, th_next, first, last],
-                    [th, step, in_seg],
+                    [th, step, in_seg, d_s],
                     ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"],
-                    ["theta_next", "step", "in_segment"])
+                    ["theta_next", "step", "in_segment", "d_s"])
 
 
-def _newton_branches(newton, name):
+def _newton_branches(newton, arc, name):
     """The two branches after the in-segment Newton iterations: keep their result (the common
-    case), or redo (37) with a segment lookup at each iterate (an iterate left the segment)."""
+    case), or redo (37) with a segment lookup at each iterate (an iterate left the segment) and
+    take the arc length (38) as the difference of s(theta) at both ends."""
     y_t, theta0 = ca.MX.sym("y_t", 3), ca.MX.sym("theta0")
-    knots, _, coeffs, p_info = table_symbols(ca.MX)
+    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     step_max = ca.MX.sym("step_max")
     c0, ths0, idx0 = ca.MX.sym("c0", N_COEF), ca.MX.sym("theta_s0"), ca.MX.sym("idx0")
-    th_f, step_f = ca.MX.sym("theta_f"), ca.MX.sym("step_f")
-    ins = [y_t, theta0, knots, coeffs, p_info, step_max, c0, ths0, idx0, th_f, step_f]
-    names = ["y_t", "theta0", "path_knots", "path_coeffs", "path_info", "step_max", "c0", "theta_s0", "idx0",
-             "theta_f", "step_f"]
-    outs = ["theta_star", "step", "c", "theta_s", "idx"]
-    keep = function("pfc_newton_keep", ins, [th_f, step_f, c0, ths0, idx0], names, outs)
+    th_f, step_f, d_s_f = ca.MX.sym("theta_f"), ca.MX.sym("step_f"), ca.MX.sym("d_s_f")
+    ins = [y_t, theta0, knots, arclen, coeffs, p_info, step_max, c0, ths0, idx0, th_f, step_f, d_s_f]
+    names = ["y_t", "theta0", "path_knots", "path_arclen", "path_coeffs", "path_info", "step_max", "c0",
+             "theta_s0", "idx0", "theta_f", "step_f", "d_s_f"]
+    outs = ["theta_star", "step", "c", "theta_s", "idx", "d_s"]
+    keep = function("pfc_newton_keep", ins, [th_f, step_f, c0, ths0, idx0, d_s_f], names, outs)
     theta, c, ths = theta0, c0, ths0
     step = ca.MX(0)
     for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
@@ -352,7 +356,8 @@ def _newton_branches(newton, name):
             _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
         theta, step = newton(y_t, c, ths, theta, p_info, step_max)
     idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-    relookup = function("pfc_newton_lookup", ins, [theta, step, c, ths, idx], names, outs)
+    d_s = arc(c, ths, arclen[idx], theta) - arc(c0, ths0, arclen[idx0], theta0)
+    relookup = function("pfc_newton_lookup", ins, [theta, step, c, ths, idx, d_s], names, outs)
     return switch(name, keep, relookup)
 
 
@@ -383,8 +388,8 @@ class StepParts:
         self.output = output_function(model)
         self.newton = newton_function()
         self.newton_in_segment = newton_in_segment_function()
-        self.newton_branches = _newton_branches(self.newton, f"{model.name}_pfc_newton_switch{tag}")
         self.arc = arc_length_function()
+        self.newton_branches = _newton_branches(self.newton, self.arc, f"{model.name}_pfc_newton_switch{tag}")
         self.zoh = zoh_function(model)
         self.law = law_function(model, frenet)
 
@@ -398,18 +403,16 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
     y_t, _ = parts.output(q)
     theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
     idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
-    s_prev = parts.arc(c0, ths0, arclen[idx0], theta0)
     step_max = p_ctrl[CONTROL.index("theta_step_max")]
     # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
     first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
-    th_f, step_f, in_seg = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
-                                                   knots[idx0 + 1], first, last)
-    theta, step, c, ths, idx = parts.newton_branches(in_seg, y_t, theta0, knots, coeffs, p_info, step_max,
-                                                     c0, ths0, idx0, th_f, step_f)
-    s_k = parts.arc(c, ths, arclen[idx], theta)
+    th_f, step_f, in_seg, d_s_f = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
+                                                          knots[idx0 + 1], first, last)
+    theta, step, c, ths, idx, d_s = parts.newton_branches(in_seg, y_t, theta0, knots, arclen, coeffs, p_info,
+                                                          step_max, c0, ths0, idx0, th_f, step_f, d_s_f)
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
     zoh = parts.zoh(compliant, p_ctrl)
-    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, s_prev, s_k, p_info, step, flags, zoh]
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh]
     if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
     return parts.law(*law_args)
@@ -455,11 +458,17 @@ def _gauss_legendre(n):
 
 def arc_length_in_segment(c, ths, theta):
     """Arc length from the segment's first knot to theta (Gauss-Legendre, ARC_GAUSS_POINTS)."""
+    return arc_length_between(c, ths, ths, theta)
+
+
+def arc_length_between(c, ths, a, b):
+    """Arc length of the segment (coefficients c, first knot ths) from theta = a to b
+    (Gauss-Legendre, ARC_GAUSS_POINTS)."""
     xg, wg = _gauss_legendre(ARC_GAUSS_POINTS)
-    h = theta - ths
+    h = b - a
     total = 0
     for xi, wi in zip(xg, wg):
-        th = ths + 0.5 * h * (xi + 1)
+        th = a + 0.5 * h * (xi + 1)
         _, s1, _, _ = sigma_derivatives(c, ths, th)
         total = total + 0.5 * h * wi * ca.norm_2(s1)
     return total
