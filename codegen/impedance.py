@@ -13,16 +13,26 @@ import casadi as ca
 SMALL_DISC = 1e-10  # |Delta| Ts^2 below which the double-root series is used
 
 
-def impedance_zoh(m, d, k, Ts):
-    """Phi = exp(A Ts) and Gamma = A^-1 (Phi - I) B for A = [[0, 1], [-k/m, -d/m]], B = [0, 1/m]."""
+def overdamped(m, d, k, Ts):
+    """1 where impedance_zoh takes its overdamped formulas (real distinct roots, not near double)."""
+    mu = -d / (2 * m)
+    disc = mu ** 2 - k / m
+    return ca.logic_and(ca.logic_not(ca.fabs(disc * Ts ** 2) < SMALL_DISC), disc > 0)
+
+
+def impedance_zoh(m, d, k, Ts, overdamped_only=False):
+    """Phi = exp(A Ts) and Gamma = A^-1 (Phi - I) B for A = [[0, 1], [-k/m, -d/m]], B = [0, 1/m].
+    overdamped_only: the overdamped formulas alone (the same numbers where overdamped(...) is 1)."""
     mu = -d / (2 * m)
     disc = mu ** 2 - k / m  # eigenvalues mu +- sqrt(disc)
     r_re = ca.sqrt(ca.fmax(disc, 0.0))
-    r_im = ca.sqrt(ca.fmax(-disc, 0.0))
     # e^{mu T} cosh / sinh written with non-positive exponents only (no overflow)
     e_p, e_m = ca.exp((mu + r_re) * Ts), ca.exp((mu - r_re) * Ts)
     c_over = 0.5 * (e_p + e_m)
     s_over = 0.5 * (e_p - e_m) / ca.if_else(r_re > 0, r_re, 1.0)
+    if overdamped_only:
+        return _phi_gamma(c_over, s_over, mu, m, d, k)
+    r_im = ca.sqrt(ca.fmax(-disc, 0.0))
     e_mu = ca.exp(mu * Ts)
     c_under = e_mu * ca.cos(r_im * Ts)
     s_under = e_mu * ca.sin(r_im * Ts) / ca.if_else(r_im > 0, r_im, 1.0)
@@ -32,6 +42,10 @@ def impedance_zoh(m, d, k, Ts):
     near = ca.fabs(x) < SMALL_DISC
     C = ca.if_else(near, c_crit, ca.if_else(disc > 0, c_over, c_under))
     S = ca.if_else(near, s_crit, ca.if_else(disc > 0, s_over, s_under))
+    return _phi_gamma(C, S, mu, m, d, k)
+
+
+def _phi_gamma(C, S, mu, m, d, k):
     A = ca.vertcat(ca.horzcat(0, 1), ca.horzcat(-k / m, -d / m))
     Phi = (C - mu * S) * ca.SX.eye(2) + S * A
     Gamma = ca.vertcat(-(d / k) * Phi[0, 1] / m - (Phi[1, 1] - 1) / k, Phi[0, 1] / m)
@@ -46,9 +60,9 @@ def impedance_accel(w, dw, f, m, d, k):
 ZOH_SIZE = 6  # per channel: Phi column-major (2x2), then Gamma (2)
 
 
-def zoh_entries(m, d, k, Ts):
+def zoh_entries(m, d, k, Ts, overdamped_only=False):
     """Phi and Gamma of impedance_zoh as ZOH_SIZE entries (Phi column-major, then Gamma)."""
-    Phi, Gamma = impedance_zoh(m, d, k, Ts)
+    Phi, Gamma = impedance_zoh(m, d, k, Ts, overdamped_only)
     return [Phi[0, 0], Phi[1, 0], Phi[0, 1], Phi[1, 1], Gamma[0], Gamma[1]]
 
 

@@ -363,20 +363,35 @@ def _newton_branches(newton, arc, name):
 
 def zoh_function(model: Model):
     """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
-    channel: a few exponentials each, evaluated only in compliance mode (a branch)."""
+    channel: a few exponentials each, evaluated only in compliance mode (a branch), and there
+    only the overdamped formulas (two exponentials) where every channel is overdamped (Table II:
+    zeta = 5) — the numbers the general formulas give there."""
     L = layouts_of(model)
     CONTROL = L.ctrl
     p = ca.SX.sym("p_ctrl", CONTROL.size)
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
-    out = []
-    for i in range(3):
-        out += impedance.zoh_entries(P("m_d")[i], P("d_d")[i], P("k_d")[i], Ts)
-    for i in range(model.m_r):
-        out += impedance.zoh_entries(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i], Ts)
-    compliance = function(f"{model.name}_impedance_zoh", [p], [ca.vertcat(*out)], ["p_ctrl"], ["zoh"])
-    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(len(out))], ["p_ctrl"], ["zoh"])
+    channels = [(P("m_d")[i], P("d_d")[i], P("k_d")[i]) for i in range(3)]
+    channels += [(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i]) for i in range(model.m_r)]
+
+    def zoh(name, overdamped_only):
+        out = sum((impedance.zoh_entries(m, d, k, Ts, overdamped_only) for m, d, k in channels), [])
+        return function(f"{model.name}_{name}", [p], [ca.vertcat(*out)], ["p_ctrl"], ["zoh"])
+
+    all_over = 1
+    for m, d, k in channels:
+        all_over = ca.logic_and(all_over, impedance.overdamped(m, d, k, Ts))
+    over = function(f"{model.name}_impedance_overdamped", [p], [all_over], ["p_ctrl"], ["overdamped"])
+    general = switch(f"{model.name}_impedance_regime", zoh("impedance_zoh_overdamped", True),
+                     zoh("impedance_zoh", False), kind="mode")
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    compliance = function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(ZOH_ENTRIES(model))], ["p_ctrl"], ["zoh"])
     return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
+
+
+def ZOH_ENTRIES(model):
+    return impedance.ZOH_SIZE * (3 + model.m_r)
 
 
 class StepParts:
