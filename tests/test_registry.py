@@ -6,10 +6,38 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfcgen.runtime.library import CFunction, load, robot_dir
+from pfcgen.runtime.library import CFunction, Layout, load, robot_dir
 
 GOLDEN = Path(__file__).parent / "data" / "delta_golden.npz"
 ROLES = ("pfc_step", "pfc_step_frenet", "pfc_init", "plant_step", "pfc_reference")
+# Since issue 11 the step takes the arc-length increment of eta1 (38) as one 8-point Gauss-Legendre
+# sum over [theta*_{k-1}, theta*_k] where Newton stays in one segment, where the recorded library
+# took the difference of two sums over [theta_s, theta*_{k-1}] and [theta_s, theta*_k]: both are
+# the same integral within the rule's truncation error (1.3e-13 m measured, at a 0.031 jump of
+# theta* in one step). What depends on eta1 differs by as much: eta1 (state and diag) by at most
+# ETA1_BOUND, z by Ts times that, v of (49) by (a_eta1 + a_eta0 Ts) times that (4.7e-10 measured),
+# tau by V_BOUND times |D J_hat^-1| (5.7e-13 N measured): TAU_BOUND, the issue's trajectory bound.
+# Every other entry, and every other function, still equals the recording to 1e-15.
+ETA1_BOUND = 2e-13  # m
+V_BOUND = (3675.0 + 42875.0 * 1e-3) * ETA1_BOUND  # m/s^2, Table I gains
+TAU_BOUND = 1e-9  # N
+
+
+def _atol(role, name):
+    """Absolute tolerance per entry of an output: the bounds above where eta1 enters, else 1e-300."""
+    size = CFunction(role, "delta").output(name).size
+    atol = np.full(size, 1e-300)
+    if role.startswith("pfc_step"):
+        x, diag = Layout("x", "delta"), Layout("diag", "delta")
+        if name == "x_next":
+            atol[x.slice("eta1")] = ETA1_BOUND
+            atol[x.slice("z")] = 1e-3 * ETA1_BOUND
+        elif name == "diag":
+            atol[diag.slice("eta1")] = ETA1_BOUND
+            atol[diag.slice("v")] = V_BOUND
+        elif name == "tau":
+            atol[:] = TAU_BOUND
+    return atol
 
 
 @pytest.fixture(scope="module")
@@ -20,14 +48,17 @@ def golden():
 @pytest.mark.parametrize("role", ROLES)
 def test_delta_functions_equal_the_pre_registry_library(golden, role):
     """Recorded from the single-robot library (tests/data/delta_golden.npz, 40 input sets each,
-    faults included): the per-robot library gives the same numbers to the last bit or 1e-15."""
+    faults included): the per-robot library gives the same numbers to the last bit or 1e-15,
+    except where the arc-length increment enters (bounds above)."""
     f = CFunction(role, "delta")
     n = golden[f"{role}/in/{f.input_names[0]}"].shape[0]
+    atol = {name: _atol(role, name) for name in f.output_names}
     for k in range(n):
         outs = f.evaluate(*[golden[f"{role}/in/{name}"][k] for name in f.input_names])
         for name, out in zip(f.output_names, outs):
             ref = golden[f"{role}/out/{name}"][k]
-            np.testing.assert_allclose(out, ref, rtol=1e-15, atol=1e-300, err_msg=f"{role} {name} set {k}")
+            assert np.all(np.abs(out - ref) <= 1e-15 * np.abs(ref) + atol[name]), \
+                f"{role} {name} set {k}: {np.max(np.abs(out - ref))}"
 
 
 @pytest.mark.parametrize("experiment", ["free-space", "compliance"])
@@ -36,8 +67,9 @@ def test_delta_experiments_equal_the_pre_registry_runs(golden, experiment):
     import copy
 
     log = Simulation(copy.deepcopy(EXPERIMENTS[experiment]), experiment=experiment, progress=False).run()
-    for key in ("q", "tau", "eta1", "xi1", "xi3"):
-        np.testing.assert_allclose(log[key], golden[f"run/{experiment}/{key}"], rtol=0, atol=1e-12, err_msg=key)
+    for key in ("q", "tau", "eta1", "xi1", "xi3"):  # tau: TAU_BOUND, see above (measured 2.8e-11 N)
+        np.testing.assert_allclose(log[key], golden[f"run/{experiment}/{key}"], rtol=0,
+                                   atol=TAU_BOUND if key == "tau" else 1e-12, err_msg=key)
 
 
 def test_symbols_and_macros_carry_the_robot_name():
