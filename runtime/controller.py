@@ -6,6 +6,8 @@ buffers, calls the C function once and swaps x_next into x. No allocation per st
 """
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 
 import warnings
@@ -15,6 +17,7 @@ from .path import Path
 from .robot import DeltaRobot
 
 MODES = {"position": 0.0, "compliance": 1.0}
+MEASURED = ("q", "dq", "f_meas", "ref")  # the inputs of one step, first in the packed buffer
 FRAMES = {"parallel-transport": "pfc_step", "frenet": "pfc_step_frenet"}  # generated entry points
 ON_FAULT = ("hold", "raise")
 
@@ -118,7 +121,10 @@ class Controller:
         if frame not in FRAMES:
             raise ControllerError(f"frame must be one of {sorted(FRAMES)}, got {frame!r}")
         self.frame = frame
-        self._step = CFunction(FRAMES[frame], lib)
+        # one buffer for the measured inputs (packed_in starts with q, dq, f_meas, ref), the next
+        # state written over the state: step_packed() is the ctypes call and the status check
+        self._step = CFunction(FRAMES[frame], lib, packed=MEASURED)
+        self._step.alias("x_next", "x")
         try:
             p = self.layout.vector(params, "controller parameter")
         except PfcgenError as exc:
@@ -141,9 +147,13 @@ class Controller:
         self._init.input("p_ctrl")[:] = p
         self._q, self._dq, self._f = s.input("q"), s.input("dq"), s.input("f_meas")
         self._x, self._ref = s.input("x"), s.input("ref")
-        self._tau, self._x_next, self._diag = s.output("tau"), s.output("x_next"), s.output("diag")
+        self._tau, self._diag = s.output("tau"), s.output("diag")
         self._status_i = self.diag_layout.index("status")
+        self._status = ctypes.c_double.from_buffer(self._diag, 8 * self._status_i)  # no numpy per step
         self._fault = lib.fault_mask
+        self._call = s._call
+        n_in = sum(s.input(n).size for n in MEASURED)
+        self.inputs = s.packed_in[:n_in]  # q, dq, f_meas, ref of the next step_packed(), one buffer
 
     @property
     def Ts(self) -> float:
@@ -172,6 +182,12 @@ class Controller:
     def state(self) -> np.ndarray:
         return self._x
 
+    def input(self, name: str) -> np.ndarray:
+        """The buffer of a measured input of step_packed (q, dq, f_meas, ref): write it in place."""
+        if name not in MEASURED:
+            raise ControllerError(f"step inputs are {', '.join(MEASURED)}, not {name!r}")
+        return self._step.input(name)
+
     def step(self, q, dq, f_meas=None, ref=None) -> np.ndarray:
         """One control step. `ref` is the REFERENCE layout (eta1, deta1, ddeta1, xi1, ...);
         returns the drive forces (a buffer overwritten by the next step: copy to keep)."""
@@ -181,10 +197,17 @@ class Controller:
             self._f[:] = f_meas
         if ref is not None:
             self._ref[:] = ref
-        self._step()
-        self._x[:] = self._x_next
+        return self.step_packed()
+
+    def step_packed(self) -> np.ndarray:
+        """One control step on the inputs already in place: `inputs` (q, dq, f_meas, ref in that
+        order, one buffer; also `input("q")` etc.). No numpy work: the ctypes call, the status
+        check. Returns the drive forces (a buffer overwritten by the next step: copy to keep)."""
+        rc = self._call()
+        if rc != 0:
+            raise RuntimeError(f"{self._step.name} returned {rc}")
         self.steps += 1
-        status = int(self._diag[self._status_i])
+        status = int(self._status.value)
         if status & self._fault:
             if not self._in_fault or self.on_fault == "raise":
                 self._in_fault = True

@@ -158,9 +158,11 @@ class CFunction:
 
     `inputs[i]` and `outputs[i]` are float64 arrays; write inputs in place
     (`f.inputs[0][:] = q`), call `f()`, read outputs. Nothing is allocated per call.
+    packed: the inputs are views of one buffer `packed_in` (the inputs named in `packed`, if a
+    sequence of names, first and in that order, then the others), the outputs of `packed_out`.
     """
 
-    def __init__(self, name: str, robot=None):
+    def __init__(self, name: str, robot=None, packed=False):
         rl = load(robot)
         lib = rl.lib
         info = rl.meta["functions"].get(name)
@@ -179,8 +181,21 @@ class CFunction:
         sz_arg, sz_res, sz_iw, sz_w = (int(s.value) for s in sizes)
         self.input_names = [n for n, _, _ in info["inputs"]]
         self.output_names = [n for n, _, _ in info["outputs"]]
-        self.inputs = [np.zeros(r * c) for _, r, c in info["inputs"]]
-        self.outputs = [np.zeros(r * c) for _, r, c in info["outputs"]]
+        if packed:
+            first = [n for n in packed if n in self.input_names] if not isinstance(packed, bool) else []
+            order = first + [n for n in self.input_names if n not in first]
+            sizes = {n: r * c for n, r, c in info["inputs"]}
+            self.packed_in = np.zeros(sum(sizes.values()))
+            offsets, off = {}, 0
+            for n in order:
+                offsets[n], off = off, off + sizes[n]
+            self.inputs = [self.packed_in[offsets[n]: offsets[n] + sizes[n]] for n in self.input_names]
+            self.packed_out = np.zeros(sum(r * c for _, r, c in info["outputs"]))
+            ends = np.cumsum([0] + [r * c for _, r, c in info["outputs"]])
+            self.outputs = [self.packed_out[a:b] for a, b in zip(ends[:-1], ends[1:])]
+        else:
+            self.inputs = [np.zeros(r * c) for _, r, c in info["inputs"]]
+            self.outputs = [np.zeros(r * c) for _, r, c in info["outputs"]]
         self._arg = (dptr * max(sz_arg, 1))()
         self._res = (dptr * max(sz_res, 1))()
         for i, a in enumerate(self.inputs):
@@ -199,6 +214,16 @@ class CFunction:
 
     def input(self, name: str) -> np.ndarray:
         return self.inputs[self.input_names.index(name)]
+
+    def alias(self, output: str, input: str) -> None:
+        """Write `output` over `input` (e.g. the next state over the state: no copy per call).
+        Only for a function that reads its inputs before it writes that output, as pfc_step does
+        (its outputs are copied out after the step's one call; tests/test_runtime.py checks it)."""
+        i, j = self.output_names.index(output), self.input_names.index(input)
+        if self.outputs[i].size != self.inputs[j].size:
+            raise PfcgenError(f"{self.name}: output {output!r} and input {input!r} differ in size")
+        self.outputs[i] = self.inputs[j]
+        self._res[i] = self._arg[j]
 
     def output(self, name: str) -> np.ndarray:
         return self.outputs[self.output_names.index(name)]

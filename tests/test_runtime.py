@@ -56,3 +56,26 @@ def test_runtime_never_imports_casadi_or_codegen():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_next_state_may_be_written_over_the_state():
+    """Controller writes pfc_step's x_next over x (CFunction.alias, no copy per step): the generated
+    step reads every input before it writes x_next, so in place equals out of place, bit for bit,
+    for every generated robot, both frames, on random inputs with NaN, Inf and huge entries."""
+    from pfcgen.runtime.library import CFunction, generated_robots
+
+    rng = np.random.default_rng(11)
+    for robot in generated_robots():
+        for role in ("pfc_step", "pfc_step_frenet"):
+            plain, packed = CFunction(role, robot), CFunction(role, robot, packed=("q", "dq", "f_meas", "ref"))
+            packed.alias("x_next", "x")
+            for k in range(60):
+                args = [rng.normal(0, 0.3, a.size) for a in plain.inputs]
+                args[plain.input_names.index("path_knots")].sort()
+                if k % 3 == 0:
+                    a = args[k % 7]
+                    a[rng.integers(a.size)] = (np.nan, np.inf, -1e200)[k % 9 // 3]
+                want = plain.evaluate(*args)
+                got = packed.evaluate(*args)
+                for name, w, g in zip(plain.output_names, want, got):
+                    assert np.array_equal(w, g, equal_nan=True), (robot, role, name, k)
