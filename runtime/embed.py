@@ -6,7 +6,8 @@ the loop core pfc_loop.c, a Linux main (periodic 1 kHz loop), a Cortex-M7 main w
 semihosting, and its own Makefile. Nothing in it needs Python.
 
 `pfcgen embed DIR --report` reads the objects that `make -C DIR analysis` builds and prints
-each target's code size and worst-case stack depth of pfc_step (and plant_step).
+each target's code size and worst-case stack depth of pfc_step (and plant_step), and the
+Cortex-M7's instructions of one pfc_step from `make -C DIR count-m7` (count_m7.txt).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ ROBOT = "delta"  # the robot whose closed loop the folder runs
 def generated_files(robot: str = ROBOT) -> tuple[str, ...]:
     return (f"{robot}_functions.c", f"{robot}_functions.h", f"{robot}.h", "pfcgen.h")
 
-TEMPLATE_FILES = ("main.c", "main_m7.c", "startup_m7.c", "mps2_an500.ld", "pfc_loop.c", "pfc_loop.h",
+TEMPLATE_FILES = ("main.c", "main_m7.c", "count_m7.c", "startup_m7.c", "mps2_an500.ld", "pfc_loop.c", "pfc_loop.h",
                   "Makefile", "README.md")
 LOG_COLUMNS = ("t", "q0", "q1", "q2", "dq0", "dq1", "dq2", "tau0", "tau1", "tau2", "theta", "eta1", "xi1",
                "xi3", "eta1_ref", "alpha", "f_meas0", "f_meas1", "f_meas2", "status")
@@ -290,7 +291,24 @@ def report(folder: FsPath, roots=("pfc_step", "plant_step")) -> dict:
                                  "stack_chain": chain, "object_text_bytes": total}
     if not res:
         raise PfcgenError(f"no analysis objects in {folder}/build: run `make -C {folder} analysis` first")
+    counts = m7_instructions(folder)
+    if counts and "m7" in res:
+        res["m7"]["pfc_step"]["instructions"] = counts.get("pfc_step_instructions")
     return res
+
+
+def m7_instructions(folder: FsPath) -> dict:
+    """count_m7.txt of `make -C folder count-m7`: instructions of one pfc_step (and pfc_reference)
+    on the Cortex-M7 build under QEMU -icount shift=0; {} where it was not run."""
+    path = folder / "count_m7.txt"
+    if not path.exists():
+        return {}
+    out = {}
+    for line in path.read_text().splitlines():
+        key, _, value = line.partition(" ")
+        if key.endswith("_instructions"):
+            out[key] = int(float(value))
+    return out
 
 
 def _cmd_embed(args):
@@ -307,6 +325,9 @@ def _cmd_embed(args):
                     print(f"{target:8s} {name:11s} {v['text_bytes']:10d} {v['stack_bytes']:10d}  "
                           f"{' -> '.join(v['stack_chain'])}{flag}")
                 print(f"{target:8s} {'(object)':11s} {next(iter(funcs.values()))['object_text_bytes']:10d}")
+            n = r.get("m7", {}).get("pfc_step", {}).get("instructions")
+            print(f"m7       pfc_step instructions per step: {n if n is not None else '-'}"
+                  + ("" if n is not None else f" (run `make -C {out} count-m7`)"))
         return 0
     from . import config as cfgmod
 
@@ -325,6 +346,7 @@ def add_parser(sub) -> None:
     e.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate)")
     e.add_argument("--duration", type=float, help="simulated time in s (default: the experiment's)")
     e.add_argument("--report", action="store_true",
-                   help="print code size and stack use per target from `make -C DIR analysis`; writes nothing")
+                   help="print code size and stack use per target from `make -C DIR analysis`, and the M7's "
+                   "instructions of one pfc_step from `make -C DIR count-m7`; writes nothing")
     e.add_argument("--json", action="store_true", help="with --report: print JSON")
     e.set_defaults(func=_cmd_embed)

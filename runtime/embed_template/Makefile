@@ -4,6 +4,7 @@
 #   make CC=clang   the same with clang                  make run-fast  as fast as possible
 #   make valgrind   memcheck on a short run              make aarch64 / run-aarch64 (qemu-aarch64-static)
 #   make m7 / run-m7   Cortex-M7 bare metal under qemu-system-arm -M mps2-an500 (semihosting)
+#   make count-m7      instructions of one pfc_step on the M7 (QEMU -icount shift=0, SysTick)
 #   make analysis      objects with -fstack-usage/-fcallgraph-info for host, aarch64, m7 in build/
 include robot.mk  # ROBOT = the robot whose generated C this folder holds (written by pfcgen embed)
 CC       = cc
@@ -19,7 +20,7 @@ M7_CC    = arm-none-eabi-gcc
 M7_FLAGS = -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb
 QEMU_ARM = qemu-system-arm
 
-.PHONY: all run run-fast valgrind aarch64 run-aarch64 m7 run-m7 analysis clean
+.PHONY: all run run-fast valgrind aarch64 run-aarch64 m7 run-m7 count-m7 analysis clean
 
 all: pfc_loop
 
@@ -50,6 +51,16 @@ pfc_m7.elf: main_m7.c startup_m7.c mps2_an500.ld $(LIB_SRC) $(HDR)
 	$(M7_CC) $(CSTD) $(OPT) $(M7_FLAGS) --specs=rdimon.specs -T mps2_an500.ld \
 	  main_m7.c startup_m7.c $(LIB_SRC) -o $@ -lm
 
+# instructions of one pfc_step on the M7 (count_m7.c): QEMU at one instruction per ns (-icount shift=0)
+pfc_count_m7.elf: count_m7.c startup_m7.c mps2_an500.ld $(LIB_SRC) $(HDR)
+	$(M7_CC) $(CSTD) $(OPT) $(M7_FLAGS) --specs=rdimon.specs -T mps2_an500.ld \
+	  count_m7.c startup_m7.c $(LIB_SRC) -o $@ -lm
+
+count-m7: pfc_count_m7.elf
+	$(QEMU_ARM) -M mps2-an500 -icount shift=0 -nographic -monitor none -serial none \
+	  -semihosting-config enable=on,target=native -kernel pfc_count_m7.elf > count_m7.txt
+	@cat count_m7.txt
+
 run-m7: pfc_m7.elf
 	$(QEMU_ARM) -M mps2-an500 -nographic -monitor none -serial none \
 	  -semihosting-config enable=on,target=native -kernel pfc_m7.elf > log_m7.txt
@@ -70,4 +81,4 @@ build/m7/$(FN).o: $(FN).c $(FN).h
 	mkdir -p $(@D) && cd $(@D) && $(M7_CC) $(ANALYSIS_FLAGS) $(M7_FLAGS) -c ../../$(FN).c
 
 clean:
-	rm -rf pfc_loop pfc_loop.aarch64 pfc_m7.elf build *.csv log_m7.txt
+	rm -rf pfc_loop pfc_loop.aarch64 pfc_m7.elf pfc_count_m7.elf build *.csv log_m7.txt count_m7.txt
