@@ -15,7 +15,8 @@ short closed-loop simulation, so the step runs in its normal regime. At that sta
   sim_realtime_factor     simulated time / wall time of Simulation.run (progress off)
 
 plus build_s (clean generate + compile, as `make clean && make build`), -O1/-O2/-O3 and
-CasADi's cse option against compile time and native step time, and the targets of issue 4.
+CasADi's cse option against compile time and native step time, and the targets of issues 4 and 11
+(native median <= 0.6 us, <= 8,000 instructions, Controller.step_packed <= 2 us).
 """
 from __future__ import annotations
 
@@ -43,7 +44,9 @@ STAT_KEYS = ("native_us", "runtime_us", "vm_us", "numpy_us")
 
 # (name, what, how to read it, target, True if the value must be at most the target)
 TARGETS = (
-    ("native_median_us", "native step median", "us", 1.0, True),
+    ("native_median_us", "native step median", "us", 0.6, True),  # issue 11 (issue 4: 1 us)
+    ("callgrind_instructions", "callgrind instructions per step", "", 8000, True),  # issue 11
+    ("runtime_packed_median_us", "Python runtime step_packed median", "us", 2.0, True),  # issue 11
     ("runtime_median_us", "Python runtime step median", "us", 5.0, True),
     ("vm_over_runtime", "VM call / runtime step (medians)", "x", 20.0, False),
     ("sim_realtime_factor", "simulation real-time factor", "x", 100.0, False),
@@ -222,6 +225,17 @@ def runtime(sim, names, inputs, n: int) -> dict:
             dt[k] = clock() - t0
         runs.append(dt)
     dt = min(runs, key=np.median)
+    # Controller.step_packed: the measurements already in its one input buffer (no numpy per call)
+    packed, packed_runs = ctrl.step_packed, []
+    for _ in range(REPEATS):
+        dt_p = np.empty(n, dtype=np.int64)
+        for k in range(n):
+            state[:] = x0
+            t0 = clock()
+            packed()
+            dt_p[k] = clock() - t0
+        packed_runs.append(dt_p)
+    dt_p = min(packed_runs, key=np.median)
     state[:] = x0
     t0 = clock()
     for _ in range(n):  # the state evolves here, as in a loop
@@ -238,6 +252,7 @@ def runtime(sim, names, inputs, n: int) -> dict:
         fun()
         dt_call[k] = clock() - t0
     return {"us": _stats(dt), "medians_us": [round(float(np.median(r)) / 1e3, 3) for r in runs],
+            "packed_us": _stats(dt_p), "packed_medians_us": [round(float(np.median(r)) / 1e3, 3) for r in packed_runs],
             "batch_mean_us": round(batch / 1e3, 3), "call_only_us": _stats(dt_call),
             "tau": tau0, "outputs": [o.copy() for o in fun.outputs]}
 
@@ -438,6 +453,7 @@ def run(quick: bool = False, log=print) -> dict:
             for key, c in captured.items():
                 native_runs[key].append(native_once(exe, c[3], count["native"]))
         for key, (sim, names, inputs, infile) in captured.items():
+            mode = MODES[key][1]
             r = {}
             nat = native(exe, infile, count["native"], runs=native_runs[key])
             result["timer_ns"]["clock_gettime"] = nat["timer_ns"]
@@ -450,6 +466,8 @@ def run(quick: bool = False, log=print) -> dict:
             r["runtime_batch_mean_us"] = rt["batch_mean_us"]
             r["runtime_medians_us"] = rt["medians_us"]
             r["runtime_call_only_us"] = rt["call_only_us"]
+            r["runtime_packed_us"] = rt["packed_us"]
+            r["runtime_packed_medians_us"] = rt["packed_medians_us"]
             v = vm(inputs, count["vm"], count["vm_buffer"])
             r["vm_us"] = v["us"]
             r["vm_buffer_us"] = v.get("buffer_us")
@@ -457,7 +475,9 @@ def run(quick: bool = False, log=print) -> dict:
             r["numpy_us"] = npy["us"] if npy else None
             log(f"bench: {key}: callgrind ...")
             r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work)
-            r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
+            info = m["functions"]["pfc_step"]  # the branch this mode takes (sx_ops_rare: non-finite input)
+            r["sx_ops"] = info.get("sx_ops_compliance", info["sx_ops"]) if mode > 0.5 else info["sx_ops"]
+            r["sx_ops_rare"] = info.get("sx_ops_rare")
             log(f"bench: {key}: closed-loop simulation ...")
             s = simulation(MODES[key][0], count["sim_repeats"], plant_exe, work)
             r["sim_realtime_factor"] = s["realtime_factor"]
@@ -526,6 +546,8 @@ def targets(result: dict) -> list[dict]:
     for key in MODES:
         r = result[key]
         values = {"native_median_us": r["native_us"]["median"], "runtime_median_us": r["runtime_us"]["median"],
+                  "runtime_packed_median_us": r["runtime_packed_us"]["median"],
+                  "callgrind_instructions": r["callgrind_instructions"] or float("inf"),
                   "vm_over_runtime": r["vm_us"]["median"] / r["runtime_us"]["median"],
                   "sim_realtime_factor": r["sim_realtime_factor"]}
         for name, what, unit, target, at_most in TARGETS:
@@ -556,8 +578,9 @@ def table(result: dict) -> str:
              f"{mach['cc']}, CasADi {mach['casadi']}, Python {mach['python']}",
              "", f"{'pfc_step':34s} {'free_space':>24s} {'compliance':>24s}   target",
              f"{'  (min / median / p99, us)':34s}"]
-    rows = [("native C (-O2)", "native_us", "<= 1 us median"),
+    rows = [("native C (-O2)", "native_us", "<= 0.6 us median"),
             ("runtime Controller.step (ctypes)", "runtime_us", "<= 5 us median"),
+            ("runtime Controller.step_packed", "runtime_packed_us", "<= 2 us median"),
             ("  bare ctypes call", "runtime_call_only_us", ""),
             ("CasADi VM call", "vm_us", ">= 20x runtime"),
             ("CasADi VM Function.buffer()", "vm_buffer_us", ""),
@@ -570,7 +593,7 @@ def table(result: dict) -> str:
     def num(r, key, fmt):
         return "n/a" if r.get(key) is None else format(r[key], fmt)
     lines += [f"{'callgrind instructions / step':34s} {num(fs, 'callgrind_instructions', ',.0f'):>24s} "
-              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}",
+              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}   <= 8,000",
               f"{'SX operations':34s} {fs['sx_ops']:>24,d} {cp['sx_ops']:>24,d}",
               f"{'simulation real-time factor':34s} {fs['sim_realtime_factor']:>23.1f}x "
               f"{cp['sim_realtime_factor']:>23.1f}x   >= 100x",
