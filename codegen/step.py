@@ -1,10 +1,13 @@
 """Assembly of the one control step pfc_step and of its initialisation pfc_init.
 
-pfc_step (MX, around SX building blocks):
-  sanitize inputs -> y = h(q) -> NEWTON_ITERS x (segment lookup, Newton (37))
-  -> segment lookup at theta* -> pfc_law: frame (46), coordinates (13)-(20),
-  controller (49) or impedance (35) + inner loop (36), feedback law (30),
-  guards and safe output, next state.
+pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else):
+  one finiteness test of all inputs -> [rare branch: sanitize inputs] -> y = h(q)
+  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS x Newton (37) in that segment and the
+  arc-length increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the
+  segment: Newton again with a lookup per iterate, (38) from the knot table at both ends]
+  -> [compliance mode: the ZOH of (35)] -> pfc_law: frame (46), coordinates (13)-(20),
+  controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and safe
+  output, next state.
 """
 from __future__ import annotations
 
@@ -126,7 +129,7 @@ def law_function(model: Model, frenet: bool = False):
     _, _, _, p_info = table_symbols(ca.SX)
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
-    zoh = ca.SX.sym("zoh", impedance.ZOH_SIZE * (3 + model.m_r))  # (35) over one period: zoh_function
+    zoh = ca.SX.sym("zoh", zoh_size(model))  # (35) over one period: zoh_function
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
@@ -386,11 +389,12 @@ def zoh_function(model: Model):
                      zoh("impedance_zoh", False), kind="mode")
     q = ca.MX.sym("p_ctrl", CONTROL.size)
     compliance = function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
-    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(ZOH_ENTRIES(model))], ["p_ctrl"], ["zoh"])
+    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(zoh_size(model))], ["p_ctrl"], ["zoh"])
     return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
 
 
-def ZOH_ENTRIES(model):
+def zoh_size(model: Model) -> int:
+    """Entries of the zoh vector: ZOH_SIZE per impedance channel (3 translational, m_r rotational)."""
     return impedance.ZOH_SIZE * (3 + model.m_r)
 
 
