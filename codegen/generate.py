@@ -359,6 +359,51 @@ def silence_unused_parameters(src: str) -> str:
     return "\n".join(out) + "\n"
 
 
+_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){"
+
+
+def guard_steps(src: str, spec: RobotSpec, functions) -> str:
+    """The entry points pfc_step and pfc_step_frenet with a small C guard in front of CasADi's
+    code: where every measured, carried and parameter input is finite and within +-BIG (one
+    sum of magnitudes), the common branch (pfc_step_as_is) is called directly, without the outer
+    MX level that tests and branches (its argument copies cost about 600 instructions); else the
+    whole generated step runs, tests again and sanitises. The guard only chooses between two
+    paths that give the same numbers, so its summation order does not matter. The branch uses
+    the entry point's argument, result and work arrays, which are sized for it (it is nested in
+    the entry point)."""
+    for f in functions:
+        r = role(spec, f)
+        if r not in ("pfc_step", "pfc_step_frenet"):
+            continue
+        tag = r[len("pfc_step"):]
+        common = re.search(r"^/\* pfc_step_as_is%s:\(.*\n(?:.*\n)?static int (casadi_f\d+)\(" % tag, src, re.M)
+        sym = f.name()
+        entry = re.search(r"^CASADI_SYMBOL_EXPORT int " + re.escape(sym + _SIGNATURE)
+                          + r"\n  return (casadi_f\d+)\(arg, res, iw, w, mem\);\n\}\n", src, re.M)
+        if common is None or entry is None:
+            raise RuntimeError(f"guard_steps: CasADi's C for {sym} is not laid out as expected")
+        sizes = ", ".join(str(f.nnz_in(i)) for i in range(7))  # q, dq, f_meas, x, ref, p_ctrl, p_robot
+        guard = "\n".join([
+            f"/* {sym}: the common branch without the outer MX level where every input is finite (pfcgen) */",
+            f"static int {sym}_inputs_finite(const casadi_real** arg) {{",
+            f"  static const casadi_int n[7] = {{{sizes}}};",
+            "  casadi_real s = 0.;",
+            "  casadi_int i, j;",
+            "  for (i = 0; i < 7; ++i)",
+            "    if (arg[i])",
+            "      for (j = 0; j < n[i]; ++j) s += fabs(arg[i][j]);",
+            f"  return s <= {step.BIG!r};",
+            "}",
+            "",
+            f"CASADI_SYMBOL_EXPORT int {sym}{_SIGNATURE}",
+            f"  if ({sym}_inputs_finite(arg)) return {common.group(1)}(arg, res, iw, w, mem);",
+            f"  return {entry.group(1)}(arg, res, iw, w, mem);",
+            "}",
+            ""])
+        src = src[:entry.start()] + guard + src[entry.end():]
+    return src
+
+
 def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) -> list[str]:
     """Write one robot's folder outdir/<robot>/; returns the generated functions' roles."""
     spec = spec or get_robot("delta")
@@ -376,7 +421,7 @@ def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) 
     finally:
         os.chdir(cwd)
     c_file = folder / f"{base}.c"
-    c_file.write_text(silence_unused_parameters(c_file.read_text()))
+    c_file.write_text(guard_steps(silence_unused_parameters(c_file.read_text()), spec, functions))
     robot_header = header(spec, functions)
     (folder / f"{spec.name}.h").write_text(robot_header)
     (folder / "pfcgen.h").write_text(generic_header(spec, robot_header, (folder / f"{base}.h").read_text()))
