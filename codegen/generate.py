@@ -136,6 +136,8 @@ def meta(spec: RobotSpec, functions):
                 "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
                 "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
                 "sx_ops": _op_count(f),
+                "sx_ops_compliance": _op_count(f, compliance=True),
+                "sx_ops_rare": _op_count(f, rare=True, compliance=True),
             }
             for f in functions
         },
@@ -146,15 +148,21 @@ def library_name(spec: RobotSpec) -> str:
     return f"libpfcgen_{spec.name}.so"
 
 
-def _op_count(f):
+def _op_count(f, rare=False, compliance=False):
     """Scalar operations of one evaluation: SX instructions, summed through the calls of an
-    MX function (a mapaccum over N counts N times its body)."""
+    MX function (a mapaccum over N counts N times its body); through a branch (step.SWITCHES)
+    the one taken in position mode (compliance=True: in compliance mode) and in the common case
+    (rare=True: the rare one, a non-finite input or a Newton iterate leaving its segment)."""
     if f.is_a("SXFunction"):
         return int(f.n_instructions())
+    if f.name() in step.SWITCHES:
+        if_true, if_false, kind = step.SWITCHES[f.name()]
+        taken = if_true if (compliance if kind == "mode" else not rare) else if_false
+        return 1 + _op_count(taken, rare, compliance)
     total = 0
     for k in range(f.n_instructions()):
         if f.instruction_id(k) == ca.OP_CALL:
-            total += _op_count(f.instruction_MX(k).which_function())
+            total += _op_count(f.instruction_MX(k).which_function(), rare, compliance)
         else:
             total += 1
     return total
@@ -351,6 +359,51 @@ def silence_unused_parameters(src: str) -> str:
     return "\n".join(out) + "\n"
 
 
+_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){"
+
+
+def guard_steps(src: str, spec: RobotSpec, functions) -> str:
+    """The entry points pfc_step and pfc_step_frenet with a small C guard in front of CasADi's
+    code: where every measured, carried and parameter input is finite and within +-BIG (one
+    sum of magnitudes), the common branch (pfc_step_as_is) is called directly, without the outer
+    MX level that tests and branches (its argument copies cost about 600 instructions); else the
+    whole generated step runs, tests again and sanitises. The guard only chooses between two
+    paths that give the same numbers, so its summation order does not matter. The branch uses
+    the entry point's argument, result and work arrays, which are sized for it (it is nested in
+    the entry point)."""
+    for f in functions:
+        r = role(spec, f)
+        if r not in ("pfc_step", "pfc_step_frenet"):
+            continue
+        tag = r[len("pfc_step"):]
+        common = re.search(r"^/\* pfc_step_as_is%s:\(.*\n(?:.*\n)?static int (casadi_f\d+)\(" % tag, src, re.M)
+        sym = f.name()
+        entry = re.search(r"^CASADI_SYMBOL_EXPORT int " + re.escape(sym + _SIGNATURE)
+                          + r"\n  return (casadi_f\d+)\(arg, res, iw, w, mem\);\n\}\n", src, re.M)
+        if common is None or entry is None:
+            raise RuntimeError(f"guard_steps: CasADi's C for {sym} is not laid out as expected")
+        sizes = ", ".join(str(f.nnz_in(i)) for i in range(7))  # q, dq, f_meas, x, ref, p_ctrl, p_robot
+        guard = "\n".join([
+            f"/* {sym}: the common branch without the outer MX level where every input is finite (pfcgen) */",
+            f"static int {sym}_inputs_finite(const casadi_real** arg) {{",
+            f"  static const casadi_int n[7] = {{{sizes}}};",
+            "  casadi_real s = 0.;",
+            "  casadi_int i, j;",
+            "  for (i = 0; i < 7; ++i)",
+            "    if (arg[i])",
+            "      for (j = 0; j < n[i]; ++j) s += fabs(arg[i][j]);",
+            f"  return s <= {step.BIG!r};",
+            "}",
+            "",
+            f"CASADI_SYMBOL_EXPORT int {sym}{_SIGNATURE}",
+            f"  if ({sym}_inputs_finite(arg)) return {common.group(1)}(arg, res, iw, w, mem);",
+            f"  return {entry.group(1)}(arg, res, iw, w, mem);",
+            "}",
+            ""])
+        src = src[:entry.start()] + guard + src[entry.end():]
+    return src
+
+
 def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) -> list[str]:
     """Write one robot's folder outdir/<robot>/; returns the generated functions' roles."""
     spec = spec or get_robot("delta")
@@ -368,7 +421,7 @@ def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) 
     finally:
         os.chdir(cwd)
     c_file = folder / f"{base}.c"
-    c_file.write_text(silence_unused_parameters(c_file.read_text()))
+    c_file.write_text(guard_steps(silence_unused_parameters(c_file.read_text()), spec, functions))
     robot_header = header(spec, functions)
     (folder / f"{spec.name}.h").write_text(robot_header)
     (folder / "pfcgen.h").write_text(generic_header(spec, robot_header, (folder / f"{base}.h").read_text()))

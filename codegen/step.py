@@ -1,10 +1,13 @@
 """Assembly of the one control step pfc_step and of its initialisation pfc_init.
 
-pfc_step (MX, around SX building blocks):
-  sanitize inputs -> y = h(q) -> NEWTON_ITERS x (segment lookup, Newton (37))
-  -> segment lookup at theta* -> pfc_law: frame (46), coordinates (13)-(20),
-  controller (49) or impedance (35) + inner loop (36), feedback law (30),
-  guards and safe output, next state.
+pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else):
+  one finiteness test of all inputs -> [rare branch: sanitize inputs] -> y = h(q)
+  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS x Newton (37) in that segment and the
+  arc-length increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the
+  segment: Newton again with a lookup per iterate, (38) from the knot table at both ends]
+  -> [compliance mode: the ZOH of (35)] -> pfc_law: frame (46), coordinates (13)-(20),
+  controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and safe
+  output, next state.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
 from .layout import (ARC_GAUSS_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
-                     NEWTON_ITERS, NSEG_MAX, Layouts, status_bit)
+                     NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts, status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
@@ -24,6 +27,15 @@ from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_der
                           table_symbols, wrap_theta)
 
 BIG = 1e150  # |x| <= BIG counts as finite; anything beyond is treated like Inf
+SWITCHES: dict = {}  # name of a generated branch (CasADi Switch) -> (if 1, if 0, kind)
+
+
+def switch(name, if_true, if_false, kind="rare"):
+    """A C if/else between two functions of the same signature, if_true where the condition is
+    1. kind "rare": if_false is the rare branch; "mode": if_true is compliance mode. Recorded so
+    that the operation count can follow each branch."""
+    SWITCHES[name] = (if_true, if_false, kind)
+    return ca.Function.if_else(name, if_true, if_false)
 
 
 def is_finite(x):
@@ -113,10 +125,11 @@ def law_function(model: Model, frenet: bool = False):
     c = ca.SX.sym("c", N_COEF)
     c_r = ca.SX.sym("c_r", N_COEF_R)  # the orientation's segment (m_r = 3 only)
     ths = ca.SX.sym("theta_s")
-    s_prev, s_k = ca.SX.sym("s_prev"), ca.SX.sym("s_k")  # (13) at theta*_{k-1} and theta*_k, from the table
+    d_s_in = ca.SX.sym("d_s")  # arc length from theta*_{k-1} to theta*_k along the path (38), unwrapped
     _, _, _, p_info = table_symbols(ca.SX)
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
+    zoh = ca.SX.sym("zoh", zoh_size(model))  # (35) over one period: zoh_function
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
@@ -144,10 +157,11 @@ def law_function(model: Model, frenet: bool = False):
     law = feedback_law(model, c, ths, theta, e_perp_sym, v_sym, tau_ext, c_r if rot else None)
 
     # (38) with the exact increment: the rectangle rule (theta*_k - theta*_{k-1}) ||sigma_t'(theta*_k)||
-    # drifts against the arc length; s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta]
-    # does not. For a closed path the increment is wrapped into [-length/2, length/2).
+    # drifts against the arc length; Gauss-Legendre over [theta*_{k-1}, theta*_k] (one segment) or
+    # s(theta) = path_arclen[s] + Gauss-Legendre over [theta_s, theta] at both ends (else) does
+    # not. For a closed path the increment is wrapped into [-length/2, length/2).
     length = info(p_info, "length")
-    d_s = s_k - s_prev
+    d_s = d_s_in
     d_s = ca.if_else(info(p_info, "closed") > 0.5,
                      d_s - length * ca.floor(d_s / ca.if_else(length > 0, length, 1.0) + 0.5), d_s)
     eta1 = blk(x, STATE, "eta1") + d_s
@@ -238,8 +252,7 @@ def law_function(model: Model, frenet: bool = False):
     # next state: integrators frozen while saturated or in fault (anti-windup), reset in compliance mode
     w_next, dw_next = [], []
     for i in range(3):
-        Ph, Ga = impedance.impedance_zoh(m_d[i], d_d[i], k_d[i], Ts)
-        xi_next = Ph @ ca.vertcat(w[i], dw[i]) + Ga * f_proj[i]
+        xi_next = impedance.zoh_next(zoh, i, w[i], dw[i], f_proj[i])
         w_next.append(xi_next[0])
         dw_next.append(xi_next[1])
     w_next = ca.if_else(compliant, ca.vertcat(*w_next), ca.DM.zeros(3))
@@ -255,7 +268,7 @@ def law_function(model: Model, frenet: bool = False):
                         z_next, w_next, dw_next)
     if rot:  # the rotational integrators and impedance under the same policy as the translational
         z_r_prev, w_r, dw_r = blk(x, STATE, "z_r"), rr["w"], rr["dw"]
-        wr_next, dwr_next = rotational.impedance_next(w_r, dw_r, tau_r, P, Ts)
+        wr_next, dwr_next = rotational.impedance_next(w_r, dw_r, tau_r, zoh, 3)
         wr_next = ca.if_else(compliant, wr_next, ca.DM.zeros(3))
         dwr_next = ca.if_else(compliant, dwr_next, ca.DM.zeros(3))
         zr_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
@@ -285,54 +298,179 @@ def law_function(model: Model, frenet: bool = False):
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
     tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, s_prev, s_k, p_info, newton_step, flags_in]
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "s_prev", "s_k", "path_info", "newton_step", "flags_in"]
+             "d_s", "path_info", "newton_step", "flags_in", "zoh"]
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
                     ["tau", "x_next", "diag"])
 
 
-def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
-    """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
-    separate entry point so that the production step does not evaluate the baseline)."""
+def inputs_ok_function(model: Model):
+    """1 where every measured, carried and parameter input is finite and within +-BIG: one sum
+    of |entries| (a sum of non-negative doubles is at least each term, and NaN or Inf makes it
+    NaN or Inf), so the common case pays one add per entry and no per-entry replacement."""
+    ins = step_inputs(ca.SX, model)
+    total = 0
+    for v in ins:
+        total = total + ca.sum1(ca.fabs(v))
+    return function(f"{model.name}_inputs_ok", list(ins), [total <= BIG],
+                    ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot"], ["ok"])
+
+
+def newton_in_segment_function():
+    """NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic as
+    pfc_newton; in_segment = 1 when every iterate stays in that segment, i.e. when a segment
+    lookup at each iterate (knots strictly increasing) would have returned the same segment;
+    d_s: the arc length from theta to the last iterate in that segment (38)."""
+    y = ca.SX.sym("y_t", 3)
+    c = ca.SX.sym("c", N_COEF)
+    ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
+    _, _, _, p_info = table_symbols(ca.SX)
+    step_max, th_next, first, last = ca.SX.sym("step_max"), ca.SX.sym("theta_next_knot"), ca.SX.sym("first"), ca.SX.sym("last")
+    newton = newton_function()
+    th0, in_seg, step = th, 1, 0
+    for _ in range(NEWTON_ITERS):
+        th, step = newton(y, c, ths, th, p_info, step_max)
+        in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
+    d_s = arc_length_between(c, ths, th0, th)
+    return function("pfc_newton_in_segment", [y, c, ths, th0, p_info, step_max, th_next, first, last],
+                    [th, step, in_seg, d_s],
+                    ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"],
+                    ["theta_next", "step", "in_segment", "d_s"])
+
+
+def _newton_branches(newton, arc, name):
+    """The two branches after the in-segment Newton iterations: keep their result (the common
+    case), or redo (37) with a segment lookup at each iterate (an iterate left the segment) and
+    take the arc length (38) as the difference of s(theta) at both ends."""
+    y_t, theta0 = ca.MX.sym("y_t", 3), ca.MX.sym("theta0")
+    knots, arclen, coeffs, p_info = table_symbols(ca.MX)
+    step_max = ca.MX.sym("step_max")
+    c0, ths0, idx0 = ca.MX.sym("c0", N_COEF), ca.MX.sym("theta_s0"), ca.MX.sym("idx0")
+    th_f, step_f, d_s_f = ca.MX.sym("theta_f"), ca.MX.sym("step_f"), ca.MX.sym("d_s_f")
+    ins = [y_t, theta0, knots, arclen, coeffs, p_info, step_max, c0, ths0, idx0, th_f, step_f, d_s_f]
+    names = ["y_t", "theta0", "path_knots", "path_arclen", "path_coeffs", "path_info", "step_max", "c0",
+             "theta_s0", "idx0", "theta_f", "step_f", "d_s_f"]
+    outs = ["theta_star", "step", "c", "theta_s", "idx", "d_s"]
+    keep = function("pfc_newton_keep", ins, [th_f, step_f, c0, ths0, idx0, d_s_f], names, outs)
+    theta, c, ths = theta0, c0, ths0
+    step = ca.MX(0)
+    for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
+        if i > 0:  # the first iteration starts in theta*_{k-1}'s segment, looked up before
+            _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+        theta, step = newton(y_t, c, ths, theta, p_info, step_max)
+    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
+    d_s = arc(c, ths, arclen[idx], theta) - arc(c0, ths0, arclen[idx0], theta0)
+    relookup = function("pfc_newton_lookup", ins, [theta, step, c, ths, idx, d_s], names, outs)
+    return switch(name, keep, relookup)
+
+
+def zoh_function(model: Model):
+    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
+    channel: a few exponentials each, evaluated only in compliance mode (a branch), and there
+    only the overdamped formulas (two exponentials) where every channel is overdamped (Table II:
+    zeta = 5) — the numbers the general formulas give there."""
+    L = layouts_of(model)
+    CONTROL = L.ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    Ts = P("Ts")
+    channels = [(P("m_d")[i], P("d_d")[i], P("k_d")[i]) for i in range(3)]
+    channels += [(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i]) for i in range(model.m_r)]
+
+    def zoh(name, overdamped_only):
+        out = sum((impedance.zoh_entries(m, d, k, Ts, overdamped_only) for m, d, k in channels), [])
+        return function(f"{model.name}_{name}", [p], [ca.vertcat(*out)], ["p_ctrl"], ["zoh"])
+
+    all_over = 1
+    for m, d, k in channels:
+        all_over = ca.logic_and(all_over, impedance.overdamped(m, d, k, Ts))
+    over = function(f"{model.name}_impedance_overdamped", [p], [all_over], ["p_ctrl"], ["overdamped"])
+    general = switch(f"{model.name}_impedance_regime", zoh("impedance_zoh_overdamped", True),
+                     zoh("impedance_zoh", False), kind="mode")
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    compliance = function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+    position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(zoh_size(model))], ["p_ctrl"], ["zoh"])
+    return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
+
+
+def zoh_size(model: Model) -> int:
+    """Entries of the zoh vector: ZOH_SIZE per impedance channel (3 translational, m_r rotational)."""
+    return impedance.ZOH_SIZE * (3 + model.m_r)
+
+
+class StepParts:
+    """The functions a step's branches call, built once so that the C holds each once."""
+
+    def __init__(self, model: Model, frenet: bool):
+        tag = "_frenet" if frenet else ""
+        self.model = model
+        self.output = output_function(model)
+        self.newton = newton_function()
+        self.newton_in_segment = newton_in_segment_function()
+        self.arc = arc_length_function()
+        self.newton_branches = _newton_branches(self.newton, self.arc, f"{model.name}_pfc_newton_switch{tag}")
+        self.zoh = zoh_function(model)
+        self.law = law_function(model, frenet)
+
+
+def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
+    """Everything after the inputs are known to be finite (MX expressions): y = h(q), Newton
+    (37), the arc length (38), the impedance's ZOH and pfc_law. flags: the sanitizer's bits."""
+    model = parts.model
     L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
+    y_t, _ = parts.output(q)
+    theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
+    idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
+    step_max = p_ctrl[CONTROL.index("theta_step_max")]
+    # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
+    first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
+    th_f, step_f, in_seg, d_s_f = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
+                                                          knots[idx0 + 1], first, last)
+    theta, step, c, ths, idx, d_s = parts.newton_branches(in_seg, y_t, theta0, knots, arclen, coeffs, p_info,
+                                                          step_max, c0, ths0, idx0, th_f, step_f, d_s_f)
+    compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
+    zoh = parts.zoh(compliant, p_ctrl)
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh]
+    if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
+        law_args.append(lookup_quat(idx, path_quat))
+    return parts.law(*law_args)
+
+
+def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False, prefix: str = ""):
+    """pfc_step: one whole 1 ms control step (pfc_step_frenet: the Frenet-Serret baseline, a
+    separate entry point so that the production step does not evaluate the baseline).
+
+    One finiteness test of all inputs selects the branch (CasADi's Switch, a C if/else): the
+    common one runs the step on the inputs as they are; the rare one replaces every non-finite
+    entry first and reports it. Both give the numbers of an always-sanitising step."""
+    parts = StepParts(model, frenet)
     sanitize = sanitize_function(model)
-    output = output_function(model)
-    newton = newton_function()
-    law = law_function(model, frenet)
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.MX, model)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
     rot = model.R is not None
     path_quat = quat_table_symbol(ca.MX) if rot else None
-    qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
-                                                       ca.DM(q_nominal), ca.DM(p_robot_nominal))
-    y_t, _ = output(qs)
-    theta = clamp_theta(wrap_theta(xs[STATE.index("theta_star")], p_info), p_info)
-    arc = arc_length_function()
-    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-    s_prev = arc(c, ths, arclen[idx], theta)
-    step_max = pcs[CONTROL.index("theta_step_max")]
-    step = ca.MX(0)
-    for i in range(NEWTON_ITERS):  # (37), fixed budget, segment lookup in each iteration
-        if i > 0:  # the first iteration starts in theta*_{k-1}'s segment, looked up above
-            _, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-        theta, step = newton(y_t, c, ths, theta, p_info, step_max)
-    idx, c, ths = lookup_segment(theta, knots, coeffs, p_info)
-    s_k = arc(c, ths, arclen[idx], theta)
-    law_args = [qs, dqs, fs, xs, refs, pcs, prs, theta, c, ths, s_prev, s_k, p_info, step, flags]
     ins = [q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_knots", "path_arclen", "path_coeffs",
              "path_info"]
-    if rot:  # the orientation's segment: same knots, same index as the position's
-        law_args.append(lookup_quat(idx, path_quat))
+    if rot:
         ins.append(path_quat)
         names.append("path_quat")
-    tau, x_next, diag = law(*law_args)
-    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, [tau, x_next, diag], names,
-                    ["tau", "x_next", "diag"])
+    tables = (knots, arclen, coeffs, p_info, path_quat)
+    outs = ["tau", "x_next", "diag"]
+    tag = "_frenet" if frenet else ""
+    clean = function("pfc_step_as_is" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
+                                                              ca.MX(0.0)), names, outs)
+    qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
+                                                       ca.DM(q_nominal), ca.DM(p_robot_nominal))
+    dirty = function("pfc_step_sanitized" + tag, ins, step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables,
+                                                                  flags), names, outs)
+    branch = switch(prefix + "pfc_step_switch" + tag, clean, dirty)
+    ok = inputs_ok_function(model)(q, dq, f, x, ref, p_ctrl, p_robot)
+    return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, branch(ok, *ins), names, outs)
 
 
 def _gauss_legendre(n):
@@ -342,11 +480,17 @@ def _gauss_legendre(n):
 
 def arc_length_in_segment(c, ths, theta):
     """Arc length from the segment's first knot to theta (Gauss-Legendre, ARC_GAUSS_POINTS)."""
+    return arc_length_between(c, ths, ths, theta)
+
+
+def arc_length_between(c, ths, a, b):
+    """Arc length of the segment (coefficients c, first knot ths) from theta = a to b
+    (Gauss-Legendre, ARC_GAUSS_POINTS)."""
     xg, wg = _gauss_legendre(ARC_GAUSS_POINTS)
-    h = theta - ths
+    h = b - a
     total = 0
     for xi, wi in zip(xg, wg):
-        th = ths + 0.5 * h * (xi + 1)
+        th = a + 0.5 * h * (xi + 1)
         _, s1, _, _ = sigma_derivatives(c, ths, th)
         total = total + 0.5 * h * wi * ca.norm_2(s1)
     return total

@@ -21,7 +21,8 @@ normal regime. At that state:
 
 plus build_s (clean generate + compile of the robot, as `make clean && make build`), -O1/-O2/-O3
 and CasADi's cse option against compile time and native step time, and the targets: the DELTA's
-of issue 4, the arms' of issue 8.
+of issues 4 and 11 (native median <= 0.6 us, <= 8,000 instructions, Controller.step_packed <= 2 us),
+the arms' of issue 8.
 
 JSON: {"command", "quick", "machine", "method", "timer_ns", "robots": {name: per-robot result},
 "targets": every robot's targets, named "<robot>.<target>"}; a per-robot result has the same
@@ -56,9 +57,11 @@ STAT_KEYS = ("native_us", "runtime_us", "vm_us", "numpy_us")
 
 # per family: (name, what, how to read it, target, True if the value must be at most the target)
 TARGETS = {
-    "delta": (  # issue 4
-        ("native_median_us", "native step median", "us", 1.0, True),
-        ("runtime_median_us", "Python runtime step median", "us", 5.0, True),
+    "delta": (
+        ("native_median_us", "native step median", "us", 0.6, True),  # issue 11 (issue 4: 1 us)
+        ("callgrind_instructions", "callgrind instructions per step", "", 8000, True),  # issue 11
+        ("runtime_packed_median_us", "Python runtime step_packed median", "us", 2.0, True),  # issue 11
+        ("runtime_median_us", "Python runtime step median", "us", 5.0, True),  # issue 4
         ("vm_over_runtime", "VM call / runtime step (medians)", "x", 20.0, False),
         ("sim_realtime_factor", "simulation real-time factor", "x", 100.0, False),
     ),
@@ -252,6 +255,17 @@ def runtime(sim, names, inputs, n: int, robot: str = "delta") -> dict:
             dt[k] = clock() - t0
         runs.append(dt)
     dt = min(runs, key=np.median)
+    # Controller.step_packed: the measurements already in its one input buffer (no numpy per call)
+    packed, packed_runs = ctrl.step_packed, []
+    for _ in range(REPEATS):
+        dt_p = np.empty(n, dtype=np.int64)
+        for k in range(n):
+            state[:] = x0
+            t0 = clock()
+            packed()
+            dt_p[k] = clock() - t0
+        packed_runs.append(dt_p)
+    dt_p = min(packed_runs, key=np.median)
     state[:] = x0
     t0 = clock()
     for _ in range(n):  # the state evolves here, as in a loop
@@ -268,6 +282,7 @@ def runtime(sim, names, inputs, n: int, robot: str = "delta") -> dict:
         fun()
         dt_call[k] = clock() - t0
     return {"us": _stats(dt), "medians_us": [round(float(np.median(r)) / 1e3, 3) for r in runs],
+            "packed_us": _stats(dt_p), "packed_medians_us": [round(float(np.median(r)) / 1e3, 3) for r in packed_runs],
             "batch_mean_us": round(batch / 1e3, 3), "call_only_us": _stats(dt_call),
             "tau": tau0, "outputs": [o.copy() for o in fun.outputs]}
 
@@ -544,6 +559,8 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
         r["runtime_batch_mean_us"] = rt["batch_mean_us"]
         r["runtime_medians_us"] = rt["medians_us"]
         r["runtime_call_only_us"] = rt["call_only_us"]
+        r["runtime_packed_us"] = rt["packed_us"]
+        r["runtime_packed_medians_us"] = rt["packed_medians_us"]
         v = vm(inputs, count["vm"], count["vm_buffer"], robot)
         r["vm_us"] = v["us"]
         r["vm_buffer_us"] = v.get("buffer_us")
@@ -556,7 +573,9 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
             r["pinocchio_us"] = pin_terms["us"] if pin_terms else None
         log(f"{key}: callgrind ...")
         r["callgrind_instructions"] = callgrind(exe, infile, count["callgrind"], work, robot=robot)
-        r["sx_ops"] = m["functions"]["pfc_step"]["sx_ops"]
+        info = m["functions"]["pfc_step"]  # the branch this mode takes (sx_ops_rare: non-finite input)
+        r["sx_ops"] = info.get("sx_ops_compliance", info["sx_ops"]) if modes(robot)[key][1] > 0.5 else info["sx_ops"]
+        r["sx_ops_rare"] = info.get("sx_ops_rare")
         log(f"{key}: closed-loop simulation ...")
         s = simulation(modes(robot)[key][0], count["sim_repeats"], plant_exe, work, robot)
         r["sim_realtime_factor"] = s["realtime_factor"]
@@ -630,6 +649,8 @@ def targets(result: dict) -> list[dict]:
     for key in MODES:
         r = result[key]
         values = {"native_median_us": r["native_us"]["median"], "runtime_median_us": r["runtime_us"]["median"],
+                  "runtime_packed_median_us": r["runtime_packed_us"]["median"],
+                  "callgrind_instructions": r["callgrind_instructions"] or float("inf"),
                   "vm_over_runtime": r["vm_us"]["median"] / r["runtime_us"]["median"],
                   "sim_realtime_factor": r["sim_realtime_factor"]}
         for name, what, unit, target, at_most in TARGETS[family]:
@@ -657,6 +678,7 @@ def _target_text(family: str, name: str) -> str:
     for n, _, unit, target, at_most in TARGETS[family]:
         if n == name:
             what = {"native_median_us": "us median", "runtime_median_us": "us median",
+                    "runtime_packed_median_us": "us median", "callgrind_instructions": "instructions",
                     "vm_over_runtime": "x runtime", "sim_realtime_factor": "x"}[name]
             return f"{'<=' if at_most else '>='} {target:g}{'' if what.startswith('x') else ' '}{what}"
     return ""
@@ -692,6 +714,7 @@ def robot_table(result: dict) -> list[str]:
              f"{'  (min / median / p99, us)':34s}"]
     rows = [("native C (-O2)", "native_us", _target_text(fam, "native_median_us")),
             ("runtime Controller.step (ctypes)", "runtime_us", _target_text(fam, "runtime_median_us")),
+            ("runtime Controller.step_packed", "runtime_packed_us", _target_text(fam, "runtime_packed_median_us")),
             ("  bare ctypes call", "runtime_call_only_us", ""),
             ("CasADi VM call", "vm_us", _target_text(fam, "vm_over_runtime")),
             ("CasADi VM Function.buffer()", "vm_buffer_us", "")]
@@ -715,7 +738,7 @@ def robot_table(result: dict) -> list[str]:
         return "n/a" if r.get(key) is None else format(r[key], fmt)
     sim_target = _target_text(fam, "sim_realtime_factor")
     lines += [f"{'callgrind instructions / step':34s} {num(fs, 'callgrind_instructions', ',.0f'):>24s} "
-              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}",
+              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}   <= 8,000",
               f"{'SX operations':34s} {fs['sx_ops']:>24,d} {cp['sx_ops']:>24,d}",
               f"{'simulation real-time factor':34s} {fs['sim_realtime_factor']:>23.1f}x "
               f"{cp['sim_realtime_factor']:>23.1f}x" + (f"   {sim_target}" if sim_target else ""),
