@@ -291,7 +291,7 @@ class Controller:
         S, sl = self._step, self.state_layout
         saved = {n: S.input(n).copy() for n in S.input_names if n.startswith("path_")}
         x_old, q_old = self._x.copy(), self._q.copy()
-        out_old = (self._tau.copy(), self._x_next.copy(), self._diag.copy())
+        out_old = (self._tau.copy(), self._diag.copy())  # x_next is x itself (aliased outputs)
 
         def restore():
             for n, arr in saved.items():
@@ -299,7 +299,7 @@ class Controller:
                 if n in self._init.input_names:
                     self._init.input(n)[:] = arr
             self._x[:], self._q[:] = x_old, q_old
-            self._tau[:], self._x_next[:], self._diag[:] = out_old
+            self._tau[:], self._diag[:] = out_old
 
         self._load_table(path)
         self._init.input("q")[:] = q
@@ -333,7 +333,7 @@ class Controller:
         if policy == "reset":
             x_new[sl.index("z"):] = 0.0  # z, w, dw (and z_r, w_r, dw_r): the entries after eta1
         eta1_old = float(x_old[i_eta])
-        self._tau[:], self._x_next[:], self._diag[:] = out_old
+        self._tau[:], self._diag[:] = out_old
         self._x[:] = x_new
         self._q[:] = q_old
         self.path = path

@@ -8,6 +8,8 @@ import json
 import subprocess
 import sys
 
+import re
+
 import numpy as np
 import pytest
 
@@ -95,7 +97,8 @@ def test_bench_arm_timings_are_plausible(ur5, delta):
         assert r["runtime_us"]["min"] > r["native_us"]["min"], (mode, r["runtime_us"], r["native_us"])
         assert r["vm_us"]["median"] > r["runtime_us"]["median"], mode
         # one generated function, one count; the arm's step is the larger one (m = 6, rotation)
-        assert r["sx_ops"] == ur5["free_space"]["sx_ops"] > delta[mode]["sx_ops"]
+        # the branch each mode takes: compliance adds the impedance's ZOH
+        assert r["sx_ops"] >= ur5["free_space"]["sx_ops"] > delta[mode]["sx_ops"]
         assert r["callgrind_instructions"] is None or r["callgrind_instructions"] > r["sx_ops"]
         assert 0 < r["sim_realtime_factor"] < 1e4
         assert r["sim"]["plant_step_sx_ops"] > 0
@@ -156,7 +159,8 @@ def test_bench_table_reports_both_robots(bench):
     assert "side by side (medians, us)" in text
     side = text.split("side by side (medians, us)")[1]
     for line in ("native C (-O2)", "runtime Controller.step", "callgrind instructions / step", "SX operations"):
-        assert text.count(line) == 3 and side.count(line) == 1, line  # a row per robot section and side by side
+        count = lambda t: len(re.findall(rf"^{re.escape(line)}(?!_packed)", t, re.M))
+        assert count(text) == 3 and count(side) == 1, line  # a row per robot section and side by side
     # the DELTA's section is the single-robot table, unchanged
     alone = benchmod.table({**bench, "robots": {"delta": bench["robots"]["delta"]}})
     section = text.split("== delta:")[1].split("== ur5:")[0].split("\n", 1)[1].rstrip("\n")
