@@ -737,8 +737,9 @@ def robot_table(result: dict) -> list[str]:
     def num(r, key, fmt):
         return "n/a" if r.get(key) is None else format(r[key], fmt)
     sim_target = _target_text(fam, "sim_realtime_factor")
+    instr_target = _target_text(fam, "callgrind_instructions")
     lines += [f"{'callgrind instructions / step':34s} {num(fs, 'callgrind_instructions', ',.0f'):>24s} "
-              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}   <= 8,000",
+              f"{num(cp, 'callgrind_instructions', ',.0f'):>24s}" + (f"   {instr_target}" if instr_target else ""),
               f"{'SX operations':34s} {fs['sx_ops']:>24,d} {cp['sx_ops']:>24,d}",
               f"{'simulation real-time factor':34s} {fs['sim_realtime_factor']:>23.1f}x "
               f"{cp['sim_realtime_factor']:>23.1f}x" + (f"   {sim_target}" if sim_target else ""),
