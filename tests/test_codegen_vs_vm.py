@@ -72,13 +72,18 @@ def test_generated_c_matches_casadi_vm(name, rng, complex_path, robot):
         scene = {"theta": theta, "y": complex_path.evaluate(theta) + rng.uniform(-5e-3, 5e-3, 3)}
         args = [np.asarray(_random_input(f.name_in(i), f.numel_in(i), rng, table, robot, scene), dtype=float)
                 for i in range(f.n_in())]
-        out_c = c.evaluate(*args)
-        out_vm = f.call(args)
-        for i, (a, b) in enumerate(zip(out_c, out_vm)):
-            b = np.asarray(b, dtype=float).ravel(order="F")
-            scale = np.max(np.abs(b))
-            err = np.max(np.abs(a - b)) / scale if scale > 0 else np.max(np.abs(a))
-            assert np.all(np.isfinite(a)), f"{name} output {f.name_out(i)} not finite"
-            worst = max(worst, err)
-            assert err <= TOL, f"{name} output {f.name_out(i)}: relative difference {err:.3g} > {TOL}"
+        worst = max(worst, c_vs_vm(name, c, f, args))
     assert worst <= TOL
+
+
+def c_vs_vm(name, c, f, args, tol=TOL) -> float:
+    """Largest relative difference of the generated C against CasADi's VM over all outputs."""
+    worst = 0.0
+    for i, (a, b) in enumerate(zip(c.evaluate(*args), f.call(args))):
+        b = np.asarray(b, dtype=float).ravel(order="F")
+        scale = np.max(np.abs(b))
+        err = np.max(np.abs(a - b)) / scale if scale > 0 else np.max(np.abs(a))
+        assert np.all(np.isfinite(a)), f"{name} output {f.name_out(i)} not finite"
+        worst = max(worst, err)
+        assert err <= tol, f"{name} output {f.name_out(i)}: relative difference {err:.3g} > {tol}"
+    return worst

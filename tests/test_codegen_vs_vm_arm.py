@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pfcgen.runtime.library import CFunction, Layout, generated_robots
+from test_codegen_vs_vm import c_vs_vm
 
 pytestmark = pytest.mark.skipif("ur5" not in generated_robots(), reason="ur5 not generated")
 TOL = 1e-12
@@ -98,14 +99,5 @@ def test_arm_generated_c_matches_casadi_vm(role, functions, scene, rng):
     c = CFunction(role, ROBOT)
     worst = 0.0
     for _ in range(3 if role in ("pfc_init", "plant_step") else 12):
-        args = _inputs(f, rng, *scene)
-        out_c = c.evaluate(*args)
-        out_vm = f.call(args)
-        for i, (a, b) in enumerate(zip(out_c, out_vm)):
-            b = np.asarray(b, dtype=float).ravel(order="F")
-            scale = np.max(np.abs(b))
-            err = np.max(np.abs(a - b)) / scale if scale > 0 else np.max(np.abs(a))
-            assert np.all(np.isfinite(a)), f"{role} output {f.name_out(i)} not finite"
-            worst = max(worst, err)
-            assert err <= TOL, f"{role} output {f.name_out(i)}: relative difference {err:.3g} > {TOL}"
+        worst = max(worst, c_vs_vm(role, c, f, _inputs(f, rng, *scene), TOL))
     assert worst <= TOL
