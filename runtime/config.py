@@ -88,6 +88,13 @@ def _engine(v):
 _engine.__doc__ = '"generated" or "mujoco"'
 
 
+def _integrator(v):
+    return v in ("rk4", "fast")
+
+
+_integrator.__doc__ = '"rk4" or "fast"'
+
+
 def _num_or_vec(v):
     return _num(v) or (isinstance(v, list) and len(v) > 0 and all(_num(x) for x in v))
 
@@ -111,7 +118,7 @@ SCHEMA = {
     "initial": {"offset": _vec(3), "velocity": _nonneg, "rotation_offset": _vec(3)},
     "gains": {"a_eta": _vec(3), "a_xi": _vec(3), "a_r": _vec(3)},
     "plant": {"mass_error": _number, "stiction": _bool, "engine": _engine, "d_visc": _num_or_vec,
-              "f_coulomb": _num_or_vec},
+              "f_coulomb": _num_or_vec, "integrator": _integrator},
     "simulation": {"duration": _positive, "Ts": _positive},
     "control": {"mode": _mode, "tau_max": _num_or_vec, "alpha_max": _positive, "frame": _frame},
     "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3),

@@ -99,6 +99,22 @@ def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
     return p
 
 
+PLANT_INTEGRATORS = {"rk4": "plant_step", "fast": "plant_step_fast"}  # [plant] integrator -> role
+
+
+def plant_role(plant_cfg: dict, lib) -> str:
+    """The generated plant function of `[plant] integrator`: "rk4" (default, plant_step: the
+    reference, PLANT_SUBSTEPS RK4 sub-steps) or "fast" (plant_step_fast, codegen/plant_fast.py)."""
+    integrator = plant_cfg.get("integrator", "rk4")
+    if integrator not in PLANT_INTEGRATORS:
+        raise cfgmod.ConfigError(f"[plant] integrator = {integrator!r} must be one of {', '.join(PLANT_INTEGRATORS)}")
+    role = PLANT_INTEGRATORS[integrator]
+    if role not in lib.meta["functions"]:
+        raise PfcgenError(f"[plant] integrator = {integrator!r}: robot {lib.name!r} has no {role} "
+                          f"(the fast plant exists for the DELTA's notch plant); use \"rk4\"")
+    return role
+
+
 class Simulation:
     """One closed-loop run; `run()` returns the log as a dict of arrays (one row per step).
 
@@ -143,7 +159,7 @@ class Simulation:
         self.Ts = self.ctrl.Ts
         self.p_plant = plant_parameters(self.robot, c.get("plant", {}))
         self.p_contact = self.contact_parameters()
-        self.plant = CFunction("plant_step", lib)
+        self.plant = CFunction(plant_role(c.get("plant", {}), lib), lib)
         self.tangential = TangentialReference(lib, c["reference"])  # pfc_reference with a restart offset
         self.reference = self.tangential.fn
         self.reference.input("t")[:] = 0.0

@@ -142,6 +142,8 @@ class ArmSimulation:
                                check_workspace=False, **ctrl_params)
         self.Ts = self.ctrl.Ts
         self.engine = c.get("plant", {}).get("engine", "generated")
+        from .simulate import plant_role
+        plant_role(c.get("plant", {}), lib)  # [plant] integrator = "fast": the DELTA only (a clear error)
         self.p_plant = self._plant_parameters(c.get("plant", {}))
         self.p_contact = self._contact_parameters()
         if self.engine == "mujoco" and self.p_contact[Layout("p_contact", lib).index("enabled")] > 0.5:

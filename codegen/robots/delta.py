@@ -111,6 +111,14 @@ def closure_constraints(y, q):
     return ca.vertcat(*[ca.sumsqr(y + ca.DM(c[i] - A[i]) - q[i] * ca.DM(u[i])) - L ** 2 for i in range(3)])
 
 
+def energies(q, dq, y, dy, P):
+    """Kinetic and potential energy of the lumped masses: slides on B_i(q), plate on y."""
+    _, u, _ = _geometry_points()
+    T = 0.5 * P["m_slide"] * ca.dot(dq, dq) + 0.5 * P["m_plate"] * ca.dot(dy, dy)
+    V = P["m_slide"] * P["g"] * sum(q[i] * u[i][2] for i in range(3)) + P["m_plate"] * P["g"] * y[2]
+    return T, V
+
+
 def delta_model(p_robot=None) -> Model:
     """The DELTA robot as a generic fully actuated model: h(q), J, D(q), n(q, dq) of (1).
 
@@ -125,13 +133,10 @@ def delta_model(p_robot=None) -> Model:
     y = ca.SX.sym("y", 3)
     p = ca.SX.sym("p_robot", ROBOT.size) if p_robot is None else p_robot
     P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}
-    _, u, _ = _geometry_points()
     y_of_q, disc = forward_kinematics(q)
     Phi = closure_constraints(y, q)
     J = -ca.solve(ca.jacobian(Phi, y), ca.jacobian(Phi, q))  # (2) via Phi(h(q), q) = 0
-    dy = J @ dq
-    T = 0.5 * P["m_slide"] * ca.dot(dq, dq) + 0.5 * P["m_plate"] * ca.dot(dy, dy)
-    V = P["m_slide"] * P["g"] * sum(q[i] * u[i][2] for i in range(3)) + P["m_plate"] * P["g"] * y[2]
+    T, V = energies(q, dq, y, J @ dq, P)
     tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
     model = Model(name="delta", q=q, dq=dq, params=p, h=y, J=J, D=None, n=None,
                   aux=y, aux_value=y_of_q, aux_rate=J, valid=disc, m_t=3)
@@ -146,7 +151,7 @@ def nominal_q():
 
 def robot_functions(spec):
     """The DELTA's own functions beside the step: kinematics, dynamics, the notch plant."""
-    from .. import plant
+    from .. import plant, plant_fast
     from ..functions import function
 
     model = spec.model
@@ -156,6 +161,7 @@ def robot_functions(spec):
     r = model.resolve
     return [
         plant.plant_step_function(model, spec.prefix),
+        plant_fast.plant_step_fast_function(model, spec.prefix),
         plant.forward_dynamics_function(model, spec.prefix),
         function(f"{spec.prefix}fk", [q], [r(model.h), model.valid], ["q"], ["y", "valid"]),
         function(f"{spec.prefix}ik", [y], [q_ik, disc_ik], ["y"], ["q", "valid"]),

@@ -1,0 +1,183 @@
+"""plant_step_fast: the DELTA's notch plant of codegen/plant.py at a fraction of its cost.
+
+The same model (forward dynamics (1a) of the same Lagrangian with the notch contact of
+codegen/contact.py and the force sensor's low-pass) and the same signature as plant_step
+(inputs, outputs, names, sizes, order); cheaper by
+- one right-hand side per RK4 stage: y = h(q) and J (2) evaluated once and shared by the contact
+  force and the dynamics;
+- the dynamics in the constrained form of the lumped-mass Lagrangian (coordinates (q, y), the
+  closure Phi(y, q) = 0, constant M), with J and Jdot dq from the implicit function theorem and
+  the 3x3 solves in closed form (adjugate over determinant) instead of CasADi's symbolic QR and
+  the time derivative of the solve; every derivative still by CasADi;
+- FAST_SUBSTEPS RK4 sub-steps per control period instead of PLANT_SUBSTEPS, except where the
+  drive friction is stiff for them (a drive near sticking with [plant] stiction: the Stribeck
+  peak over v_coulomb = 2 mm/s gives h |lambda| > STIFF_LIMIT): that period is redone from its
+  start in PLANT_SUBSTEPS sub-steps, plant_step's own discretisation (a C if).
+Bounded work per call: FAST_SUBSTEPS (+ PLANT_SUBSTEPS) sub-steps of one fixed expression.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .contact import CONTACT, contact_force, sensor_lowpass
+from .functions import function
+from .layout import PLANT_SUBSTEPS
+from .model import Model
+from .plant import contact_at_function
+from .spline_path import N_COEF, lookup_segment, table_symbols, wrap_theta
+
+FAST_SUBSTEPS = 2  # RK4 sub-steps of plant_step_fast per control period
+STIFF_LIMIT = 2.0  # h |lambda| of the drive friction above which a period is redone in PLANT_SUBSTEPS
+
+
+def solve3(A, b):
+    """A^-1 b for a 3x3 A in closed form: adj(A) b / det(A) (Cramer's rule)."""
+    if A.shape != (3, 3):
+        raise ValueError(f"solve3: A must be 3x3, got {A.shape}")
+    a = [[A[i, j] for j in range(3)] for i in range(3)]
+    cof = [[a[(i + 1) % 3][(j + 1) % 3] * a[(i + 2) % 3][(j + 2) % 3]
+            - a[(i + 1) % 3][(j + 2) % 3] * a[(i + 2) % 3][(j + 1) % 3] for j in range(3)] for i in range(3)]
+    det = a[0][0] * cof[0][0] + a[0][1] * cof[0][1] + a[0][2] * cof[0][2]
+    adj = ca.vertcat(*[ca.horzcat(*[cof[j][i] for j in range(3)]) for i in range(3)])  # adj = cof^T
+    return (adj @ b) / det
+
+
+def delta_dynamics(q, dq, y, p):
+    """ddq of (1a) as a function of (q, dq, y = h(q)) and the external force on the plate, in the
+    constrained form of the same Lagrangian: coordinates (q, y) with the closure Phi(y, q) = 0,
+    velocities G dq, G = [I; J], so that D = G^T M G and n = G^T (M [0; Jdot dq] + grad V) + tau_f
+    (the constraint forces drop out, G^T [Phi_q Phi_y]^T = 0). M, grad V, Phi_y, Phi_q and the
+    second time derivative of Phi by CasADi; J (2) and Jdot dq by the implicit function theorem.
+    Returns (J, a function (tau, f) -> ddq)."""
+    from .robots.delta import ROBOT, closure_constraints, energies, friction
+
+    P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}
+    Phi = closure_constraints(y, q)
+    Phi_y, Phi_q = ca.jacobian(Phi, y), ca.jacobian(Phi, q)
+    J = -solve3(Phi_y, Phi_q)  # (2) via Phi(h(q), q) = 0
+    dy = J @ dq
+    v = ca.SX.sym("dy", 3)  # the plate's velocity, J dq on the motion
+    # d/dt (Phi_y dy + Phi_q dq) = 0 with ddy = J ddq + Jdot dq: Phi_y Jdot dq = -gamma
+    gamma = ca.jtimes(Phi_y @ v + Phi_q @ dq, ca.vertcat(y, q), ca.vertcat(v, dq))
+    Jdot_dq = -solve3(Phi_y, ca.substitute(gamma, v, dy))
+    T, V = energies(q, dq, y, v, P)
+    M = ca.hessian(T, ca.vertcat(dq, v))[0]
+    if ca.depends_on(M, ca.vertcat(q, y, dq, v)):
+        raise ValueError("delta_dynamics: the lumped masses' M must be constant")
+    G = ca.vertcat(ca.SX.eye(3), J)
+    D = G.T @ M @ G
+    grad_V = ca.gradient(V, ca.vertcat(q, y))
+    tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
+    n = G.T @ (M @ ca.vertcat(ca.SX.zeros(3), Jdot_dq) + grad_V) + tau_f
+    return J, lambda tau, f: solve3(D, tau + J.T @ f - n)  # (1a), tau_ext = J^T f
+
+
+def fast_rhs_function(model: Model):
+    """d/dt (q, dq) and the contact point's path parameter, kinematics shared (one y = h(q))."""
+    m = model.m
+    q, dq, p = model.q, model.dq, model.params
+    tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
+    c, ths, th0 = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("theta_c")
+    p_c = ca.SX.sym("p_contact", CONTACT.size)
+    y = ca.SX.sym("y", 3)
+    J, ddq_of = delta_dynamics(q, dq, y, p)
+    f_c, th = contact_force(y, J @ dq, c, ths, th0, p_c)
+    out = ca.vertcat(dq, ddq_of(tau, f_ext + f_c), th)
+    out = ca.substitute(out, y, model.aux_value)  # y = h(q), once for the contact and the dynamics
+    s = ca.vertcat(q, dq)
+    return function(f"{model.name}_fast_rhs", [s, tau, f_ext, p, c, ths, th0, p_c],
+                    [out[: 2 * m], out[2 * m]])
+
+
+def rk4_fast_function(model: Model):
+    """One RK4 sub-step of length h on the shared right-hand side (tau, f_ext held)."""
+    rhs = fast_rhs_function(model)
+    m = model.m
+    s = ca.SX.sym("s", 2 * m)
+    tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
+    p, h = ca.SX.sym("p_robot", model.params.numel()), ca.SX.sym("h")
+    c, ths, th0 = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("theta_c")
+    p_c = ca.SX.sym("p_contact", CONTACT.size)
+    k1, _ = rhs(s, tau, f_ext, p, c, ths, th0, p_c)
+    k2, _ = rhs(s + h / 2 * k1, tau, f_ext, p, c, ths, th0, p_c)
+    k3, _ = rhs(s + h / 2 * k2, tau, f_ext, p, c, ths, th0, p_c)
+    k4, th = rhs(s + h * k3, tau, f_ext, p, c, ths, th0, p_c)
+    s_next = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return function(f"{model.name}_rk4_fast", [s, tau, f_ext, p, h, c, ths, th0, p_c], [s_next, th])
+
+
+def friction_stiffness_function(model: Model):
+    """h max_i |d tau_f,i / d dq_i| / m_slide: the drive friction's stiffness per sub-step (by
+    CasADi). The friction is diagonal in dq and D >= m_slide I (D = m_slide I + m_plate J^T J), so
+    this bounds h |lambda| of the friction's part of the dynamics' Jacobian."""
+    from .robots.delta import ROBOT, friction
+
+    dq, p, h = model.dq, model.params, ca.SX.sym("h")
+    P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}
+    tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
+    slope = ca.diag(ca.jacobian(tau_f, dq))
+    return function(f"{model.name}_friction_stiffness", [dq, p, h], [h * ca.mmax(ca.fabs(slope)) / P["m_slide"]])
+
+
+def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
+                             stiff_limit: float = STIFF_LIMIT, fine_substeps: int = PLANT_SUBSTEPS,
+                             flag_only: bool = False):
+    """plant_step_fast: plant_step's inputs and outputs. `substeps` sub-steps of rk4_fast; where the
+    drive friction is stiff for them (friction_stiffness > stiff_limit at the start or after any
+    sub-step: a drive near sticking with [plant] stiction), the period is redone from its start in
+    `fine_substeps` sub-steps (a C if: bounded work, substeps + fine_substeps sub-steps at most).
+    flag_only: return only the branch condition (1: the fine branch), for studies and tests."""
+    for name, v in (("substeps", substeps), ("fine_substeps", fine_substeps)):
+        if not (isinstance(v, int) and v >= 1):
+            raise ValueError(f"plant_step_fast: {name} must be a positive integer, got {v!r}")
+    from .step import switch
+
+    step = rk4_fast_function(model)
+    contact = contact_at_function(model)
+    stiffness = friction_stiffness_function(model)
+    m = model.m
+    knots, _, coeffs, p_info = table_symbols(ca.MX)
+    acc = ca.MX.sym("acc", 2 * m + 1)
+    tau, f_ext = ca.MX.sym("tau", m), ca.MX.sym("f_ext", model.m_t)
+    p, h = ca.MX.sym("p_robot", model.params.numel()), ca.MX.sym("h")
+    p_c = ca.MX.sym("p_contact", CONTACT.size)
+    _, c, ths = lookup_segment(acc[2 * m], knots, coeffs, p_info)
+    s_next, th = step(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m], p_c)
+    body = function("plant_substep_fast", [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info],
+                    [ca.vertcat(s_next, wrap_theta(th, p_info))])
+
+    q, dq = ca.MX.sym("q", m), ca.MX.sym("dq", m)
+    dt = ca.MX.sym("dt")
+    theta_c = ca.MX.sym("theta_c")
+    f_sensor, f_noise = ca.MX.sym("f_sensor", model.m_t), ca.MX.sym("f_noise", model.m_t)
+    start = ca.vertcat(q, dq, theta_c)
+    sub = [start]
+    for _ in range(substeps):
+        sub.append(body(sub[-1], tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info))
+    stiff = 0
+    for a in sub:
+        stiff = ca.logic_or(stiff, stiffness(a[m:2 * m], p, dt / substeps) > stiff_limit)
+    if flag_only:  # the branch condition alone (studies of how often the fine branch runs)
+        return function("plant_fast_stiff", [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, dt], [stiff])
+
+    # the rare branch: the period again from its start in fine_substeps sub-steps
+    coarse, s0 = ca.MX.sym("coarse", 2 * m + 1), ca.MX.sym("start", 2 * m + 1)
+    args = [tau, f_ext, p, dt, p_c, knots, coeffs, p_info]
+    fine = s0
+    for _ in range(fine_substeps):
+        fine = body(fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
+    names = ["coarse", "start", "tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs",
+             "path_info"]
+    keep = function("plant_fast_coarse", [coarse, s0] + args, [coarse], names, ["end"])
+    redo = function("plant_fast_fine", [coarse, s0] + args, [fine], names, ["end"])
+    end = switch(f"{prefix}plant_fast_branch", keep, redo)(ca.logic_not(stiff), sub[-1], start, *args)
+    q_n, dq_n, th_n = end[:m], end[m:2 * m], end[2 * m]
+    _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
+    f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)
+    f_meas = sensor_lowpass(f_sensor, f_c + f_noise, p_c[CONTACT.index("cutoff")], dt)
+    return function(f"{prefix}plant_step_fast",
+                    [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, f_sensor, f_noise, dt],
+                    [q_n, dq_n, th_n, f_meas, f_c],
+                    ["q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots", "path_coeffs", "path_info",
+                     "theta_c", "f_sensor", "f_noise", "dt"],
+                    ["q_next", "dq_next", "theta_c_next", "f_sensor_next", "f_contact"])
