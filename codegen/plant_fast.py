@@ -11,9 +11,10 @@ codegen/contact.py and the force sensor's low-pass) and the same signature as pl
   the time derivative of the solve; every derivative still by CasADi;
 - FAST_SUBSTEPS RK4 sub-steps per control period instead of PLANT_SUBSTEPS, except where the
   drive friction is stiff for them (a drive near sticking with [plant] stiction: the Stribeck
-  peak over v_coulomb = 2 mm/s gives h |lambda| > STIFF_LIMIT): that period is redone from its
-  start in PLANT_SUBSTEPS sub-steps, plant_step's own discretisation (a C if).
-Bounded work per call: FAST_SUBSTEPS (+ PLANT_SUBSTEPS) sub-steps of one fixed expression.
+  peak over v_coulomb = 2 mm/s gives h |lambda| > STIFF_LIMIT): that period takes
+  FINE_SUBSTEPS sub-steps (directly where it is stiff at its start, else redone from its start;
+  C ifs).
+Bounded work per call: at most FAST_SUBSTEPS + FINE_SUBSTEPS sub-steps of one fixed expression.
 """
 from __future__ import annotations
 
@@ -21,13 +22,13 @@ import casadi as ca
 
 from .contact import CONTACT, contact_force, sensor_lowpass
 from .functions import function
-from .layout import PLANT_SUBSTEPS
 from .model import Model
 from .plant import contact_at_function
 from .spline_path import N_COEF, lookup_segment, table_symbols, wrap_theta
 
 FAST_SUBSTEPS = 2  # RK4 sub-steps of plant_step_fast per control period
-STIFF_LIMIT = 2.0  # h |lambda| of the drive friction above which a period is redone in PLANT_SUBSTEPS
+STIFF_LIMIT = 2.0  # h |lambda| of the drive friction (RK4 is stable to 2.78) above which: FINE_SUBSTEPS
+FINE_SUBSTEPS = 8  # RK4 sub-steps of a period where the friction is stiff (near sticking)
 
 
 def solve3(A, b):
@@ -120,12 +121,13 @@ def friction_stiffness_function(model: Model):
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
-                             stiff_limit: float = STIFF_LIMIT, fine_substeps: int = PLANT_SUBSTEPS,
+                             stiff_limit: float = STIFF_LIMIT, fine_substeps: int = FINE_SUBSTEPS,
                              flag_only: bool = False):
     """plant_step_fast: plant_step's inputs and outputs. `substeps` sub-steps of rk4_fast; where the
-    drive friction is stiff for them (friction_stiffness > stiff_limit at the start or after any
-    sub-step: a drive near sticking with [plant] stiction), the period is redone from its start in
-    `fine_substeps` sub-steps (a C if: bounded work, substeps + fine_substeps sub-steps at most).
+    drive friction is stiff for them (friction_stiffness > stiff_limit: a drive near sticking with
+    [plant] stiction), `fine_substeps` sub-steps: directly if it is stiff at the start, else the
+    period is redone from its start if it is after any coarse sub-step (C ifs: bounded work,
+    substeps + fine_substeps sub-steps at most).
     flag_only: return only the branch condition (1: the fine branch), for studies and tests."""
     for name, v in (("substeps", substeps), ("fine_substeps", fine_substeps)):
         if not (isinstance(v, int) and v >= 1):
@@ -151,26 +153,38 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     theta_c = ca.MX.sym("theta_c")
     f_sensor, f_noise = ca.MX.sym("f_sensor", model.m_t), ca.MX.sym("f_noise", model.m_t)
     start = ca.vertcat(q, dq, theta_c)
-    sub = [start]
-    for _ in range(substeps):
-        sub.append(body(sub[-1], tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info))
-    stiff = 0
-    for a in sub:
-        stiff = ca.logic_or(stiff, stiffness(a[m:2 * m], p, dt / substeps) > stiff_limit)
-    if flag_only:  # the branch condition alone (studies of how often the fine branch runs)
-        return function("plant_fast_stiff", [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, dt], [stiff])
-
-    # the rare branch: the period again from its start in fine_substeps sub-steps
-    coarse, s0 = ca.MX.sym("coarse", 2 * m + 1), ca.MX.sym("start", 2 * m + 1)
     args = [tau, f_ext, p, dt, p_c, knots, coeffs, p_info]
+    names = ["start", "tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs", "path_info"]
+
+    def is_stiff(s):
+        return stiffness(s[m:2 * m], p, dt / substeps) > stiff_limit
+
+    def coarse_end(s):  # substeps sub-steps, and whether the friction got stiff after any of them
+        stiff = 0
+        for _ in range(substeps):
+            s = body(s, tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info)
+            stiff = ca.logic_or(stiff, is_stiff(s))
+        return s, stiff
+
+    if flag_only:  # the branch condition alone (studies of how often the fine branch runs)
+        return function("plant_fast_stiff", [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, dt],
+                        [ca.logic_or(is_stiff(start), coarse_end(start)[1])],
+                        ["q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots", "path_coeffs", "path_info",
+                         "theta_c", "dt"], ["stiff"])
+    s0, coarse = ca.MX.sym("start", 2 * m + 1), ca.MX.sym("coarse", 2 * m + 1)
     fine = s0
     for _ in range(fine_substeps):
         fine = body(fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
-    names = ["coarse", "start", "tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs",
-             "path_info"]
-    keep = function("plant_fast_coarse", [coarse, s0] + args, [coarse], names, ["end"])
-    redo = function("plant_fast_fine", [coarse, s0] + args, [fine], names, ["end"])
-    end = switch(f"{prefix}plant_fast_branch", keep, redo)(ca.logic_not(stiff), sub[-1], start, *args)
+    fine_fn = function("plant_fast_fine", [s0] + args, [fine], names, ["end"])
+    # stiff after a coarse sub-step: the period again from its start in fine_substeps sub-steps
+    keep = function("plant_fast_keep", [coarse, s0] + args, [coarse], ["coarse"] + names, ["end"])
+    redo = function("plant_fast_redo", [coarse, s0] + args, [fine_fn(s0, *args)], ["coarse"] + names, ["end"])
+    redo_if = switch(f"{prefix}plant_fast_redo_branch", keep, redo)
+    s_end, stiff_after = coarse_end(s0)
+    coarse_fn = function("plant_fast_coarse", [s0] + args, [redo_if(ca.logic_not(stiff_after), s_end, s0, *args)],
+                         names, ["end"])
+    # stiff at the start already: the fine sub-steps directly
+    end = switch(f"{prefix}plant_fast_branch", coarse_fn, fine_fn)(ca.logic_not(is_stiff(start)), start, *args)
     q_n, dq_n, th_n = end[:m], end[m:2 * m], end[2 * m]
     _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
     f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)
