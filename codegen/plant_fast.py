@@ -70,73 +70,84 @@ def delta_dynamics(q, dq, y, p):
     grad_V = ca.gradient(V, ca.vertcat(q, y))
     tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
     n = G.T @ (M @ ca.vertcat(ca.SX.zeros(3), Jdot_dq) + grad_V) + tau_f
-    return J, lambda tau, f: solve3(D, tau + J.T @ f - n)  # (1a), tau_ext = J^T f
+    return J, tau_f, lambda tau, f: solve3(D, tau + J.T @ f - n)  # (1a), tau_ext = J^T f
 
 
-def fast_rhs_function(model: Model):
-    """d/dt (q, dq) and the contact point's path parameter, kinematics shared (one y = h(q))."""
+def stiffness(tau_f, J, f_c, dq, p):
+    """lambda = ||d(tau_f - J^T f_c)/d dq||_inf / m_slide, 1/s: the stiffness of the
+    velocity-dependent forces, the drive friction (its Stribeck peak) and the notch's (its
+    regularised Coulomb friction, the shell's damping), by CasADi (y = h(q) held: it does not
+    depend on dq). D >= m_slide I (D = m_slide I + m_plate J^T J), so h lambda estimates h |lambda|
+    of these parts of the dynamics' Jacobian (exact for the drive friction alone: diagonal)."""
+    from .robots.delta import ROBOT
+
+    A = ca.jacobian(tau_f - J.T @ f_c, dq)
+    return ca.mmax(ca.sum2(ca.fabs(A))) / p[ROBOT.index("m_slide")]
+
+
+def fast_rhs_function(model: Model, with_stiffness: bool = False):
+    """d/dt (q, dq) and the contact point's path parameter, kinematics shared (one y = h(q));
+    with_stiffness: also lambda of stiffness() at the same state (sharing the contact force)."""
     m = model.m
     q, dq, p = model.q, model.dq, model.params
     tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
     c, ths, th0 = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("theta_c")
     p_c = ca.SX.sym("p_contact", CONTACT.size)
     y = ca.SX.sym("y", 3)
-    J, ddq_of = delta_dynamics(q, dq, y, p)
+    J, tau_f, ddq_of = delta_dynamics(q, dq, y, p)
     f_c, th = contact_force(y, J @ dq, c, ths, th0, p_c)
-    out = ca.vertcat(dq, ddq_of(tau, f_ext + f_c), th)
-    out = ca.substitute(out, y, model.aux_value)  # y = h(q), once for the contact and the dynamics
+    out = [dq, ddq_of(tau, f_ext + f_c), th] + ([stiffness(tau_f, J, f_c, dq, p)] if with_stiffness else [])
+    out = ca.substitute(ca.vertcat(*out), y, model.aux_value)  # y = h(q), once for all of them
     s = ca.vertcat(q, dq)
-    return function(f"{model.name}_fast_rhs", [s, tau, f_ext, p, c, ths, th0, p_c],
-                    [out[: 2 * m], out[2 * m]])
+    return function(f"{model.name}_fast_rhs" + ("_stiffness" if with_stiffness else ""),
+                    [s, tau, f_ext, p, c, ths, th0, p_c],
+                    [out[: 2 * m], out[2 * m]] + ([out[2 * m + 1]] if with_stiffness else []))
 
 
-def rk4_fast_function(model: Model):
-    """One RK4 sub-step of length h on the shared right-hand side (tau, f_ext held)."""
+def rk4_fast_function(model: Model, with_stiffness: bool = False):
+    """One RK4 sub-step of length h on the shared right-hand side (tau, f_ext held);
+    with_stiffness: also h max(lambda) over its first and last stage (the sub-step's start and,
+    to first order, its end)."""
     rhs = fast_rhs_function(model)
+    rhs_lam = fast_rhs_function(model, with_stiffness=True) if with_stiffness else None
     m = model.m
     s = ca.SX.sym("s", 2 * m)
     tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
     p, h = ca.SX.sym("p_robot", model.params.numel()), ca.SX.sym("h")
     c, ths, th0 = ca.SX.sym("c", N_COEF), ca.SX.sym("theta_s"), ca.SX.sym("theta_c")
     p_c = ca.SX.sym("p_contact", CONTACT.size)
-    k1, _ = rhs(s, tau, f_ext, p, c, ths, th0, p_c)
-    k2, _ = rhs(s + h / 2 * k1, tau, f_ext, p, c, ths, th0, p_c)
-    k3, _ = rhs(s + h / 2 * k2, tau, f_ext, p, c, ths, th0, p_c)
-    k4, th = rhs(s + h * k3, tau, f_ext, p, c, ths, th0, p_c)
+    rest = (tau, f_ext, p, c, ths, th0, p_c)
+    if with_stiffness:
+        k1, _, lam1 = rhs_lam(s, *rest)
+    else:
+        k1, _ = rhs(s, *rest)
+    k2, _ = rhs(s + h / 2 * k1, *rest)
+    k3, _ = rhs(s + h / 2 * k2, *rest)
+    if with_stiffness:
+        k4, th, lam4 = rhs_lam(s + h * k3, *rest)
+    else:
+        k4, th = rhs(s + h * k3, *rest)
     s_next = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return function(f"{model.name}_rk4_fast", [s, tau, f_ext, p, h, c, ths, th0, p_c], [s_next, th])
-
-
-def friction_stiffness_function(model: Model):
-    """h max_i |d tau_f,i / d dq_i| / m_slide: the drive friction's stiffness per sub-step (by
-    CasADi). The friction is diagonal in dq and D >= m_slide I (D = m_slide I + m_plate J^T J), so
-    this bounds h |lambda| of the friction's part of the dynamics' Jacobian."""
-    from .robots.delta import ROBOT, friction
-
-    dq, p, h = model.dq, model.params, ca.SX.sym("h")
-    P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}
-    tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
-    slope = ca.diag(ca.jacobian(tau_f, dq))
-    return function(f"{model.name}_friction_stiffness", [dq, p, h], [h * ca.mmax(ca.fabs(slope)) / P["m_slide"]])
+    out = [s_next, th] + ([h * ca.fmax(lam1, lam4)] if with_stiffness else [])
+    return function(f"{model.name}_rk4_fast" + ("_stiffness" if with_stiffness else ""),
+                    [s, tau, f_ext, p, h, c, ths, th0, p_c], out)
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
                              stiff_limit: float = STIFF_LIMIT, fine_substeps: int = FINE_SUBSTEPS,
                              flag_only: bool = False):
-    """plant_step_fast: plant_step's inputs and outputs. `substeps` sub-steps of rk4_fast; where the
-    drive friction is stiff for them (friction_stiffness > stiff_limit: a drive near sticking with
-    [plant] stiction), `fine_substeps` sub-steps: directly if it is stiff at the start, else the
-    period is redone from its start if it is after any coarse sub-step (C ifs: bounded work,
-    substeps + fine_substeps sub-steps at most).
-    flag_only: return only the branch condition (1: the fine branch), for studies and tests."""
+    """plant_step_fast: plant_step's inputs and outputs. `substeps` RK4 sub-steps, each checking
+    h lambda of stiffness() at its first and last stage; where it exceeds stiff_limit (a drive near
+    sticking with [plant] stiction, the ball pressed into the notch at a low slip velocity), the
+    period in `fine_substeps` sub-steps from its start instead (C ifs after each coarse sub-step:
+    bounded work, substeps + fine_substeps sub-steps at most).
+    flag_only: return only the branch condition (1: the fine sub-steps), for studies and tests."""
     for name, v in (("substeps", substeps), ("fine_substeps", fine_substeps)):
         if not (isinstance(v, int) and v >= 1):
             raise ValueError(f"plant_step_fast: {name} must be a positive integer, got {v!r}")
     from .step import switch
 
-    step = rk4_fast_function(model)
     contact = contact_at_function(model)
-    stiffness = friction_stiffness_function(model)
     m = model.m
     knots, _, coeffs, p_info = table_symbols(ca.MX)
     acc = ca.MX.sym("acc", 2 * m + 1)
@@ -144,9 +155,12 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     p, h = ca.MX.sym("p_robot", model.params.numel()), ca.MX.sym("h")
     p_c = ca.MX.sym("p_contact", CONTACT.size)
     _, c, ths = lookup_segment(acc[2 * m], knots, coeffs, p_info)
-    s_next, th = step(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m], p_c)
-    body = function("plant_substep_fast", [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info],
-                    [ca.vertcat(s_next, wrap_theta(th, p_info))])
+    bodies = {}
+    for checked in (False, True):  # one sub-step as an MX body: segment lookup, then RK4 (SX)
+        out = rk4_fast_function(model, with_stiffness=checked)(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m], p_c)
+        bodies[checked] = function("plant_substep_fast" + ("_checked" if checked else ""),
+                                   [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info],
+                                   [ca.vertcat(out[0], wrap_theta(out[1], p_info))] + list(out[2:]))
 
     q, dq = ca.MX.sym("q", m), ca.MX.sym("dq", m)
     dt = ca.MX.sym("dt")
@@ -154,37 +168,35 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     f_sensor, f_noise = ca.MX.sym("f_sensor", model.m_t), ca.MX.sym("f_noise", model.m_t)
     start = ca.vertcat(q, dq, theta_c)
     args = [tau, f_ext, p, dt, p_c, knots, coeffs, p_info]
-    names = ["start", "tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs", "path_info"]
+    names = ["tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs", "path_info"]
 
-    def is_stiff(s):
-        return stiffness(s[m:2 * m], p, dt / substeps) > stiff_limit
+    def coarse(s):
+        return bodies[True](s, tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info)
 
-    def coarse_end(s):  # substeps sub-steps, and whether the friction got stiff after any of them
-        stiff = 0
+    if flag_only:  # the branch condition alone (studies of how often the fine sub-steps run)
+        s, stiff = start, 0
         for _ in range(substeps):
-            s = body(s, tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info)
-            stiff = ca.logic_or(stiff, is_stiff(s))
-        return s, stiff
-
-    if flag_only:  # the branch condition alone (studies of how often the fine branch runs)
-        return function("plant_fast_stiff", [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, dt],
-                        [ca.logic_or(is_stiff(start), coarse_end(start)[1])],
+            s, hl = coarse(s)
+            stiff = ca.logic_or(stiff, hl > stiff_limit)
+        return function("plant_fast_stiff", [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, dt], [stiff],
                         ["q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots", "path_coeffs", "path_info",
                          "theta_c", "dt"], ["stiff"])
-    s0, coarse = ca.MX.sym("start", 2 * m + 1), ca.MX.sym("coarse", 2 * m + 1)
+    s0, cur = ca.MX.sym("start", 2 * m + 1), ca.MX.sym("current", 2 * m + 1)
     fine = s0
     for _ in range(fine_substeps):
-        fine = body(fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
-    fine_fn = function("plant_fast_fine", [s0] + args, [fine], names, ["end"])
-    # stiff after a coarse sub-step: the period again from its start in fine_substeps sub-steps
-    keep = function("plant_fast_keep", [coarse, s0] + args, [coarse], ["coarse"] + names, ["end"])
-    redo = function("plant_fast_redo", [coarse, s0] + args, [fine_fn(s0, *args)], ["coarse"] + names, ["end"])
-    redo_if = switch(f"{prefix}plant_fast_redo_branch", keep, redo)
-    s_end, stiff_after = coarse_end(s0)
-    coarse_fn = function("plant_fast_coarse", [s0] + args, [redo_if(ca.logic_not(stiff_after), s_end, s0, *args)],
-                         names, ["end"])
-    # stiff at the start already: the fine sub-steps directly
-    end = switch(f"{prefix}plant_fast_branch", coarse_fn, fine_fn)(ca.logic_not(is_stiff(start)), start, *args)
+        fine = bodies[False](fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
+    fine_fn = function("plant_fast_fine", [cur, s0] + args, [fine], ["current", "start"] + names, ["end"])
+    # built from the last coarse sub-step back to the first: sub-step k from `current`, then, if h
+    # lambda stayed within stiff_limit, the rest of the period from its end, else the whole
+    # period in fine sub-steps from its start (a Switch: a C if)
+    rest = function("plant_fast_keep", [cur, s0] + args, [cur], ["current", "start"] + names, ["end"])
+    for k in range(substeps - 1, -1, -1):
+        s_next, hl = coarse(cur)
+        branch = switch(f"{prefix}plant_fast_branch{k}", rest, fine_fn)
+        rest = function(f"plant_fast_coarse{k}", [cur, s0] + args,
+                        [branch(ca.logic_not(hl > stiff_limit), s_next, s0, *args)], ["current", "start"] + names,
+                        ["end"])
+    end = rest(start, start, *args)
     q_n, dq_n, th_n = end[:m], end[m:2 * m], end[2 * m]
     _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
     f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)

@@ -638,6 +638,10 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
                                                                    robot=robot),
                                "max_abs_diff_vs_cse_on": _max_diff(nat["outputs"], native_outputs[key])}
         result["cse"] = cse
+    if "plant_step_fast" in m["functions"]:  # issue 10 part 2: plant_step against plant_step_fast
+        from .bench_plant import compare
+
+        result["fast_plant"] = compare(work / "fast_plant", robot, quick, log=log)
     result["targets"] = targets(result)
     return result
 
@@ -769,6 +773,10 @@ def robot_table(result: dict) -> list[str]:
                          f"{num(e['compliance'], 'callgrind_instructions', '.0f'):>9s}"
                          f"   sx_ops {e['free_space']['sx_ops']}, generate {e['generate_s']:.2f} s, "
                          f"C {e['c_bytes'] / 1e3:.0f} kB")
+    if "fast_plant" in result:
+        from .bench_plant import table as fast_plant_table
+
+        lines += fast_plant_table(result["fast_plant"])
     lines += ["", "targets:"]
     for t in result["targets"]:
         status = "met" if t["met"] else f"MISSED by {t['missed_by']}"
