@@ -166,3 +166,41 @@ def test_bench_table_reports_both_robots(bench):
     section = text.split("== delta:")[1].split("== ur5:")[0].split("\n", 1)[1].rstrip("\n")
     assert section == alone.split("\n", 1)[1].split("\n\nload average")[0]
     assert text.endswith(benchmod.load_line(bench)) and "at the end" in text
+
+
+FAST_PLANT_CASES = ("free_space", "free_space_stiction", "compliance", "compliance_stiction")
+
+
+def test_bench_fast_plant_rows(delta, ur5):
+    """Issue 10 part 2: plant_step and plant_step_fast side by side over each whole run, with the
+    fast plant's deviation from plant_step in both experiments, nominal and with stiction."""
+    fp = delta["fast_plant"]
+    assert "fast_plant" not in ur5  # the arm has no fast plant
+    assert list(fp["cases"]) == list(FAST_PLANT_CASES)
+    assert fp["substeps"]["rk4"] == 10 and fp["substeps"]["fast"] < fp["substeps"]["rk4"]
+    for key, r in fp["cases"].items():
+        for s in ("plant_step_us", "plant_step_fast_us", "pfc_step_us", "pfc_reference_us"):
+            st = r[s]
+            assert 0 < st["min"] <= st["median"] <= st["p99"] and st["min"] <= st["mean"], (key, s, st)
+            assert st["sets"] == (4500 if key.startswith("free_space") else 2000), (key, s)
+        assert r["stiction"] == key.endswith("stiction")
+        assert r["bound_m"] == (1e-5 if r["stiction"] else 1e-6)
+        assert 0 < r["max_abs_dq_m"] <= r["bound_m"] and 0 < r["max_tcp_m"] <= r["bound_m"], key
+        assert r["within_bound"]
+        if r["plant_step_instructions"] is not None:  # valgrind: the fast plant is the cheaper one
+            assert r["plant_step_fast_instructions"] < r["plant_step_instructions"] / 1.5, key
+        assert (r["fine_share"] > 0.2) == r["stiction"], key
+        total = r["pfc_reference_us"]["mean"] + r["pfc_step_us"]["mean"] + r["plant_step_fast_us"]["mean"]
+        assert r["c_run_us_per_ms"] == pytest.approx(total)
+        assert r["c_run_realtime_factor"] == pytest.approx(1000.0 / total)
+        assert r["c_run_target"] == (200.0 if key.startswith("free_space") else 150.0)
+
+
+def test_bench_table_has_the_fast_plant_rows(bench):
+    text = benchmod.table(bench)
+    assert text.count("A faster plant: plant_step (10 RK4 sub-steps) vs plant_step_fast") == 1
+    section = text.split("A faster plant")[1].split("targets:")[0]
+    for row in ("plant_step ", "plant_step_fast ", "  instructions rk4 / fast", "  periods in the stiff branch",
+                "C run: ref + step + fast plant", "max |q_fast - q_rk4|, m", "max |y_fast - y_rk4| (TCP), m"):
+        assert re.search(rf"^{re.escape(row)}", section, re.M), row
+    assert len(re.findall(r"\bmet\b", section.split("bound, m")[1].split("\n")[0])) == 4
