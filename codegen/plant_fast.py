@@ -10,10 +10,11 @@ codegen/contact.py and the force sensor's low-pass) and the same signature as pl
   the 3x3 solves in closed form (adjugate over determinant) instead of CasADi's symbolic QR and
   the time derivative of the solve; every derivative still by CasADi;
 - FAST_SUBSTEPS RK4 sub-steps per control period instead of PLANT_SUBSTEPS, except where the
-  drive friction is stiff for them (a drive near sticking with [plant] stiction: the Stribeck
-  peak over v_coulomb = 2 mm/s gives h |lambda| > STIFF_LIMIT): that period takes
-  FINE_SUBSTEPS sub-steps (directly where it is stiff at its start, else redone from its start;
-  C ifs).
+  velocity-dependent forces are stiff for them (stiffness(): the drive friction's Stribeck peak
+  over v_coulomb = 2 mm/s near sticking with [plant] stiction, the notch's regularised Coulomb
+  friction under a large normal force at a low slip velocity; h |lambda| > STIFF_LIMIT at the
+  first or last stage of a coarse sub-step): that period takes FINE_SUBSTEPS sub-steps from its
+  start (C ifs).
 Bounded work per call: at most FAST_SUBSTEPS + FINE_SUBSTEPS sub-steps of one fixed expression.
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ from .plant import contact_at_function
 from .spline_path import N_COEF, lookup_segment, table_symbols, wrap_theta
 
 FAST_SUBSTEPS = 2  # RK4 sub-steps of plant_step_fast per control period
-STIFF_LIMIT = 2.0  # h |lambda| of the drive friction (RK4 is stable to 2.78) above which: FINE_SUBSTEPS
+STIFF_LIMIT = 2.0  # h |lambda| (RK4 is stable to 2.78 on the real axis) above which: FINE_SUBSTEPS
 FINE_SUBSTEPS = 8  # RK4 sub-steps of a period where the friction is stiff (near sticking)
 
 
@@ -49,7 +50,7 @@ def delta_dynamics(q, dq, y, p):
     velocities G dq, G = [I; J], so that D = G^T M G and n = G^T (M [0; Jdot dq] + grad V) + tau_f
     (the constraint forces drop out, G^T [Phi_q Phi_y]^T = 0). M, grad V, Phi_y, Phi_q and the
     second time derivative of Phi by CasADi; J (2) and Jdot dq by the implicit function theorem.
-    Returns (J, a function (tau, f) -> ddq)."""
+    Returns (J, tau_f, a function (tau, f) -> ddq)."""
     from .robots.delta import ROBOT, closure_constraints, energies, friction
 
     P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}

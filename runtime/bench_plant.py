@@ -229,3 +229,37 @@ def table(result: dict) -> list[str]:
     row("max |y_fast - y_rk4| (TCP), m", lambda r: f"{r['max_tcp_m']:.2e}")
     row("  bound, m", lambda r: f"{r['bound_m']:.0e} {'met' if r['within_bound'] else 'MISSED'}")
     return lines
+
+
+def main(argv=None) -> int:
+    """`python -m pfcgen.runtime.bench_plant [--quick] [--json]`: these rows of `pfcgen bench` alone."""
+    import argparse
+    import json
+    import sys
+    import tempfile
+
+    ap = argparse.ArgumentParser(prog="python -m pfcgen.runtime.bench_plant",
+                                 description="plant_step against plant_step_fast (the fast-plant rows of pfcgen bench)")
+    ap.add_argument("--robot", default="delta", help="a robot with plant_step_fast (default delta)")
+    ap.add_argument("--quick", action="store_true", help="2 timed passes per run instead of 5")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = ap.parse_args(argv)
+    load_start = [round(x, 2) for x in os.getloadavg()]
+    try:
+        with tempfile.TemporaryDirectory(prefix="pfcgen_bench_plant_") as tmp:
+            result = compare(FsPath(tmp), args.robot, args.quick, log=lambda m: print(m, file=sys.stderr, flush=True))
+    except PfcgenError as exc:
+        print(f"bench_plant: error: {exc}", file=sys.stderr)
+        return 1
+    result["command"] = "python -m pfcgen.runtime.bench_plant" + (" --quick" if args.quick else "")
+    result["load_avg"] = {"start": load_start, "end": [round(x, 2) for x in os.getloadavg()]}
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print("\n".join(table(result)[1:]))
+        print(f"load average (1, 5, 15 min): {load_start} at the start, {result['load_avg']['end']} at the end")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
