@@ -86,9 +86,11 @@ def stiffness(tau_f, J, f_c, dq, p):
     return ca.mmax(ca.sum2(ca.fabs(A))) / p[ROBOT.index("m_slide")]
 
 
-def fast_rhs_function(model: Model, with_stiffness: bool = False):
+def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True):
     """d/dt (q, dq) and the contact point's path parameter, kinematics shared (one y = h(q));
-    with_stiffness: also lambda of stiffness() at the same state (sharing the contact force)."""
+    with_stiffness: also lambda of stiffness() at the same state (sharing the contact force);
+    with_contact=False: free space (p_contact enabled = 0, where the notch's force is zero), the
+    contact point's parameter passed through."""
     m = model.m
     q, dq, p = model.q, model.dq, model.params
     tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
@@ -96,21 +98,22 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False):
     p_c = ca.SX.sym("p_contact", CONTACT.size)
     y = ca.SX.sym("y", 3)
     J, tau_f, ddq_of = delta_dynamics(q, dq, y, p)
-    f_c, th = contact_force(y, J @ dq, c, ths, th0, p_c)
+    f_c, th = contact_force(y, J @ dq, c, ths, th0, p_c) if with_contact else (ca.SX.zeros(3), th0)
     out = [dq, ddq_of(tau, f_ext + f_c), th] + ([stiffness(tau_f, J, f_c, dq, p)] if with_stiffness else [])
     out = ca.substitute(ca.vertcat(*out), y, model.aux_value)  # y = h(q), once for all of them
     s = ca.vertcat(q, dq)
-    return function(f"{model.name}_fast_rhs" + ("_stiffness" if with_stiffness else ""),
+    return function(f"{model.name}_fast_rhs" + ("_stiffness" if with_stiffness else "")
+                    + ("" if with_contact else "_free"),
                     [s, tau, f_ext, p, c, ths, th0, p_c],
                     [out[: 2 * m], out[2 * m]] + ([out[2 * m + 1]] if with_stiffness else []))
 
 
-def rk4_fast_function(model: Model, with_stiffness: bool = False):
+def rk4_fast_function(model: Model, with_stiffness: bool = False, with_contact: bool = True):
     """One RK4 sub-step of length h on the shared right-hand side (tau, f_ext held);
     with_stiffness: also h max(lambda) over its first and last stage (the sub-step's start and,
-    to first order, its end)."""
-    rhs = fast_rhs_function(model)
-    rhs_lam = fast_rhs_function(model, with_stiffness=True) if with_stiffness else None
+    to first order, its end); with_contact: as fast_rhs_function."""
+    rhs = fast_rhs_function(model, with_contact=with_contact)
+    rhs_lam = fast_rhs_function(model, True, with_contact) if with_stiffness else None
     m = model.m
     s = ca.SX.sym("s", 2 * m)
     tau, f_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", model.m_t)
@@ -130,8 +133,8 @@ def rk4_fast_function(model: Model, with_stiffness: bool = False):
         k4, th = rhs(s + h * k3, *rest)
     s_next = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     out = [s_next, th] + ([h * ca.fmax(lam1, lam4)] if with_stiffness else [])
-    return function(f"{model.name}_rk4_fast" + ("_stiffness" if with_stiffness else ""),
-                    [s, tau, f_ext, p, h, c, ths, th0, p_c], out)
+    return function(f"{model.name}_rk4_fast" + ("_stiffness" if with_stiffness else "")
+                    + ("" if with_contact else "_free"), [s, tau, f_ext, p, h, c, ths, th0, p_c], out)
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
@@ -158,10 +161,13 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     _, c, ths = lookup_segment(acc[2 * m], knots, coeffs, p_info)
     bodies = {}
     for checked in (False, True):  # one sub-step as an MX body: segment lookup, then RK4 (SX)
-        out = rk4_fast_function(model, with_stiffness=checked)(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m], p_c)
-        bodies[checked] = function("plant_substep_fast" + ("_checked" if checked else ""),
-                                   [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info],
-                                   [ca.vertcat(out[0], wrap_theta(out[1], p_info))] + list(out[2:]))
+        for with_contact in (False, True):
+            out = rk4_fast_function(model, checked, with_contact)(acc[: 2 * m], tau, f_ext, p, h, c, ths, acc[2 * m],
+                                                                   p_c)
+            th = wrap_theta(out[1], p_info) if with_contact else acc[2 * m]
+            bodies[checked, with_contact] = function(
+                "plant_substep_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free"),
+                [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info], [ca.vertcat(out[0], th)] + list(out[2:]))
 
     q, dq = ca.MX.sym("q", m), ca.MX.sym("dq", m)
     dt = ca.MX.sym("dt")
@@ -169,10 +175,11 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     f_sensor, f_noise = ca.MX.sym("f_sensor", model.m_t), ca.MX.sym("f_noise", model.m_t)
     start = ca.vertcat(q, dq, theta_c)
     args = [tau, f_ext, p, dt, p_c, knots, coeffs, p_info]
-    names = ["tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs", "path_info"]
+    names = ["current", "start", "tau", "f_ext", "p_robot", "dt", "p_contact", "path_knots", "path_coeffs",
+             "path_info"]
 
-    def coarse(s):
-        return bodies[True](s, tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info)
+    def coarse(s, with_contact=True):
+        return bodies[True, with_contact](s, tau, f_ext, p, dt / substeps, p_c, knots, coeffs, p_info)
 
     if flag_only:  # the branch condition alone (studies of how often the fine sub-steps run)
         s, stiff = start, 0
@@ -183,24 +190,33 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
                         ["q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots", "path_coeffs", "path_info",
                          "theta_c", "dt"], ["stiff"])
     s0, cur = ca.MX.sym("start", 2 * m + 1), ca.MX.sym("current", 2 * m + 1)
-    fine = s0
-    for _ in range(fine_substeps):
-        fine = bodies[False](fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
-    fine_fn = function("plant_fast_fine", [cur, s0] + args, [fine], ["current", "start"] + names, ["end"])
-    # built from the last coarse sub-step back to the first: sub-step k from `current`, then, if h
-    # lambda stayed within stiff_limit, the rest of the period from its end, else the whole
-    # period in fine sub-steps from its start (a Switch: a C if)
-    rest = function("plant_fast_keep", [cur, s0] + args, [cur], ["current", "start"] + names, ["end"])
-    for k in range(substeps - 1, -1, -1):
-        s_next, hl = coarse(cur)
-        branch = switch(f"{prefix}plant_fast_branch{k}", rest, fine_fn)
-        rest = function(f"plant_fast_coarse{k}", [cur, s0] + args,
-                        [branch(ca.logic_not(hl > stiff_limit), s_next, s0, *args)], ["current", "start"] + names,
-                        ["end"])
-    end = rest(start, start, *args)
+    period = {}
+    for with_contact in (False, True):
+        tag = "" if with_contact else "_free"
+        fine = s0
+        for _ in range(fine_substeps):
+            fine = bodies[False, with_contact](fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
+        fine_fn = function(f"plant_fast_fine{tag}", [cur, s0] + args, [fine], names, ["end"])
+        # built from the last coarse sub-step back to the first: sub-step k from `current`, then,
+        # if h lambda stayed within stiff_limit, the rest of the period from its end, else the
+        # whole period in fine sub-steps from its start (a Switch: a C if)
+        rest = function(f"plant_fast_keep{tag}", [cur, s0] + args, [cur], names, ["end"])
+        for k in range(substeps - 1, -1, -1):
+            s_next, hl = coarse(cur, with_contact)
+            branch = switch(f"{prefix}plant_fast_branch{k}{tag}", rest, fine_fn)
+            rest = function(f"plant_fast_coarse{k}{tag}", [cur, s0] + args,
+                            [branch(ca.logic_not(hl > stiff_limit), s_next, s0, *args)], names, ["end"])
+        period[with_contact] = rest
+    # the workpiece there (enabled != 0): the notch's force in every stage; else free space, where
+    # that force is zero, without it (a C if)
+    enabled = p_c[CONTACT.index("enabled")] != 0
+    end = switch(f"{prefix}plant_fast_contact", period[True], period[False])(enabled, start, start, *args)
     q_n, dq_n, th_n = end[:m], end[m:2 * m], end[2 * m]
     _, c, ths = lookup_segment(th_n, knots, coeffs, p_info)
-    f_c, _ = contact(q_n, dq_n, c, ths, th_n, p_c)
+    f_c, th_end = contact(q_n, dq_n, c, ths, th_n, p_c)
+    # the contact point's parameter: tracked through the stages with the workpiece there; in free
+    # space its closest point at the end of the period (the same Newton iterations from theta_c)
+    th_n = ca.if_else(enabled, th_n, wrap_theta(th_end, p_info))
     f_meas = sensor_lowpass(f_sensor, f_c + f_noise, p_c[CONTACT.index("cutoff")], dt)
     return function(f"{prefix}plant_step_fast",
                     [q, dq, tau, f_ext, p, p_c, knots, coeffs, p_info, theta_c, f_sensor, f_noise, dt],

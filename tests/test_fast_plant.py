@@ -131,6 +131,11 @@ def test_finite_and_close_to_plant_step_over_random_states(contact_state, rng):
         # dq_next, m/s: the worst is the ball hitting the notch's wall at 0.3 m/s (46 N): 1.4 mm/s,
         # where plant_step itself is 0.09 mm/s from 20 sub-steps; the positions stay within 1 um
         assert np.max(np.abs(a[1] - b[1])) < 5e-3, k
+        # theta_c_next with the workpiece there: tracked through the stages like plant_step's (in
+        # free space it is the closest point after 2 Newton iterations from theta_c at the end,
+        # 1.5e-9 from plant_step's over experiment 1, not converged centimetres off the path)
+        if not k % 2:
+            assert abs(a[2][0] - b[2][0]) < 1e-6, k
 
 
 @pytest.mark.parametrize("name", ["q", "dq", "tau", "f_ext", "p_robot", "theta_c", "f_noise", "dt"])
