@@ -103,7 +103,7 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     out = ca.substitute(ca.vertcat(*out), y, model.aux_value)  # y = h(q), once for all of them
     s = ca.vertcat(q, dq)
     return function(f"{model.name}_fast_rhs" + ("_stiffness" if with_stiffness else "")
-                    + ("" if with_contact else "_free"),
+                    + ("" if with_contact else "_free_space"),
                     [s, tau, f_ext, p, c, ths, th0, p_c],
                     [out[: 2 * m], out[2 * m]] + ([out[2 * m + 1]] if with_stiffness else []))
 
@@ -134,7 +134,7 @@ def rk4_fast_function(model: Model, with_stiffness: bool = False, with_contact: 
     s_next = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     out = [s_next, th] + ([h * ca.fmax(lam1, lam4)] if with_stiffness else [])
     return function(f"{model.name}_rk4_fast" + ("_stiffness" if with_stiffness else "")
-                    + ("" if with_contact else "_free"), [s, tau, f_ext, p, h, c, ths, th0, p_c], out)
+                    + ("" if with_contact else "_free_space"), [s, tau, f_ext, p, h, c, ths, th0, p_c], out)
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
@@ -166,7 +166,7 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
                                                                    p_c)
             th = wrap_theta(out[1], p_info) if with_contact else acc[2 * m]
             bodies[checked, with_contact] = function(
-                "plant_substep_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free"),
+                "plant_substep_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free_space"),
                 [acc, tau, f_ext, p, h, p_c, knots, coeffs, p_info], [ca.vertcat(out[0], th)] + list(out[2:]))
 
     q, dq = ca.MX.sym("q", m), ca.MX.sym("dq", m)
@@ -192,7 +192,7 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     s0, cur = ca.MX.sym("start", 2 * m + 1), ca.MX.sym("current", 2 * m + 1)
     period = {}
     for with_contact in (False, True):
-        tag = "" if with_contact else "_free"
+        tag = "" if with_contact else "_free_space"
         fine = s0
         for _ in range(fine_substeps):
             fine = bodies[False, with_contact](fine, tau, f_ext, p, dt / fine_substeps, p_c, knots, coeffs, p_info)
