@@ -39,4 +39,35 @@ def build(robot: str = "delta", cc: str | None = None, opt: str | None = None, e
         print(shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True)
+    seconds = time.perf_counter() - t0
+    build_engine(robot, cc=cc, verbose=verbose)
+    return seconds
+
+
+ENGINE_SOURCES = ("pfc_loop.c", "pfc_engine.c")  # runtime/embed_template/: the loop core and its whole-run driver
+
+
+def engine_library(robot: str):
+    """The C engine's library of a generated robot (next to its libpfcgen_<robot>.so)."""
+    return generated_dir() / robot / f"libpfcloop_{robot}.so"
+
+
+def build_engine(robot: str = "delta", cc: str | None = None, verbose=True) -> float:
+    """Compile the loop core pfc_loop.c and pfc_engine.c for `robot` into libpfcloop_<robot>.so, linked
+    against the robot's libpfcgen_<robot>.so (found next to it at load time); return seconds taken."""
+    from .embed import TEMPLATE, loop_sizes_source
+
+    src, lib = robot_sources(robot)
+    if not lib.exists():
+        raise PfcgenError(f"{lib} not found: run `pfcgen build --robot {robot}` first")
+    folder = lib.parent
+    (folder / "pfc_loop_sizes.h").write_text(loop_sizes_source(robot))
+    cc = cc or os.environ.get("CC", "gcc")
+    # -Bsymbolic: the loop core's own calls stay inside this library when several robots' are loaded
+    cmd = [cc, *CFLAGS, "-Wextra", "-shared", f"-I{folder}", f"-I{TEMPLATE}", *(str(TEMPLATE / f) for f in ENGINE_SOURCES),
+           f"-L{folder}", f"-l:{lib.name}", "-Wl,-rpath,$ORIGIN", "-Wl,-Bsymbolic", "-o", str(engine_library(robot)), "-lm"]
+    if verbose:
+        print(shlex.join(cmd), flush=True)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
     return time.perf_counter() - t0

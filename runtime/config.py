@@ -88,6 +88,13 @@ def _engine(v):
 _engine.__doc__ = '"generated" or "mujoco"'
 
 
+def _loop_engine(v):
+    return v in ("python", "c")
+
+
+_loop_engine.__doc__ = '"python" or "c"'
+
+
 def _num_or_vec(v):
     return _num(v) or (isinstance(v, list) and len(v) > 0 and all(_num(x) for x in v))
 
@@ -112,7 +119,7 @@ SCHEMA = {
     "gains": {"a_eta": _vec(3), "a_xi": _vec(3), "a_r": _vec(3)},
     "plant": {"mass_error": _number, "stiction": _bool, "engine": _engine, "d_visc": _num_or_vec,
               "f_coulomb": _num_or_vec},
-    "simulation": {"duration": _positive, "Ts": _positive},
+    "simulation": {"duration": _positive, "Ts": _positive, "engine": _loop_engine},
     "control": {"mode": _mode, "tau_max": _num_or_vec, "alpha_max": _positive, "frame": _frame},
     "impedance": {"m": _vec(3), "k": _vec(3), "zeta": _positive, "d": _vec(3),
                   "m_r": _vec(3), "k_r": _vec(3), "d_r": _vec(3), "zeta_r": _positive},

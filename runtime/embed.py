@@ -152,7 +152,6 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
             bound = [k for k in consts if k[1] == name and k[0] == role] or [k for k in consts if k[1] == name and k[0] is None]
             if bound and len(bound[0][4]) != r_ * c_:
                 raise PfcgenError(f"run data {name} has {len(bound[0][4])} values, {role} expects {r_ * c_}")
-    names, doubles = _signal_counts(funs, {c[1] for c in consts})
     plant_inputs = [a[0] for a in funs["plant_step"]["inputs"]]
     from_x0 = [(s, x) for s, x in PLANT_STATE_FROM_X0.items() if s in plant_inputs]
     has_noise = inp["noise"] is not None
@@ -160,28 +159,15 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
         "/* run_data.h - inputs of one closed-loop run, written by `pfcgen embed`; do not edit. */",
         "#ifndef PFC_RUN_DATA_H",
         "#define PFC_RUN_DATA_H",
-        '#include "pfcgen.h"',
+        '#include "pfc_loop.h"',
         "",
         f'#define PFC_RUN_EXPERIMENT "{inp["experiment"]}"',
         f"#define PFC_RUN_STEPS {inp['steps']}",
         f"#define PFC_RUN_TS {c_double(inp['Ts'])}  /* {inp['Ts']!r} s */",
         f"#define PFC_RUN_HAS_NOISE {int(has_noise)}",
-        f"#define PFC_RUN_SIGNALS {names}  /* inputs and outputs of {', '.join(LOOP_FUNCTIONS)} that are not run data */",
-        f"#define PFC_RUN_SIGNAL_DOUBLES {doubles}  /* their doubles (an upper bound) */",
         "",
-        "/* A constant input of the generated functions, by name; role 0: of every function. */",
-        "struct pfc_run_input {",
-        "  const char *role;",
-        "  const char *name;",
-        "  const double *data;",
-        "  long size;",
-        "};",
+        "extern const struct pfc_run pfc_run;  /* the run for pfc_loop_init: the tables below */",
         "extern const struct pfc_run_input pfc_run_inputs[];  /* ends with a null name */",
-        "/* A plant state that starts at an entry of the controller's initial state x0. */",
-        "struct pfc_run_state {",
-        "  const char *name;",
-        "  int x_index;",
-        "};",
         "extern const struct pfc_run_state pfc_run_state_from_x0[];  /* ends with a null name */",
         "",
         f"extern const double pfc_run_q0[PFC_M];  /* initial joint positions ({r['units']['q']}) */",
@@ -221,7 +207,25 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
             raise PfcgenError(f"sensor noise must have {F} columns")
         rows = ",\n".join("  {" + ", ".join(c_double(v) for v in row) + "}" for row in inp["noise"])
         c.append(f"const double pfc_run_f_noise[PFC_RUN_STEPS][PFC_F_SIZE] = {{\n{rows}\n}};")
+    c.append("const struct pfc_run pfc_run = {pfc_run_inputs, pfc_run_state_from_x0, pfc_run_q0, pfc_run_dq0, PFC_RUN_TS, "
+             + ("&pfc_run_f_noise[0][0]" if has_noise else "0") + ", PFC_RUN_STEPS};")
     return "\n".join(h), "\n".join(c) + "\n"
+
+
+def loop_sizes_source(robot: str = DEFAULT_ROBOT) -> str:
+    """pfc_loop_sizes.h: the signal pool of pfc_loop.c for `robot` (from its meta; the same for the
+    embedded folder and the C engine's library, whose run data are the same constant inputs)."""
+    m = meta(robot)
+    funs = m["functions"]
+    constants = {"p_ctrl", "p_robot", "p_contact", "p_ref", *TABLE_SIZES}
+    names, doubles = _signal_counts(funs, constants)
+    return "\n".join([
+        f"/* pfc_loop_sizes.h - the signal pool of pfc_loop.c for robot {robot}, written by pfcgen; do not edit. */",
+        "#ifndef PFC_LOOP_SIZES_H",
+        "#define PFC_LOOP_SIZES_H",
+        f"#define PFC_LOOP_SIGNALS {names}  /* inputs and outputs of {', '.join(LOOP_FUNCTIONS)} that are not run data */",
+        f"#define PFC_LOOP_SIGNAL_DOUBLES {doubles}  /* their doubles (an upper bound) */",
+        "#endif /* PFC_LOOP_SIZES_H */", ""])
 
 
 def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, verbose: bool = True,
@@ -244,6 +248,7 @@ def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, 
     for f in TEMPLATE_FILES:
         shutil.copyfile(TEMPLATE / f, out / f)
     (out / "run_data.h").write_text(h)
+    (out / "pfc_loop_sizes.h").write_text(loop_sizes_source(robot))
     (out / "run_data.c").write_text(c)
     if verbose:
         print(f"wrote {out}: robot {robot}, {inp['experiment']}, {inp['steps']} steps of {inp['Ts']} s; "

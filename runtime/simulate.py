@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from . import c_engine
 from . import config as cfgmod
 from .controller import Controller, ControllerFault
 from .library import CFunction, Layout, PfcgenError, load
@@ -105,22 +106,30 @@ class Simulation:
     Fault policy: on_fault="stop" (default) ends the run at the first step with a fault bit;
     the log then ends with that step and log["stopped"] says when and why (summary() and the
     CLI print it). on_fault="hold" runs to the end on the controller's safe output.
+
+    engine="python" (default; or [simulation] engine) steps the loop in Python, one ctypes call per
+    generated function and period; engine="c" runs the whole loop in one call into the loop core
+    pfc_loop.c (runtime/c_engine.py), with the same log. The argument overrides the config.
     """
 
     def __new__(cls, cfg: dict = None, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop",
-                robot: str = "delta"):
+                robot: str = "delta", engine: str | None = None):
         if cls is Simulation and load(robot).family == "urdf_arm":  # an arm: its own experiments and plant
             from .simulate_arm import ArmSimulation
-            return ArmSimulation(cfg or {}, experiment, robot=robot, progress=progress, on_fault=on_fault)
+            return ArmSimulation(cfg or {}, experiment, robot=robot, progress=progress, on_fault=on_fault,
+                                 engine=engine)
         return super().__new__(cls)
 
     def __init__(self, cfg: dict, experiment: str = "free-space", progress: bool = True, on_fault: str = "stop",
-                 robot: str = "delta"):
+                 robot: str = "delta", engine: str | None = None):
         if on_fault not in ("stop", "hold"):
             raise PfcgenError(f"on_fault must be 'stop' or 'hold', got {on_fault!r}")
         self.on_fault = on_fault
+        if experiment not in EXPERIMENTS:
+            raise PfcgenError(f"unknown experiment {experiment!r}; known: {', '.join(EXPERIMENTS)}")
         self.cfg = cfgmod.merge(EXPERIMENTS[experiment], cfg)
         cfgmod.validate(self.cfg)
+        self.loop_engine = c_engine.check_engine(engine or self.cfg["simulation"].get("engine", c_engine.DEFAULT_ENGINE))
         if "orientations" in self.cfg.get("path", {}):
             raise cfgmod.ConfigError(f"[path] orientations: robot {robot} has no orientation output (m_r = 0); "
                                      "its path is [path] points only")
@@ -149,6 +158,8 @@ class Simulation:
         self.reference.input("t")[:] = 0.0
         self.reference()
         self.t_end_motion = float(self.reference.output("t_end")[0])
+        if self.loop_engine == "c":
+            c_engine.check_supported(self)
 
     def contact_parameters(self) -> np.ndarray:
         lay = Layout("p_contact", self.robot.lib)
@@ -255,7 +266,16 @@ class Simulation:
         diag = ctrl.diag
         bar = Progress(n, f"simulate {self.experiment}", self.progress)
         stopped = ""
-        for k in range(n):
+        if self.loop_engine == "c":  # the whole loop in one call into C (runtime/c_engine.py)
+            from .embed import PLANT_STATE_FROM_X0
+            sl = ctrl.state_layout
+            from_x0 = [(s, sl.index(x)) for s, x in PLANT_STATE_FROM_X0.items() if s in plant.input_names]
+            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, from_x0)
+            if rows < n:
+                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
+                    log[key] = log[key][:rows]
+            bar.update(rows - 1)
+        for k in (range(n) if self.loop_engine == "python" else ()):  # the Python loop
             if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
                 schedule.apply(k, q, diag[i_eta1] if k else ctrl.state[ctrl.state_layout.index("eta1")],
                                ref_vec[0] if k else tangential.plan(0.0)[0])

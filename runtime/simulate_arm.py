@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import c_engine
 from . import config as cfgmod
 from .controller import Controller, ControllerFault
 from .library import CFunction, Layout, PfcgenError
@@ -103,7 +104,7 @@ class ArmSimulation:
     rotational ones: rot_error, zeta, zeta_p, dzeta, f_proj_r; f_meas and f_contact are 6-vectors)."""
 
     def __init__(self, cfg: dict, experiment: str = "free-space", robot: str = "ur5", progress: bool = True,
-                 on_fault: str = "stop"):
+                 on_fault: str = "stop", engine: str | None = None):
         if on_fault not in ("stop", "hold"):
             raise PfcgenError(f"on_fault must be 'stop' or 'hold', got {on_fault!r}")
         self.robot = ArmRobot(robot)
@@ -118,6 +119,7 @@ class ArmSimulation:
                                      f"[x, y, z, w] unit quaternion each")
         self.cfg = cfgmod.merge(experiments(self.robot)[experiment], cfg)
         cfgmod.validate(self.cfg)
+        self.loop_engine = c_engine.check_engine(engine or self.cfg["simulation"].get("engine", c_engine.DEFAULT_ENGINE))
         c = self.cfg
         self.path = Path.from_poses(c["path"]["points"], c["path"]["orientations"], c["path"].get("closed", False))
         self.robot.check_path(self.path)
@@ -149,6 +151,8 @@ class ArmSimulation:
                               "modelled by the generated plant (engine = \"generated\")")
         self.tangential = TangentialReference(lib, c["reference"])  # pfc_reference with a restart offset
         self.reference = self.tangential.fn
+        if self.loop_engine == "c":
+            c_engine.check_supported(self)
 
     def _impedance_params(self) -> dict:
         imp = self.cfg.get("impedance", {})
@@ -255,7 +259,8 @@ class ArmSimulation:
         noise_std = float(sensor.get("noise", 0.0))
         noise = (np.random.default_rng(int(sensor.get("seed", 0))).normal(0.0, noise_std, (n, 6))
                  if noise_std > 0 else None)
-        step_plant = self._generated_plant(q0, dq0) if self.engine == "generated" else self._mujoco_plant(q0, dq0)
+        step_plant = (None if self.loop_engine == "c" else
+                      self._generated_plant(q0, dq0) if self.engine == "generated" else self._mujoco_plant(q0, dq0))
         q, dq, f_sensor, f_contact = np.array(q0), np.array(dq0), np.zeros(6), np.zeros(6)
         ref_vec = np.zeros(Layout("ref", self.robot.lib).size)
         dl = ctrl.diag_layout
@@ -266,7 +271,13 @@ class ArmSimulation:
                "diag": np.zeros((n, dl.size))}
         bar = Progress(n, f"simulate {self.experiment} ({self.robot.name})", self.progress)
         stopped = ""
-        for k in range(n):
+        if self.loop_engine == "c":  # the whole loop in one call into C (runtime/c_engine.py)
+            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact)
+            if rows < n:
+                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
+                    log[key] = log[key][:rows]
+            bar.update(rows - 1)
+        for k in (range(n) if self.loop_engine == "python" else ()):  # the Python loop
             if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
                 schedule.apply(k, q, ctrl.diag[i_eta1] if k else ctrl.state[ctrl.state_layout.index("eta1")],
                                ref_vec[0] if k else tangential.plan(0.0)[0])

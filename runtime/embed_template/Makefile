@@ -14,7 +14,7 @@ CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off
 FN       = $(ROBOT)_functions
 LOOP_SRC = run_data.c pfc_loop.c
 LIB_SRC  = $(FN).c $(LOOP_SRC)
-HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h
+HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h pfc_loop_sizes.h
 STEPS    =
 
 AARCH64_CC = aarch64-linux-gnu-gcc

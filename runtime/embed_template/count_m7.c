@@ -53,7 +53,7 @@ int main(void) {
   long k, at = PFC_COUNT_AT < PFC_RUN_STEPS ? PFC_COUNT_AT : PFC_RUN_STEPS - 1;
   unsigned long t0, cal, empty, steps, refs;
   double per_tick;
-  if (pfc_loop_init(&L)) return 1;
+  if (pfc_loop_init(&L, &pfc_run)) return 1;
   for (k = 0; k < at; ++k)
     if (pfc_loop_control(&L, k) || pfc_loop_plant(&L, k)) return 1;
   memcpy(x_saved, L.x, sizeof x_saved);

@@ -125,7 +125,7 @@ int main(int argc, char **argv) {
     if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) perror("warning: sched_setscheduler(SCHED_FIFO)");
     if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) perror("warning: mlockall");
   }
-  rc = pfc_loop_init(&L);
+  rc = pfc_loop_init(&L, &pfc_run);
   if (rc) {
     fprintf(stderr, "pfc_loop_init failed (%d) at %s, init status %g\n", rc, L.error_name ? L.error_name : "-",
             L.init_status ? L.init_status[0] : 0.0);

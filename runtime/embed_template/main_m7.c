@@ -18,7 +18,7 @@ static double row[PFC_LOG_SIZE];
 int main(void) {
   const struct pfc_log_group *g;
   long k, n = PFC_M7_STEPS < PFC_RUN_STEPS ? PFC_M7_STEPS : PFC_RUN_STEPS;
-  int j, rc = pfc_loop_init(&L);
+  int j, rc = pfc_loop_init(&L, &pfc_run);
   if (rc) {
     printf("pfc_loop_init failed (%d) at %s\n", rc, L.error_name ? L.error_name : "-");
     return 1;

@@ -22,6 +22,8 @@ struct pfc_fun_info {
 
 #define FUN_INFO(F) \
   { #F, F, F##_n_in, F##_n_out, F##_name_in, F##_name_out, F##_sparsity_in, F##_sparsity_out, F##_work }
+/* The plant's binding is this entry and the plant_* buffers of struct pfc_loop (pfc_loop.h): another
+ * plant function with plant_step's inputs and outputs goes in there. */
 static const struct pfc_fun_info FUNS[PFC_LOOP_N_FUN] = {FUN_INFO(pfc_init), FUN_INFO(pfc_reference),
                                                          FUN_INFO(pfc_step), FUN_INFO(plant_step)};
 
@@ -72,9 +74,9 @@ static struct pfc_signal *new_signal(struct pfc_loop *L, const char *name, casad
 }
 
 /* Constant run data for input `name` of function `role`: an entry scoped to the role first. */
-static const struct pfc_run_input *find_run_input(const char *role, const char *name) {
+static const struct pfc_run_input *find_run_input(const struct pfc_run *run, const char *role, const char *name) {
   const struct pfc_run_input *r, *any = 0;
-  for (r = pfc_run_inputs; r->name; ++r) {
+  for (r = run->inputs; r->name; ++r) {
     if (strcmp(r->name, name) != 0) continue;
     if (r->role && strcmp(r->role, role) == 0) return r;
     if (!r->role && !any) any = r;
@@ -128,7 +130,7 @@ static int bind(struct pfc_loop *L, int which) {
     const struct pfc_run_input *r;
     struct pfc_signal *s;
     if (name == 0 || n < 0) return fail(L, PFC_LOOP_E_SIGNATURE, name);
-    if ((r = find_run_input(f->role, name)) != 0) {
+    if ((r = find_run_input(L->run, f->role, name)) != 0) {
       if (r->size != n) return fail(L, PFC_LOOP_E_SIGNATURE, name);
       F->arg[i] = r->data;
       continue;
@@ -183,11 +185,18 @@ static double *signal_data(struct pfc_loop *L, const char *name) {
   return s ? s->data : 0;
 }
 
-int pfc_loop_init(struct pfc_loop *L) {
+double *pfc_loop_signal(struct pfc_loop *L, const char *name, casadi_int *size) {
+  struct pfc_signal *s = find_signal(L, name);
+  if (size) *size = s ? s->size : 0;
+  return s ? s->data : 0;
+}
+
+int pfc_loop_init(struct pfc_loop *L, const struct pfc_run *run) {
   int i, rc;
   const struct pfc_run_state *st;
   struct pfc_signal *s;
   memset(L, 0, sizeof *L);
+  L->run = run;
   for (i = 0; i < (int)COUNT(OWN); ++i)
     if (new_signal(L, OWN[i].name, OWN[i].size) == 0) return fail(L, PFC_LOOP_E_POOL, OWN[i].name);
   for (i = 0; i < PFC_LOOP_N_FUN; ++i)
@@ -212,15 +221,15 @@ int pfc_loop_init(struct pfc_loop *L) {
   L->eta1_ref_size = s->size;
 
   for (i = 0; i < PFC_M; ++i) {
-    L->q[i] = pfc_run_q0[i];
-    L->dq[i] = pfc_run_dq0[i];
+    L->q[i] = run->q0[i];
+    L->dq[i] = run->dq0[i];
   }
-  L->dt[0] = PFC_RUN_TS;
+  L->dt[0] = run->Ts;
   /* global initialisation (V-B 1) at q0, as Controller.reset */
   if (call(L, PFC_LOOP_INIT) != 0) return PFC_LOOP_E_CALL;
   if (L->init_status[0] != 0.0) return PFC_LOOP_E_INIT;
   memcpy(L->x, L->x0, PFC_X_SIZE * sizeof(double));
-  for (st = pfc_run_state_from_x0; st->name; ++st) {  /* e.g. the DELTA's contact parameter at theta*_0 */
+  for (st = run->state_from_x0; st->name; ++st) {  /* e.g. the DELTA's contact parameter at theta*_0 */
     if ((s = find_signal(L, st->name)) == 0 || s->size != 1) return fail(L, PFC_LOOP_E_UNBOUND, st->name);
     s->data[0] = L->x0[st->x_index];
   }
@@ -229,19 +238,18 @@ int pfc_loop_init(struct pfc_loop *L) {
 
 int pfc_loop_control(struct pfc_loop *L, long k) {
   casadi_int i;
-  L->t[0] = (double)k * PFC_RUN_TS;
+  L->t[0] = (double)k * L->run->Ts;
   if (call(L, PFC_LOOP_REFERENCE) != 0) return PFC_LOOP_E_CALL;
   for (i = 0; i < L->eta1_ref_size; ++i) L->ref[PFC_REF_ETA1 + i] = L->eta1_ref[i];
   return call(L, PFC_LOOP_STEP);  /* then x = x_next */
 }
 
 int pfc_loop_plant(struct pfc_loop *L, long k) {
-#if PFC_RUN_HAS_NOISE
   int i;
-  for (i = 0; i < PFC_F_SIZE; ++i) L->f_noise[i] = pfc_run_f_noise[k][i];
-#else
-  (void)k;
-#endif
+  if (L->run->f_noise) {
+    if (k < 0 || k >= L->run->steps) return PFC_LOOP_E_RANGE;
+    for (i = 0; i < PFC_F_SIZE; ++i) L->f_noise[i] = L->run->f_noise[k * PFC_F_SIZE + i];
+  }
   return call(L, PFC_LOOP_PLANT);  /* then q, dq, f_sensor, ... = their "_next" */
 }
 

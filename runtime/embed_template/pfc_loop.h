@@ -3,8 +3,10 @@
  * Portable C99, no OS calls, no allocation, nothing robot-specific: the loop knows the four
  * generated functions by their roles (pfc_init, pfc_reference, pfc_step, plant_step, through
  * pfcgen.h) and binds every input and output by its CasADi name at init:
- *   - run data (run_data.h, pfc_run_inputs): constant inputs such as p_ctrl, p_robot, the path
- *     tables; an entry may be scoped to one function (the plant's p_robot is the simulated robot);
+ *   - run data (struct pfc_run, given to pfc_loop_init: compiled in run_data.c by `pfcgen embed`, or
+ *     filled at run time by the Python runtime's C engine, runtime/c_engine.py): constant inputs
+ *     such as p_ctrl, p_robot, the path tables; an entry may be scoped to one function (the
+ *     plant's p_robot is the simulated robot); q0, dq0, Ts, the sensor noise of each period;
  *   - the loop's signals (q, dq, f_sensor, tau, x, ref, diag, ...), sized from the PFC_* macros;
  *     the controller's measured force f_meas is the sensor's reading f_sensor;
  *   - any other output, and any input that has an output "<name>_next" (a state the function
@@ -13,12 +15,35 @@
  * After every call the outputs "<name>_next" are copied into "<name>" (x_next -> x for the
  * controller; q_next -> q, dq_next -> dq, f_sensor_next -> f_sensor, ... for the plant).
  * Every buffer lives in struct pfc_loop (declare it static); the CasADi work arrays are sized
- * from the generated F_SZ_ARG, F_SZ_RES, F_SZ_IW, F_SZ_W.
+ * from the generated F_SZ_ARG, F_SZ_RES, F_SZ_IW, F_SZ_W, the signal pool from pfc_loop_sizes.h
+ * (written per robot from its meta by `pfcgen embed` and `pfcgen build`).
  */
 #ifndef PFC_LOOP_H
 #define PFC_LOOP_H
 #include "pfcgen.h"
-#include "run_data.h"
+#include "pfc_loop_sizes.h"
+
+/* A constant input of the generated functions, by name; role 0: of every function. */
+struct pfc_run_input {
+  const char *role;
+  const char *name;
+  const double *data;
+  long size;
+};
+/* A plant state that starts at an entry of the controller's initial state x0. */
+struct pfc_run_state {
+  const char *name;
+  int x_index;
+};
+/* The inputs of one run: read by pfc_loop_init and, for the noise, by every pfc_loop_plant. */
+struct pfc_run {
+  const struct pfc_run_input *inputs;          /* ends with a null name */
+  const struct pfc_run_state *state_from_x0;   /* ends with a null name */
+  const double *q0, *dq0;                      /* PFC_M values each */
+  double Ts;                                   /* s */
+  const double *f_noise;                       /* steps rows of PFC_F_SIZE (period k: row k), or 0 */
+  long steps;                                  /* rows of f_noise */
+};
 
 /* CasADi allows a size of 0; C99 does not allow an array of length 0. */
 #define PFC_BUF(n) ((n) > 0 ? (n) : 1)
@@ -50,13 +75,14 @@ struct pfc_loop {
   double *x0, *init_status;                          /* pfc_init */
   double *t, *eta1_ref;                              /* pfc_reference */
   double *f_ext, *f_noise, *dt;                      /* plant inputs set by the loop */
+  const struct pfc_run *run;
   casadi_int eta1_ref_size;
   struct pfc_fun fun[PFC_LOOP_N_FUN];
-  struct pfc_signal signal[PFC_RUN_SIGNALS];
+  struct pfc_signal signal[PFC_LOOP_SIGNALS];
   int n_signal;
   casadi_int pool_used;
   const char *error_name;  /* the input or output an init error is about */
-  double pool[PFC_RUN_SIGNAL_DOUBLES];
+  double pool[PFC_LOOP_SIGNAL_DOUBLES];
   /* CasADi argument, result and work arrays of each function, sized from the generated header */
   const double *init_arg[PFC_BUF(pfc_init_SZ_ARG)];
   double *init_res[PFC_BUF(pfc_init_SZ_RES)], *init_carry[PFC_BUF(pfc_init_SZ_RES)];
@@ -82,18 +108,22 @@ struct pfc_loop {
 #define PFC_LOOP_E_INIT 3       /* pfc_init reported a nonzero status (see L->init_status) */
 #define PFC_LOOP_E_CALL 4       /* a generated function returned nonzero */
 #define PFC_LOOP_E_UNBOUND 5    /* an input has no run data, no loop signal and is no carried state */
-#define PFC_LOOP_E_POOL 6       /* the signals need more than PFC_RUN_SIGNAL_DOUBLES / PFC_RUN_SIGNALS */
+#define PFC_LOOP_E_POOL 6       /* the signals need more than PFC_LOOP_SIGNAL_DOUBLES / PFC_LOOP_SIGNALS */
+#define PFC_LOOP_E_RANGE 7      /* a period k outside the run's noise rows */
 
-/* Bind every argument by name, check sizes, load run_data (q0, dq0, Ts) and initialise the
- * controller state with pfc_init (V-B 1); plant states listed in pfc_run_state_from_x0 start at
- * their entry of x0. */
-int pfc_loop_init(struct pfc_loop *L);
+/* Bind every argument by name, check sizes, load the run's q0, dq0, Ts and initialise the
+ * controller state with pfc_init (V-B 1); plant states listed in run->state_from_x0 start at
+ * their entry of x0. `run` is read again by pfc_loop_plant (the noise): keep it alive. */
+int pfc_loop_init(struct pfc_loop *L, const struct pfc_run *run);
 
 /* Period k: t = k Ts; eta1_ref = pfc_reference(t); tau = pfc_step(q, dq, f_sensor, x, ref, ...);
  * x = x_next; then the plant over one period (zero-order hold on tau). Afterwards L->tau,
  * L->diag hold step k's output and L->q, L->dq, L->f_sensor the measurements of step k + 1. */
 int pfc_loop_control(struct pfc_loop *L, long k);
 int pfc_loop_plant(struct pfc_loop *L, long k);
+
+/* The buffer of a bound signal by name (its size in *size if size is not 0), or 0. */
+double *pfc_loop_signal(struct pfc_loop *L, const char *name, casadi_int *size);
 
 /* The log: one row per period, columns in groups of 1, PFC_M or PFC_F_SIZE values (a group of
  * n > 1 values named "q" is written as q0 .. q{n-1}); the table ends with a null name. */
