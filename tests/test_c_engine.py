@@ -1,0 +1,138 @@
+"""The C engine (issue 10, part 1): `Simulation(..., engine="c")` runs the whole closed loop in one
+call into the loop core pfc_loop.c (runtime/c_engine.py, libpfcloop_<robot>.so) and returns the
+Python loop's log: the same keys, shapes and values (to 1e-12) for both experiments of the DELTA
+and of the UR5, nominal and with mass error, friction and sensor noise; faults stop or hold as in
+the Python loop; bad input is refused with a clear error."""
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from pfcgen.runtime import c_engine, config as cfgmod
+from pfcgen.runtime.embed import TEMPLATE
+from pfcgen.runtime.library import PfcgenError, generated_robots
+from pfcgen.runtime.simulate import Simulation
+
+TOL = 1e-12
+# mass error, friction and sensor noise of each robot's plant (the DELTA's Stribeck stiction; the
+# arm's Coulomb and viscous joint friction)
+DISTURBED = {
+    "delta": {"plant": {"mass_error": 0.2, "stiction": True}, "sensor": {"noise": 0.3, "seed": 7}},
+    "ur5": {"plant": {"mass_error": -0.15, "f_coulomb": 0.8, "d_visc": 0.3}, "sensor": {"noise": 0.3, "seed": 7}},
+}
+
+
+def need(robot):
+    if robot not in generated_robots():
+        pytest.skip(f"robot {robot} not generated (make build ROBOTS=\"delta ur5\")")
+
+
+def compare(a: dict, b: dict) -> float:
+    """Largest difference (relative above 1) over every numeric entry; same keys and shapes."""
+    assert set(a) == set(b), set(a) ^ set(b)
+    worst = 0.0
+    for k in a:
+        va, vb = np.asarray(a[k]), np.asarray(b[k])
+        assert va.shape == vb.shape, (k, va.shape, vb.shape)
+        assert va.dtype == vb.dtype, (k, va.dtype, vb.dtype)
+        if va.dtype.kind in "fi" and va.size:
+            d = np.abs(va.astype(float) - vb.astype(float)) / np.maximum(1.0, np.abs(va.astype(float)))
+            worst = max(worst, float(np.max(d)))
+        elif va.dtype.kind not in "fi":
+            assert np.array_equal(va, vb), k
+    return worst
+
+
+@pytest.mark.parametrize("robot", ["delta", "ur5"])
+@pytest.mark.parametrize("experiment", ["free-space", "compliance"])
+@pytest.mark.parametrize("variant", ["nominal", "disturbed"])
+def test_c_engine_log_equals_python_loop(robot, experiment, variant):
+    need(robot)
+    cfg = DISTURBED[robot] if variant == "disturbed" else {}
+    py = Simulation(cfg, experiment, progress=False, robot=robot).run()
+    # the argument for the nominal runs, the config key for the disturbed ones
+    if variant == "nominal":
+        sim = Simulation(cfg, experiment, progress=False, robot=robot, engine="c")
+    else:
+        sim = Simulation(cfgmod.merge(cfg, {"simulation": {"engine": "c"}}), experiment, progress=False, robot=robot)
+    assert sim.loop_engine == "c"
+    c = sim.run()
+    assert len(c["t"]) == len(py["t"]) > 1000 and not c["stopped"]
+    assert compare(py, c) <= TOL
+    if variant == "disturbed":  # the noise and the friction reached the run: not the nominal log
+        nominal = Simulation({}, experiment, progress=False, robot=robot).run()
+        assert np.max(np.abs(nominal["f_meas"] - c["f_meas"])) > 1e-3
+        assert np.max(np.abs(nominal["tau"] - c["tau"])) > 1e-3
+    # the controller is left as after the Python loop: state, last output, step count
+    ref = Simulation(cfg, experiment, progress=False, robot=robot)
+    ref.run()
+    assert np.array_equal(ref.ctrl.state, sim.ctrl.state) and np.array_equal(ref.ctrl.diag, sim.ctrl.diag)
+    assert ref.ctrl.steps == sim.ctrl.steps == len(c["t"])
+
+
+FAULTING = {"control": {"alpha_max": 0.05}, "initial": {"offset": [0.0, 0.03, -0.02]}}  # alpha >= alpha_max
+
+
+@pytest.mark.parametrize("on_fault", ["stop", "hold"])
+def test_faults_stop_or_hold_as_the_python_loop(on_fault):
+    need("delta")
+    logs, caught = {}, {}
+    for engine in ("python", "c"):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            logs[engine] = Simulation(FAULTING, "free-space", progress=False, on_fault=on_fault, engine=engine).run()
+        caught[engine] = [str(x.message) for x in w]
+    assert compare(logs["python"], logs["c"]) <= TOL
+    assert logs["c"]["stopped"] == logs["python"]["stopped"]
+    assert caught["c"] == caught["python"]
+    if on_fault == "stop":
+        assert len(logs["c"]["t"]) < 100 and "OUTSIDE_NEIGHBOURHOOD" in logs["c"]["stopped"]
+    else:
+        assert len(logs["c"]["t"]) == 4500 and len(caught["c"]) >= 1 and "OUTSIDE_NEIGHBOURHOOD" in caught["c"][0]
+
+
+def test_a_second_run_of_the_same_simulation_equals_the_first():
+    need("delta")
+    sim = Simulation({}, "compliance", progress=False, engine="c")
+    a, b = sim.run(), sim.run()
+    assert compare(a, b) == 0.0 and sim.ctrl.steps == 2 * len(a["t"])
+
+
+def test_unknown_engine_is_refused():
+    need("delta")
+    with pytest.raises(PfcgenError, match=r"engine must be one of 'python', 'c', got 'fortran'"):
+        Simulation({}, "free-space", progress=False, engine="fortran")
+    with pytest.raises(cfgmod.ConfigError, match=r"\[simulation\] engine = 'rust' must be \"python\" or \"c\""):
+        Simulation({"simulation": {"engine": "rust"}}, "free-space", progress=False)
+
+
+def test_c_engine_with_mujoco_is_refused():
+    need("ur5")
+    with pytest.raises(PfcgenError, match=r'engine = "c" runs the generated plant: \[plant\] engine = "mujoco"'):
+        Simulation({"plant": {"engine": "mujoco"}, "simulation": {"engine": "c"}}, "free-space", progress=False,
+                   robot="ur5")
+
+
+def test_c_engine_refuses_what_its_loop_core_does_not_run():
+    need("delta")
+    with pytest.raises(PfcgenError, match=r"calls pfc_step \(parallel transport\), not \[control\] frame = 'frenet'"):
+        Simulation({"control": {"frame": "frenet"}}, "free-space", progress=False, engine="c")
+
+
+def test_engine_sources_allocate_nothing_and_do_no_io():
+    for name in ("pfc_loop.c", "pfc_engine.c"):
+        code = re.sub(r"/\*.*?\*/", "", (TEMPLATE / name).read_text(), flags=re.S)
+        for word in ("malloc", "calloc", "realloc", "free", "fopen", "printf", "static struct pfc_loop"):
+            assert not re.search(rf"\b{word}\b", code), f"{name} uses {word}"
+
+
+def test_missing_engine_library_is_named(tmp_path, monkeypatch):
+    need("delta")
+    from pfcgen.runtime import library
+
+    lib = library.load("delta")
+    monkeypatch.setattr(c_engine, "engine_library_path", lambda lib: tmp_path / "libpfcloop_delta.so")
+    monkeypatch.setattr(c_engine, "_CACHE", {})
+    with pytest.raises(library.LibraryMissing, match=r"libpfcloop_delta.so not found: run `pfcgen build --robot delta`"):
+        c_engine.engine_library(lib)
