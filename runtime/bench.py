@@ -447,6 +447,56 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
             **plant_native}
 
 
+# -- the C engine: a whole run in one call into C (runtime/c_engine.py) ------------------------------
+
+def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=None) -> dict:
+    """Real-time factor of Simulation.run with the Python loop and with the C engine, per experiment:
+    `repeats` runs of each, interleaved (a burst of load hits both); wall time of run() alone (the
+    setup excluded, as in simulation()); the largest difference of the two logs."""
+    from .simulate import Simulation
+
+    out = {}
+    for key, (experiment, _, _) in (experiments or modes(robot)).items():
+        walls = {"python": [], "c": []}
+        logs = {}
+        for _ in range(repeats):
+            for engine in ("python", "c"):
+                sim = Simulation({}, experiment, progress=False, robot=robot, engine=engine)
+                t0 = time.perf_counter()
+                logs[engine] = sim.run()
+                walls[engine].append(time.perf_counter() - t0)
+        simulated = len(logs["c"]["t"]) * sim.Ts
+        r = {"simulated_s": simulated, "runs": repeats}
+        for engine, w in walls.items():
+            w = np.array(w)
+            r[engine] = {"realtime_factor": round(simulated / float(w.min()), 2),
+                         "realtime_factor_median": round(simulated / float(np.median(w)), 2),
+                         "wall_s": {"min": round(float(w.min()), 4), "median": round(float(np.median(w)), 4),
+                                    "p99": round(float(np.percentile(w, 99, method="higher")), 4)}}
+        r["speedup"] = round(r["c"]["realtime_factor"] / r["python"]["realtime_factor"], 2)
+        r["max_abs_log_diff"] = max(float(np.max(np.abs(np.asarray(logs["python"][k], float) -
+                                                        np.asarray(logs["c"][k], float))))
+                                    for k in ("q", "dq", "tau", "f_meas", "f_contact", "eta1", "xi1", "xi3"))
+        out[key] = r
+    return out
+
+
+def engine_rows(result: dict) -> list[str]:
+    """The table's lines of engine_comparison (one robot)."""
+    e = result.get("engine")
+    if not e:
+        return []
+    lines = [f"{'whole run (real-time factor, best / median)':44s} {'free_space':>18s} {'compliance':>18s}"]
+    for engine, label in (("python", "Python loop (engine python)"), ("c", "C engine (engine c, one call)")):
+        cells = [f"{e[k][engine]['realtime_factor']:.1f} / {e[k][engine]['realtime_factor_median']:.1f}x"
+                 for k in MODES]
+        lines.append(f"{'  ' + label:44s} {cells[0]:>18s} {cells[1]:>18s}")
+    lines.append(f"{'  C engine / Python loop':44s} {e['free_space']['speedup']:>17.1f}x {e['compliance']['speedup']:>17.1f}x")
+    lines.append(f"{'  max |log difference|':44s} {e['free_space']['max_abs_log_diff']:>18.1e} "
+                 f"{e['compliance']['max_abs_log_diff']:>18.1e}")
+    return lines
+
+
 # -- build ---------------------------------------------------------------------------------------
 
 def build_time(work: FsPath, robot: str = "delta") -> dict:
@@ -594,6 +644,10 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
         if "rot_error" in Layout("diag", robot).entries:
             r["state"]["rot_error"] = float(nat["outputs"][2][Layout("diag", robot).index("rot_error")])
         result[key] = r
+    log("whole runs: Python loop and C engine ...")
+    result["engine"] = engine_comparison(robot, count["sim_repeats"])
+    for key, e in result["engine"].items():
+        result[key]["engine_realtime_factor"] = {k: e[k]["realtime_factor"] for k in ("python", "c")}
     levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
     if not quick:
         for opt in OPT_LEVELS:
@@ -753,6 +807,7 @@ def robot_table(result: dict) -> list[str]:
                 for key in MODES),
               f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
               f"compile {result['compile_s']:.2f} s)   target <= {BUILD_TARGET_S[fam]:g} s"]
+    lines += ["", *engine_rows(result)] if result.get("engine") else []
     lines += ["", f"{'flags':14s} {'compile s':>9s} {'native free_space':>22s} {'native compliance':>22s} "
               f"{'instr fs':>9s} {'instr cp':>9s}"]
     for opt, e in result["opt_levels"].items():
@@ -799,6 +854,9 @@ def side_by_side(robots: dict) -> list[str]:
     row("callgrind instructions / step", lambda R, r: r["callgrind_instructions"], ",.0f")
     row("SX operations", lambda R, r: r["sx_ops"], ",d")
     row("simulation real-time factor (x)", lambda R, r: r["sim_realtime_factor"], ".1f")
+    for engine in ("python", "c"):  # engine_comparison: the whole run, each engine
+        row(f"  whole run, engine {engine} (x)",
+            lambda R, r, e=engine: r["engine_realtime_factor"][e] if "engine_realtime_factor" in r else None, ".1f")
     row("clean generate + build (s)", lambda R, r: R["build_s"], ".1f")
     missed = [f"{name}.{t['name']}" for name, R in robots.items() for t in R["targets"] if not t["met"]]
     lines.append("targets missed: " + (", ".join(missed) if missed else "none"))

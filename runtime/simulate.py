@@ -160,6 +160,7 @@ class Simulation:
         self.t_end_motion = float(self.reference.output("t_end")[0])
         if self.loop_engine == "c":
             c_engine.check_supported(self)
+            c_engine.engine_library(lib)  # missing or stale: LibraryMissing now, not at run()
 
     def contact_parameters(self) -> np.ndarray:
         lay = Layout("p_contact", self.robot.lib)

@@ -153,6 +153,7 @@ class ArmSimulation:
         self.reference = self.tangential.fn
         if self.loop_engine == "c":
             c_engine.check_supported(self)
+            c_engine.engine_library(lib)  # missing or stale: LibraryMissing now, not at run()
 
     def _impedance_params(self) -> dict:
         imp = self.cfg.get("impedance", {})

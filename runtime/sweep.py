@@ -423,9 +423,18 @@ def ensure_library(probe) -> None:
         build(verbose=False)
 
 
+SWEEP_ENGINE = "c"  # a sweep's runs: the C engine, unless the run's config names [simulation] engine
+
+
+def _simulation(experiment: str, cfg: dict):
+    engine = None if "engine" in cfg.get("simulation", {}) else SWEEP_ENGINE
+    return Simulation(cfg, experiment, progress=False, engine=engine)
+
+
 def simulate(experiment: str, cfg: dict) -> dict:
-    """One closed-loop run: config -> log. The engine is whatever the config asks for."""
-    return Simulation(cfg, experiment, progress=False).run()
+    """One closed-loop run: config -> log. The engine is the config's [simulation] engine, else the C
+    engine (one call into C per run, runtime/c_engine.py; the same log as the Python loop)."""
+    return _simulation(experiment, cfg).run()
 
 
 def run_one(experiment: str, cfg: dict, metrics: list[str]) -> dict:
@@ -438,7 +447,7 @@ def run_one(experiment: str, cfg: dict, metrics: list[str]) -> dict:
         try:
             log = simulate(experiment, cfg)
         except LibraryMissing:  # a worker without the generated library builds it, once per machine
-            ensure_library(lambda: Simulation(cfg, experiment, progress=False))
+            ensure_library(lambda: _simulation(experiment, cfg))
             log = simulate(experiment, cfg)
         row.update(metrics_of(log, metrics))
         if log.get("stopped"):
