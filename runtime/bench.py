@@ -481,6 +481,14 @@ def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=
     return out
 
 
+def sweep_line(sw: dict) -> str:
+    """The table's line of sweep.throughput (pfcgen bench --sweep)."""
+    engine = f", engine {sw['engine']}" if "engine" in sw else ""
+    return (f"sweep throughput ({sw['runs']} runs of {FsPath(sw['study']).name}{engine}): " +
+            ", ".join(f"{sw['runs_per_s'][n]:.2f} runs/s with {n} worker{'s' if n != '1' else ''}"
+                      for n in sw["runs_per_s"]))
+
+
 def engine_rows(result: dict) -> list[str]:
     """The table's lines of engine_comparison (one robot)."""
     e = result.get("engine")
@@ -752,10 +760,7 @@ def table(result: dict) -> str:
     if len(robots) > 1:
         lines += ["", *side_by_side(robots)]
     if "sweep" in result:  # pfcgen bench --sweep
-        sw = result["sweep"]
-        lines += ["", f"sweep throughput ({sw['runs']} runs of {FsPath(sw['study']).name}): " +
-                  ", ".join(f"{sw['runs_per_s'][n]:.2f} runs/s with {n} worker{'s' if n != '1' else ''}"
-                            for n in sw["runs_per_s"])]
+        lines += ["", sweep_line(result["sweep"])]
     if load_line(result):
         lines += ["", load_line(result)]
     return "\n".join(lines)

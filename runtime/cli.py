@@ -128,7 +128,7 @@ def _cmd_simulate(args):
     from .simulate import EXPERIMENTS, Simulation, summary
 
     cfg = cfgmod.load(args.config) if args.config else {}
-    sim = Simulation(cfg, args.experiment, progress=not args.quiet, robot=args.robot)
+    sim = Simulation(cfg, args.experiment, progress=not args.quiet, robot=args.robot, engine=args.engine)
     log = sim.run()
     if args.out:
         out = FsPath(args.out)
@@ -183,6 +183,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--robot", default="delta", help="a generated robot (default: delta; e.g. ur5)")
+    s.add_argument("--engine", choices=["python", "c"], help="the loop: python (one ctypes call per function and "
+                   "period) or c (the whole run in one call into C, the same log); default: the config's "
+                   "[simulation] engine, else python")
     s.set_defaults(func=_cmd_simulate)
     for module in PLUGIN_COMMANDS:  # further subcommands, each module defines add_parser(sub)
         try:

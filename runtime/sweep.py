@@ -675,7 +675,7 @@ def throughput(workers=(1, 2), runs: int = 60, study_file=None) -> dict:
     study = load_study(study_file or SHIPPED_MONTE_CARLO)
     step = max(1, len(study.runs) // runs)
     study.runs = study.runs[::step][:runs]
-    out = {"study": str(study.path), "runs": len(study.runs), "runs_per_s": {}, "wall_s": {}}
+    out = {"study": str(study.path), "runs": len(study.runs), "engine": SWEEP_ENGINE, "runs_per_s": {}, "wall_s": {}}
     for n in workers:
         with tempfile.TemporaryDirectory() as tmp:
             r = sweep(study, tmp, workers=n, progress=False)

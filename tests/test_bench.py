@@ -166,3 +166,42 @@ def test_bench_table_reports_both_robots(bench):
     section = text.split("== delta:")[1].split("== ur5:")[0].split("\n", 1)[1].rstrip("\n")
     assert section == alone.split("\n", 1)[1].split("\n\nload average")[0]
     assert text.endswith(benchmod.load_line(bench)) and "at the end" in text
+
+
+# -- the C engine (issue 10): the whole run's real-time factor, Python loop and C engine -----------
+
+def test_bench_reports_the_c_engines_realtime_factor_per_robot_and_experiment(bench):
+    for name in ("delta", "ur5"):
+        e = bench["robots"][name]["engine"]
+        assert set(e) == set(MODES), name
+        for mode in MODES:
+            r = e[mode]
+            for engine in ("python", "c"):
+                w = r[engine]["wall_s"]
+                assert set(w) == STAT_KEYS and 0 < w["min"] <= w["median"] <= w["p99"], (name, mode, engine)
+                assert r[engine]["realtime_factor"] == pytest.approx(r["simulated_s"] / w["min"], rel=1e-2)
+            assert r["speedup"] == pytest.approx(r["c"]["realtime_factor"] / r["python"]["realtime_factor"], rel=1e-2)
+            assert r["max_abs_log_diff"] <= 1e-12, (name, mode)  # the two engines run the same loop
+            assert bench["robots"][name][mode]["engine_realtime_factor"] == \
+                {k: r[k]["realtime_factor"] for k in ("python", "c")}
+    text = benchmod.table(bench)
+    assert text.count("C engine (engine c, one call)") == 2 and text.count("Python loop (engine python)") == 2
+    side = text.split("side by side (medians, us)")[1]
+    assert "whole run, engine c (x)" in side and "whole run, engine python (x)" in side
+
+
+def test_engine_comparison_measures_both_engines_on_the_same_run():
+    r = benchmod.engine_comparison("delta", repeats=1, experiments={"compliance": ("compliance", 1.0, 1.2)})
+    assert list(r) == ["compliance"]
+    c = r["compliance"]
+    assert c["simulated_s"] == pytest.approx(2.0) and c["runs"] == 1 and c["max_abs_log_diff"] == 0.0
+    assert c["c"]["realtime_factor"] > 0 and c["python"]["realtime_factor"] > 0
+    assert benchmod.engine_rows({"engine": {}}) == []
+
+
+def test_sweep_throughput_rows_name_the_engine(monkeypatch):
+    fake = {"study": "x/study_free_space_monte_carlo.toml", "runs": 20, "engine": "c",
+            "runs_per_s": {"1": 1.5, "2": 2.5}, "wall_s": {"1": 13.3, "2": 8.0}}
+    line = benchmod.sweep_line(fake)
+    assert line == ("sweep throughput (20 runs of study_free_space_monte_carlo.toml, engine c): "
+                    "1.50 runs/s with 1 worker, 2.50 runs/s with 2 workers")
