@@ -761,6 +761,8 @@ def table(result: dict) -> str:
         lines += ["", *side_by_side(robots)]
     if "sweep" in result:  # pfcgen bench --sweep
         lines += ["", sweep_line(result["sweep"])]
+        if "sweep_python" in result:
+            lines.append(sweep_line(result["sweep_python"]))
     if load_line(result):
         lines += ["", load_line(result)]
     return "\n".join(lines)
@@ -881,7 +883,9 @@ def _cmd_bench(args):
         from .sweep import throughput
 
         print("bench: sweep throughput with 1 and 2 workers ...", file=sys.stderr, flush=True)
-        result["sweep"] = throughput(runs=20 if args.quick else 60)
+        result["sweep"] = throughput(runs=20 if args.quick else 60)  # the C engine, the sweeps' default
+        print("bench: the same with the Python loop ...", file=sys.stderr, flush=True)
+        result["sweep_python"] = throughput(runs=20 if args.quick else 60, engine="python")
     if args.json:
         print(json.dumps(result, indent=1, default=_json_default))
     else:

@@ -669,13 +669,20 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
 SHIPPED_MONTE_CARLO = FsPath(__file__).resolve().parent / "configs" / "study_free_space_monte_carlo.toml"
 
 
-def throughput(workers=(1, 2), runs: int = 60, study_file=None) -> dict:
+def throughput(workers=(1, 2), runs: int = 60, study_file=None, engine: str = SWEEP_ENGINE) -> dict:
     """Runs per second of `runs` runs spread over the shipped Monte Carlo study (stiction off and
-    on), on a new LocalCluster of each size in `workers`; from submission to the last result."""
+    on), on a new LocalCluster of each size in `workers`; from submission to the last result.
+    `engine`: every run's [simulation] engine ("c", the sweeps' default, or "python")."""
+    import dataclasses
+
     study = load_study(study_file or SHIPPED_MONTE_CARLO)
     step = max(1, len(study.runs) // runs)
-    study.runs = study.runs[::step][:runs]
-    out = {"study": str(study.path), "runs": len(study.runs), "engine": SWEEP_ENGINE, "runs_per_s": {}, "wall_s": {}}
+    picked = []
+    for r in study.runs[::step][:runs]:
+        cfg = cfgmod.merge(r.cfg, {"simulation": {"engine": engine}})
+        picked.append(dataclasses.replace(r, cfg=cfg, hash=run_hash(study.experiment, cfg)))
+    study.runs = picked
+    out = {"study": str(study.path), "runs": len(study.runs), "engine": engine, "runs_per_s": {}, "wall_s": {}}
     for n in workers:
         with tempfile.TemporaryDirectory() as tmp:
             r = sweep(study, tmp, workers=n, progress=False)
