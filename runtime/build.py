@@ -44,7 +44,8 @@ def build(robot: str = "delta", cc: str | None = None, opt: str | None = None, e
     return seconds
 
 
-ENGINE_SOURCES = ("pfc_loop.c", "pfc_engine.c")  # runtime/embed_template/: the loop core and its whole-run driver
+ENGINE_SOURCES = ("pfc_loop.c", "pfc_loop_path.c", "pfc_path.c", "pfc_engine.c")  # runtime/embed_template/: the loop
+# core, its path changes, the path table functions and the whole-run driver
 
 
 def engine_library(robot: str):

@@ -49,6 +49,31 @@ class _Log(ctypes.Structure):
     _fields_ = [(k, _dp) for k in ("q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag", "x")]
 
 
+class _PathTable(ctypes.Structure):  # struct pfc_path_table (pfc_path.h)
+    _fields_ = [("knots", _dp), ("arclen", _dp), ("coeffs", _dp), ("info", _dp), ("quat", _dp), ("nseg_max", c_int)]
+
+
+class _Change(ctypes.Structure):  # struct pfc_engine_change (pfc_engine.c)
+    _fields_ = [("k", c_long), ("mode", c_int), ("policy", c_int), ("next", _PathTable)]
+
+
+_ROWS_CB = ctypes.CFUNCTYPE(c_int, ctypes.c_void_p, c_int, c_double, POINTER(c_int), POINTER(c_int))
+
+
+class _Changes(ctypes.Structure):  # struct pfc_engine_changes (pfc_engine.c)
+    _fields_ = [("n", c_int), ("change", POINTER(_Change)), ("live", _PathTable), ("spare", _PathTable),
+                ("rows", _PathTable), ("extend_rows", _ROWS_CB), ("ctx", ctypes.c_void_p), ("margin", c_double),
+                ("alpha_max", c_double), ("end_margin", c_double), ("keep", c_int), ("p_ref", _dp),
+                ("p_ref_end", c_int), ("out", _dp), ("failed", c_int), ("failed_code", c_int)]
+
+
+ENGINE_ERRORS = {20: "a path change was refused", 21: "the reference plan cannot end on the new path",
+                 22: "the reference passed the end of the path", 23: "the rows of an extension failed"}
+PATH_CODES = {1: "bad arguments", 2: "more segments than the compiled maximum", 4: "a bad table",
+              8: "the path is closed", 16: "the segment in use would change", 32: "ambiguous projection",
+              64: "outside the feasible neighbourhood", 128: "the projection (pfc_init) failed"}
+
+
 # PFC_LOOP_E_* of pfc_loop.h
 LOOP_ERRORS = {1: "an argument is not dense or its size differs from its buffer's",
                2: "a generated function needs larger work buffers than compiled",
@@ -91,7 +116,8 @@ def engine_library(lib: RobotLibrary) -> ctypes.CDLL:
     so.pfc_engine_error_name.restype = c_char_p
     so.pfc_engine_error_name.argtypes = [ctypes.c_void_p]
     so.pfc_engine_run.restype = c_long
-    so.pfc_engine_run.argtypes = [ctypes.c_void_p, POINTER(_Run), c_long, c_long, c_int, POINTER(_Log), POINTER(c_long)]
+    so.pfc_engine_run.argtypes = [ctypes.c_void_p, POINTER(_Run), c_long, c_long, c_int, POINTER(_Log), POINTER(c_long),
+                                  POINTER(_Changes)]
     want = {"m": lib.m, "f_size": lib.f_size, "diag": lib.meta["layouts"]["diag"]["size"],
             "x": lib.meta["layouts"]["x"]["size"]}
     got = {k: int(so.pfc_engine_size(i)) for i, k in enumerate(want)}
@@ -110,17 +136,128 @@ def check_supported(sim) -> None:
     if sim.ctrl.frame != "parallel-transport":
         raise PfcgenError(f"[simulation] engine = \"c\": the loop core calls pfc_step (parallel transport), not "
                           f"[control] frame = {sim.ctrl.frame!r} (use [simulation] engine = \"python\")")
-    if sim.changes:
-        raise PfcgenError("[simulation] engine = \"c\" does not apply [[path.changes]] yet "
-                          "(use [simulation] engine = \"python\")")
 
 
-def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_from_x0=()) -> str:
+def _table(tab: dict, keep: list) -> _PathTable:
+    """A struct pfc_path_table over the arrays of a Path.table() dict (kept alive in `keep`)."""
+    def ptr(name):
+        a = tab.get(name)
+        if a is None:
+            return None
+        keep.append(a)
+        return a.ctypes.data_as(_dp)
+    return _PathTable(ptr("path_knots"), ptr("path_arclen"), ptr("path_coeffs"), ptr("path_info"), ptr("path_quat"),
+                      len(tab["path_knots"]) - 1)
+
+
+class _Changes_run:
+    """The [[path.changes]] of one C run: the tables, the callback that computes an extension's rows
+    at the current theta* (Path.drop_before, Path.extend, Path.rows_after, as Controller.extend_path)
+    and, after the run, the ChangeSchedule's events and paths (the log's path_*)."""
+
+    def __init__(self, sim, n, live: dict, keep: list):
+        from .controller import AMBIGUITY_MARGIN
+        from .path_changes import END_MARGIN, build_swap_path
+
+        ctrl, Ts = sim.ctrl, float(sim.Ts)
+        self.sim, self.keep, self.error = sim, keep, None
+        self.changes = list(sim.changes)
+        self.k, t_k = [], [k * Ts for k in range(n)]
+        for ch in self.changes:  # ChangeSchedule.apply: before the first step k with k Ts >= at
+            self.k.append(next((k for k, t in enumerate(t_k) if t >= ch["at"] - 1e-12), n))
+        self.swap_paths = {}
+        arr = (_Change * max(1, len(self.changes)))()
+        for j, ch in enumerate(self.changes):
+            if ch["mode"] == "swap":
+                path = self.swap_paths[j] = build_swap_path(ch)
+                ctrl._check_path_kind(path)
+                if self.k[j] < n:
+                    ctrl.robot.check_path(path)  # Controller.set_path(check_workspace=True)
+                tab = {k: np.ascontiguousarray(v, dtype=float) for k, v in path.table().items()}
+                arr[j] = _Change(self.k[j], 0, 1 if ch.get("policy", "keep") == "reset" else 0, _table(tab, keep))
+            else:
+                arr[j] = _Change(self.k[j], 1, 0, _PathTable())
+        nmax = len(live["path_knots"]) - 1
+        spare = {k: np.zeros_like(v) for k, v in live.items()}
+        self.rows = {"path_knots": np.zeros(nmax + 1), "path_arclen": np.zeros(nmax + 1),
+                     "path_coeffs": np.zeros(15 * nmax), "path_info": np.zeros(5)}
+        if "path_quat" in live:
+            self.rows["path_quat"] = np.zeros(20 * nmax)
+        self.out = np.full(4 * len(self.changes) + 1, np.nan)
+        self.current, self.next_i = sim.path, 0
+        self.callback = _ROWS_CB(self._rows)
+        keep += [arr, spare, self.rows, self.out, self.callback]
+        self.struct = _Changes(len(self.changes), arr, _table(live, keep), _table(spare, keep), _table(self.rows, keep),
+                               self.callback, None, AMBIGUITY_MARGIN, float(ctrl.p_ctrl[ctrl.layout.index("alpha_max")]),
+                               END_MARGIN, 2, sim.tangential.p_ref.ctypes.data_as(_dp),
+                               sim.tangential.layout.index("end"), self.out.ctypes.data_as(_dp), -1, 0)
+
+    def _follow(self, j):
+        """The path followed before change j: the latest swap before it, extended since."""
+        for i in range(self.next_i, j):
+            if self.changes[i]["mode"] == "swap":
+                self.current = self.swap_paths[i]
+        self.next_i = max(self.next_i, j)
+
+    def _rows(self, ctx, j, theta, first, n_new) -> int:
+        try:
+            from .controller import check_extension_reachable
+
+            self._follow(j)
+            ch = self.changes[j]
+            base = self.current.drop_before(theta, keep=2)  # Controller.extend_path(drop_passed=True, keep_behind=2)
+            new = base.extend(ch["points"], ch.get("orientations"), theta_star=theta)
+            check_extension_reachable(self.sim.ctrl.robot, base, new)
+            rows = new.rows_after(base)
+            m = len(rows["knots"])
+            self.rows["path_knots"][:m] = rows["knots"]
+            self.rows["path_arclen"][:m] = rows["arclen"]
+            self.rows["path_coeffs"][:len(rows["coeffs"])] = rows["coeffs"]
+            if "quat" in rows:
+                self.rows["path_quat"][:len(rows["quat"])] = rows["quat"]
+            first[0], n_new[0] = int(rows["first"]), m - 1
+            self.current, self.next_i = new, j + 1
+            return 0
+        except Exception as exc:  # raised again after the C call returns
+            self.error = exc
+            return 1
+
+    def finish(self, schedule, Ts) -> None:
+        """The schedule's events and paths as ChangeSchedule.apply leaves them; the controller on the
+        final path; the reference's offset."""
+        from .path_changes import MODES  # noqa: F401  (the modes the log encodes)
+
+        applied = [j for j in range(len(self.changes)) if np.isfinite(self.out[4 * j])]
+        if applied:
+            self._follow(applied[-1] + 1)
+        for j in applied:
+            ch, (k, before, after, kept) = self.changes[j], self.out[4 * j: 4 * j + 4]
+            t = int(k) * Ts
+            if ch["mode"] == "swap":
+                schedule.events.append((t, "swap", float(before), float(after), "continued" if kept else "reinit"))
+                schedule.paths.append(self.swap_paths[j])
+            else:
+                schedule.events.append((t, "extend", float(before), float(after), "kept"))
+                try:  # the whole extended path, for the figures only
+                    schedule.paths[-1] = schedule.paths[-1].extend(ch["points"], ch.get("orientations"))
+                except PfcgenError:
+                    pass
+        schedule.pending = [c for j, c in enumerate(self.changes) if j not in applied]
+        ctrl = self.sim.ctrl
+        if self.current is not ctrl.path:
+            ctrl._load_table(self.current)
+            ctrl.path = self.current
+        self.sim.tangential.offset = float(self.out[-1])
+
+
+def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_from_x0=(), schedule=None) -> str:
     """One call into C for the whole run of `sim` (Simulation or ArmSimulation after its setup and
     ctrl.reset(q0)): fills log's q, dq, tau, eta1_ref, f_meas, f_contact, diag (n rows each) in place
     and returns (stopped, rows): log["stopped"] ("" or when and why, as the Python loop) and the number
-    of rows written (n unless a fault stopped the run). The caller truncates the log to rows."""
-    from .controller import ControllerFaultWarning, describe_status
+    of rows written (n unless a fault stopped the run). The caller truncates the log to rows.
+    With [[path.changes]] (sim.changes) the loop core applies them (pfc_loop_path.c) and `schedule`
+    (a ChangeSchedule) gets their events and paths."""
+    from .controller import ControllerError, ControllerFaultWarning, describe_status
 
     ctrl = sim.ctrl
     lib = ctrl.lib
@@ -133,13 +270,18 @@ def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_f
         keep.append(a)
         return a
 
+    original = {k: np.array(v, dtype=float) for k, v in sim.path.table().items()}  # the plant's workpiece
+    live = {k: np.array(v, dtype=float) for k, v in original.items()}  # the controller's, changed by swaps
     consts = [(b"plant_step", "p_robot", p_plant), (None, "p_ctrl", ctrl.p_ctrl), (None, "p_robot", ctrl.robot.p),
               (None, "p_contact", p_contact), (None, "p_ref", sim.tangential.p_ref)]
-    consts += [(None, k, v) for k, v in sim.path.table().items()]
+    consts += [(b"plant_step", k, v) for k, v in original.items()] + [(None, k, v) for k, v in live.items()]
     table = (_RunInput * (len(consts) + 1))()
     for i, (role, name, values) in enumerate(consts):
         a = arr(values)
+        if name == "p_ref" and a is not sim.tangential.p_ref:
+            raise PfcgenError("p_ref must be a float64 array: the C engine writes a retargeted plan into it")
         table[i] = _RunInput(role, name.encode(), a.ctypes.data_as(_dp), a.size)
+    changes = _Changes_run(sim, n, live, keep) if sim.changes else None
     states = (_RunState * (len(state_from_x0) + 1))()
     for i, (name, x_index) in enumerate(state_from_x0):
         states[i] = _RunState(name.encode(), int(x_index))
@@ -161,12 +303,31 @@ def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_f
     failed_at = c_long(0)
     stop = sim.on_fault == "stop"
     rows = so.pfc_engine_run(loop.ctypes.data, ctypes.byref(run), n, lib.fault_mask, int(stop), ctypes.byref(out),
-                             ctypes.byref(failed_at))
+                             ctypes.byref(failed_at), ctypes.byref(changes.struct) if changes else None)
     if rows < 0:
-        where = "pfc_loop_init" if failed_at.value < 0 else f"period {failed_at.value}"
+        code, k = -rows, failed_at.value
+        if changes and changes.error is not None:
+            raise changes.error
+        if changes and code in ENGINE_ERRORS:
+            t, j = k * Ts, changes.struct.failed
+            if code == 20:
+                why = PATH_CODES.get(changes.struct.failed_code, f"code {changes.struct.failed_code}")
+                raise ControllerError(f"[[path.changes]] {j} ({changes.changes[j]['mode']}) at t = {t:.3f} s refused: "
+                                      f"{why}; the old path stays")
+            if code == 21:
+                end = changes.swap_paths[j].eta1_end - changes.struct.end_margin
+                raise PfcgenError(f"the tangential reference cannot end at eta1 = {end:.4f} m without a jump at "
+                                  f"t = {t:.3f} s (its plan is decelerating already)")
+            if code == 22:
+                raise PfcgenError(f"at t = {t:.3f} s the tangential reference has passed the end of the path "
+                                  f"({float(live['path_arclen'][int(live['path_info'][0])]):.4f} m) before the next "
+                                  "extension: teach faster or move slower")
+        where = "pfc_loop_init" if k < 0 else f"period {k}"
         name = so.pfc_engine_error_name(loop.ctypes.data).decode()
-        raise PfcgenError(f"C engine: {where} failed ({-rows}: {LOOP_ERRORS.get(-rows, 'unknown error')})"
+        raise PfcgenError(f"C engine: {where} failed ({code}: {ENGINE_ERRORS.get(code) or LOOP_ERRORS.get(code, 'unknown error')})"
                           + (f" at {name}" if name else ""))
+    if changes:
+        changes.finish(schedule, Ts)
     # the controller as after the Python loop: state, output, diagnostics, step count, fault episodes
     steps0 = ctrl.steps
     ctrl.steps += rows

@@ -83,6 +83,20 @@ def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
         raise ControllerError("controller parameter e_ref = [0, 0, 0] must be a non-zero direction (39)")
 
 
+def check_extension_reachable(robot, base: Path, new: Path) -> None:
+    """For the DELTA: samples of the new part of `new` (the extension of `base`) in the workspace,
+    else a ControllerError (an arm's check is an IK continuation, too slow between two steps)."""
+    if robot.family != "delta":
+        return
+    first = base.n_seg - 1
+    th = np.linspace(new.knots[first], new.theta_end, 8 * (new.n_seg - first) + 1)
+    for t, p in zip(th, new.evaluate(th)):
+        ok, why = robot.reachable(p)
+        if not ok:
+            raise ControllerError(f"extend_path refused: the extension at theta = {t:.4f} "
+                                  f"({np.round(p, 4).tolist()}) is not reachable: {why}")
+
+
 class Controller:
     """Path following (49) or compliance (35)/(36) control on `path` for `robot`.
 
@@ -355,14 +369,8 @@ class Controller:
         theta = float(self._x[self.state_layout.index("theta_star")])
         base = self.path.drop_before(theta, keep=keep_behind) if drop_passed else self.path
         new = base.extend(points, quaternions, theta_star=theta)
-        if check_workspace and self.robot.family == "delta":
-            first = base.n_seg - 1
-            th = np.linspace(new.knots[first], new.theta_end, 8 * (new.n_seg - first) + 1)
-            for t, p in zip(th, new.evaluate(th)):
-                ok, why = self.robot.reachable(p)
-                if not ok:
-                    raise ControllerError(f"extend_path refused: the extension at theta = {t:.4f} "
-                                          f"({np.round(p, 4).tolist()}) is not reachable: {why}")
+        if check_workspace:
+            check_extension_reachable(self.robot, base, new)
         self._load_table(new)
         self.path = new
         return new

@@ -271,7 +271,7 @@ class Simulation:
             from .embed import PLANT_STATE_FROM_X0
             sl = ctrl.state_layout
             from_x0 = [(s, sl.index(x)) for s, x in PLANT_STATE_FROM_X0.items() if s in plant.input_names]
-            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, from_x0)
+            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, from_x0, schedule)
             if rows < n:
                 for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
                     log[key] = log[key][:rows]

@@ -273,7 +273,7 @@ class ArmSimulation:
         bar = Progress(n, f"simulate {self.experiment} ({self.robot.name})", self.progress)
         stopped = ""
         if self.loop_engine == "c":  # the whole loop in one call into C (runtime/c_engine.py)
-            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact)
+            stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, schedule=schedule)
             if rows < n:
                 for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
                     log[key] = log[key][:rows]

@@ -171,7 +171,7 @@ static int bind(struct pfc_loop *L, int which) {
   return 0;
 }
 
-static int call(struct pfc_loop *L, int which) {
+int pfc_loop_call(struct pfc_loop *L, int which) {
   struct pfc_fun *F = &L->fun[which];
   casadi_int i, n_out = FUNS[which].n_out();
   if (F->eval(F->arg, F->res, F->iw, F->w, 0) != 0) return PFC_LOOP_E_CALL;
@@ -226,7 +226,7 @@ int pfc_loop_init(struct pfc_loop *L, const struct pfc_run *run) {
   }
   L->dt[0] = run->Ts;
   /* global initialisation (V-B 1) at q0, as Controller.reset */
-  if (call(L, PFC_LOOP_INIT) != 0) return PFC_LOOP_E_CALL;
+  if (pfc_loop_call(L, PFC_LOOP_INIT) != 0) return PFC_LOOP_E_CALL;
   if (L->init_status[0] != 0.0) return PFC_LOOP_E_INIT;
   memcpy(L->x, L->x0, PFC_X_SIZE * sizeof(double));
   for (st = run->state_from_x0; st->name; ++st) {  /* e.g. the DELTA's contact parameter at theta*_0 */
@@ -239,9 +239,10 @@ int pfc_loop_init(struct pfc_loop *L, const struct pfc_run *run) {
 int pfc_loop_control(struct pfc_loop *L, long k) {
   casadi_int i;
   L->t[0] = (double)k * L->run->Ts;
-  if (call(L, PFC_LOOP_REFERENCE) != 0) return PFC_LOOP_E_CALL;
+  if (pfc_loop_call(L, PFC_LOOP_REFERENCE) != 0) return PFC_LOOP_E_CALL;
   for (i = 0; i < L->eta1_ref_size; ++i) L->ref[PFC_REF_ETA1 + i] = L->eta1_ref[i];
-  return call(L, PFC_LOOP_STEP);  /* then x = x_next */
+  L->ref[PFC_REF_ETA1] += L->eta1_offset;  /* as TangentialReference.evaluate (0 unless a swap restarted it) */
+  return pfc_loop_call(L, PFC_LOOP_STEP);  /* then x = x_next */
 }
 
 int pfc_loop_plant(struct pfc_loop *L, long k) {
@@ -250,7 +251,7 @@ int pfc_loop_plant(struct pfc_loop *L, long k) {
     if (k < 0 || k >= L->run->steps) return PFC_LOOP_E_RANGE;
     for (i = 0; i < PFC_F_SIZE; ++i) L->f_noise[i] = L->run->f_noise[k * PFC_F_SIZE + i];
   }
-  return call(L, PFC_LOOP_PLANT);  /* then q, dq, f_sensor, ... = their "_next" */
+  return pfc_loop_call(L, PFC_LOOP_PLANT);  /* then q, dq, f_sensor, ... = their "_next" */
 }
 
 /* -- the log ------------------------------------------------------------------------------------ */

@@ -76,6 +76,7 @@ struct pfc_loop {
   double *t, *eta1_ref;                              /* pfc_reference */
   double *f_ext, *f_noise, *dt;                      /* plant inputs set by the loop */
   const struct pfc_run *run;
+  double eta1_offset;  /* added to the reference's eta1 (a restart after a path swap, pfc_loop_path.h) */
   casadi_int eta1_ref_size;
   struct pfc_fun fun[PFC_LOOP_N_FUN];
   struct pfc_signal signal[PFC_LOOP_SIGNALS];
@@ -121,6 +122,9 @@ int pfc_loop_init(struct pfc_loop *L, const struct pfc_run *run);
  * L->diag hold step k's output and L->q, L->dq, L->f_sensor the measurements of step k + 1. */
 int pfc_loop_control(struct pfc_loop *L, long k);
 int pfc_loop_plant(struct pfc_loop *L, long k);
+
+/* One call of a bound function (PFC_LOOP_INIT, ...) on the loop's buffers, then its "_next" copies. */
+int pfc_loop_call(struct pfc_loop *L, int which);
 
 /* The buffer of a bound signal by name (its size in *size if size is not 0), or 0. */
 double *pfc_loop_signal(struct pfc_loop *L, const char *name, casadi_int *size);

@@ -27,12 +27,18 @@
 
 #define PFC_PATH_NCOEF 15 /* per segment: 3 axes x 5 powers, [15 s + 5 axis + j] */
 #define PFC_PATH_NQUAT 20 /* per segment: 4 quaternion components x 5 powers */
+#ifndef PFC_PATH_INFO_SIZE /* else from pfcgen.h (the loop core includes both): the same layout, checked */
 #define PFC_PATH_INFO_SIZE 5 /* n_seg, closed, theta_0, theta_end, length */
 #define PFC_PATH_INFO_N_SEG 0
 #define PFC_PATH_INFO_CLOSED 1
 #define PFC_PATH_INFO_THETA_0 2
 #define PFC_PATH_INFO_THETA_END 3
 #define PFC_PATH_INFO_LENGTH 4
+#else
+typedef char pfc_path_info_layout_check[(PFC_PATH_INFO_SIZE == 5 && PFC_PATH_INFO_N_SEG == 0 && PFC_PATH_INFO_CLOSED == 1 &&
+                                         PFC_PATH_INFO_THETA_0 == 2 && PFC_PATH_INFO_THETA_END == 3 &&
+                                         PFC_PATH_INFO_LENGTH == 4) ? 1 : -1];
+#endif
 
 /* The state layout's first entries (codegen/layout.py state_layout): theta*, e_perp (3), eta1,
  * then the integrators and impedance states. Checked against pfcgen.h where it is included first. */
