@@ -14,7 +14,15 @@ with on_fault="stop" ends the run in C after the faulted step's row (the same ro
 loop's last); with on_fault="hold" the warnings of the controller (one per fault episode) are
 issued after the run from the logged status words; the progress bar shows the end of the run; the
 controller's state, output and step count are left as after the Python loop.
-Not supported (a clear error): [[path.changes]], [control] frame = "frenet", the MuJoCo plant.
+
+[[path.changes]] (issue 12) are applied in C by the loop core (pfc_loop_path.c with pfc_path.c),
+before the control step of their period, in the order of ChangeSchedule.apply: a swap to a table
+prepared before the run (Controller.set_path's steps: pfc_init, a trial step, the ambiguity and
+feasibility verdict, the state; the tangential reference restarted and, where needed,
+retargeted); an extension with pfc_path_drop and pfc_path_extend, whose rows (Path.extend at the
+theta* of that moment, Path.rows_after) a Python callback computes into preallocated arrays.
+Nothing is allocated in C; the logs equal the Python loop's bit for bit (tests/test_c_engine.py).
+Not supported (a clear error): [control] frame = "frenet", the MuJoCo plant.
 """
 from __future__ import annotations
 

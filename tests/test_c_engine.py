@@ -114,6 +114,46 @@ def test_c_engine_with_mujoco_is_refused():
                    robot="ur5")
 
 
+@pytest.mark.parametrize("robot", ["delta", "ur5"])
+@pytest.mark.parametrize("kind", ["swap", "stream"])
+def test_c_engine_applies_path_changes_as_the_python_loop(robot, kind):
+    """Issue 12 in the loop core: the shipped swap (one swap mid-motion) and stream (19 extensions
+    while moving, passed segments dropped) runs give the Python loop's log, its path_* entries, and
+    leave the controller on the same path table and state."""
+    need(robot)
+    from pfcgen.runtime.embed import TEMPLATE as T
+
+    cfg = cfgmod.load(T.parent / "configs" / f"{robot}_path_{kind}.toml")
+    py_sim = Simulation(cfg, "free-space", progress=False, robot=robot)
+    py = py_sim.run()
+    c_sim = Simulation(cfg, "free-space", progress=False, robot=robot, engine="c")
+    c = c_sim.run()
+    assert compare(py, c) <= TOL and not c["stopped"]
+    n_changes = {"swap": 1, "stream": 19}[kind]
+    assert len(c["path_change_t"]) == n_changes and np.array_equal(c["path_change_mode"], py["path_change_mode"])
+    for name, arr in py_sim.ctrl.path.table().items():  # the same final path, bit for bit
+        assert np.array_equal(arr, c_sim.ctrl.path.table()[name]), name
+        assert np.array_equal(py_sim.ctrl._step.input(name), c_sim.ctrl._step.input(name)), name
+    assert np.array_equal(py_sim.ctrl.state, c_sim.ctrl.state)
+    assert py_sim.tangential.offset == c_sim.tangential.offset
+    assert np.array_equal(py_sim.tangential.p_ref, c_sim.tangential.p_ref)
+    if kind == "swap":  # the swap did something: eta1 jumps onto the new path's arc length
+        before, after = c["path_change_eta1"][0]
+        assert before != after
+
+
+def test_a_refused_swap_is_a_clear_error_in_both_engines():
+    need("delta")
+    far = [[p[0] - 0.03, p[1] - 0.03, p[2] + 0.02]
+           for p in Simulation({}, "free-space", progress=False).cfg["path"]["points"]]
+    cfg = {"path": {"changes": [{"at": 1.0, "mode": "swap", "points": far}]}, "control": {"alpha_max": 0.2}}
+    with pytest.raises(PfcgenError, match=r"set_path refused: the robot is outside the feasible neighbourhood"):
+        Simulation(cfg, "free-space", progress=False).run()  # alpha = 0.262 on the new path
+    with pytest.raises(PfcgenError, match=r"\[\[path.changes\]\] 0 \(swap\) at t = 1.000 s refused: outside the "
+                                          r"feasible neighbourhood; the old path stays"):
+        Simulation(cfg, "free-space", progress=False, engine="c").run()
+
+
 def test_c_engine_refuses_what_its_loop_core_does_not_run():
     need("delta")
     with pytest.raises(PfcgenError, match=r"calls pfc_step \(parallel transport\), not \[control\] frame = 'frenet'"):
@@ -121,7 +161,7 @@ def test_c_engine_refuses_what_its_loop_core_does_not_run():
 
 
 def test_engine_sources_allocate_nothing_and_do_no_io():
-    for name in ("pfc_loop.c", "pfc_engine.c"):
+    for name in ("pfc_loop.c", "pfc_engine.c", "pfc_loop_path.c", "pfc_path.c"):
         code = re.sub(r"/\*.*?\*/", "", (TEMPLATE / name).read_text(), flags=re.S)
         for word in ("malloc", "calloc", "realloc", "free", "fopen", "printf", "static struct pfc_loop"):
             assert not re.search(rf"\b{word}\b", code), f"{name} uses {word}"
