@@ -25,7 +25,9 @@ venv: $(VENV)/.installed
 generate: $(VENV)/.installed
 	$(PFCGEN) generate $(ROBOT_ARGS)
 
-generated/%/.built: $(VENV)/.installed $(wildcard codegen/*.py codegen/robots/*.py)
+# the C engine's libpfcloop_<robot>.so (runtime/c_engine.py) is built from the loop core in runtime/embed_template/
+generated/%/.built: $(VENV)/.installed $(wildcard codegen/*.py codegen/robots/*.py) \
+    $(wildcard runtime/embed_template/pfc_*.c runtime/embed_template/pfc_*.h)
 	$(PFCGEN) generate --robot $*
 	$(PFCGEN) build --robot $*
 	touch $@
