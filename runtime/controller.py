@@ -14,7 +14,7 @@ import warnings
 
 from .library import CFunction, Layout, PfcgenError, fault_mask, meta, status_names
 from .path import Path
-from .robot import DeltaRobot
+from .robot import DeltaRobot, WorkspaceError
 
 MODES = {"position": 0.0, "compliance": 1.0}
 MEASURED = ("q", "dq", "f_meas", "ref")  # the inputs of one step, first in the packed buffer
@@ -348,21 +348,22 @@ class Controller:
         arc lengths are absolute. With drop_passed (default) the segments more than keep_behind
         segments behind theta*'s are dropped first (Path.drop_before, a ring buffer), so that an
         endless stream of points fits into the compiled NSEG_MAX; without, or if the window still
-        does not fit, a PathError names the limit and the old path stays. For the DELTA the new part
-        is checked against the workspace (samples of the new segments, WorkspaceError); for an arm
-        it is not (its check is an IK continuation along the path, too slow between two steps).
-        Returns the new path."""
+        does not fit, a PathError names the limit and the old path stays. The new part is checked
+        against the workspace (robot.check_path_part, 8 samples per segment; an arm walks its IK by
+        continuation from the latest q at theta* to the new end): a ControllerError names the first
+        unreachable sample and the old path stays. Returns the new path."""
         theta = float(self._x[self.state_layout.index("theta_star")])
         base = self.path.drop_before(theta, keep=keep_behind) if drop_passed else self.path
         new = base.extend(points, quaternions, theta_star=theta)
-        if check_workspace and self.robot.family == "delta":
-            first = base.n_seg - 1
-            th = np.linspace(new.knots[first], new.theta_end, 8 * (new.n_seg - first) + 1)
-            for t, p in zip(th, new.evaluate(th)):
-                ok, why = self.robot.reachable(p)
-                if not ok:
-                    raise ControllerError(f"extend_path refused: the extension at theta = {t:.4f} "
-                                          f"({np.round(p, 4).tolist()}) is not reachable: {why}")
+        if check_workspace:
+            first = base.n_seg - 1  # the first segment the extension may alter
+            # an arm's IK continuation starts at theta* from the latest measured q
+            start = theta if self.robot.family != "delta" else new.knots[first]
+            q = self._q.copy() if self.steps else None
+            try:
+                self.robot.check_path_part(new, max(new.theta_0, min(start, new.knots[first])), new.theta_end, q)
+            except WorkspaceError as exc:
+                raise ControllerError(f"extend_path refused: {exc}") from None
         self._load_table(new)
         self.path = new
         return new

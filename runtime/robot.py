@@ -124,6 +124,16 @@ class DeltaRobot:
         d = np.asarray(y) - c
         return bool(np.hypot(d[0], d[1]) <= ws["radius"] and abs(d[2]) <= ws["height"] / 2)
 
+    def check_path_part(self, path, theta_a: float, theta_b: float, q=None, per_segment: int = 8) -> None:
+        """Raise WorkspaceError at the first sample of path on [theta_a, theta_b] (per_segment per
+        segment) that is not reachable: the check of an extension between two steps (q unused: the
+        DELTA's IK is closed-form)."""
+        th = _part_samples(path, theta_a, theta_b, per_segment)
+        for t, p in zip(th, path.evaluate(th)):
+            ok, why = self.reachable(p)
+            if not ok:
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({np.round(p, 4).tolist()}) is not reachable: {why}")
+
     def check_path(self, path, samples: int = 200) -> None:
         """Raise WorkspaceError naming the first taught point outside the workspace cylinder,
         or the first of `samples` points of the spline that is not reachable."""
@@ -280,6 +290,26 @@ class ArmRobot:
                 raise WorkspaceError(f"the path at theta = {t:.4f} ({_between_poses(path, t)}) is not reachable: "
                                      f"{why}")
 
+    def check_path_part(self, path, theta_a: float, theta_b: float, q=None, per_segment: int = 8) -> None:
+        """Raise WorkspaceError at the first pose of path on [theta_a, theta_b] that is not reachable
+        within the joint limits and away from singularities: IK by continuation from q (the robot's
+        configuration near theta_a, default the nominal one), per_segment samples per segment. The
+        check of an extension between two steps: only the part ahead of theta* is walked."""
+        if not path.has_orientation:
+            raise WorkspaceError(f"robot {self.name} has m_r = 3: its path needs orientations")
+        th = _part_samples(path, theta_a, theta_b, per_segment)
+        qk = q
+        for t, p, R in zip(th, path.evaluate(th), path.orientation(th)):
+            try:
+                qk = self.ik(p, R, qk)
+            except WorkspaceError as exc:
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({_between_poses(path, t)}) is not reachable: "
+                                     f"{exc}") from None
+            ok, why = self.reachable(qk)
+            if not ok:
+                raise WorkspaceError(f"the path at theta = {t:.4f} ({_between_poses(path, t)}) is not reachable: "
+                                     f"{why}")
+
     def workspace(self, samples: int = 20000, seed: int = 0) -> dict:
         """A reachable workspace estimate: tool positions of random configurations within the
         joint limits (seeded), as a shell about the first joint's axis: radius range from the
@@ -299,6 +329,12 @@ class ArmRobot:
                 "z": [round(float(P[:, 2].min()), 4), round(float(P[:, 2].max()), 4)],
             }
         return dict(_WORKSPACE_CACHE[key])
+
+
+def _part_samples(path, theta_a: float, theta_b: float, per_segment: int) -> np.ndarray:
+    """per_segment samples per segment that [theta_a, theta_b] touches, both ends included."""
+    n_seg = int(np.searchsorted(path.knots, theta_b) - np.searchsorted(path.knots, theta_a, side="right")) + 1
+    return np.linspace(theta_a, theta_b, per_segment * max(1, n_seg) + 1)
 
 
 def _between_poses(path, theta) -> str:

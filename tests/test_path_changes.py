@@ -478,3 +478,27 @@ def test_c_path_functions_bit_for_bit_and_without_allocation(tmp_path, with_quat
                            text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
         assert "ERROR SUMMARY: 0 errors" in r.stderr
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_extension_outside_the_workspace_is_refused(robot_name):
+    """extend_path checks the new part (an arm by IK continuation from the latest q at theta*): an
+    unreachable extension is refused naming the sample, and the old path stays; a reachable one passes."""
+    robot = load_robot(robot_name)
+    arm = robot.family == "urdf_arm"
+    if arm:
+        P, Q = (np.array(a) for a in _arm_seam(robot, 21))
+        path = Path.from_poses(P[:11], Q[:11])
+        q = robot.ik(P[0], path.orientation(path.theta_0))
+    else:
+        P, Q = _delta_seam(21), None
+        path = Path.from_points(P[:11])
+        q = robot.ik(P[0])
+    ctrl = Controller(robot, path)
+    ctrl.reset(q)
+    far = P[11:] + (np.array([0.0, 0.0, 0.8]) if arm else np.array([0.0, 0.0, 0.5])) * np.linspace(0.1, 1, 10)[:, None]
+    with pytest.raises(ControllerError, match=r"extend_path refused: the path at theta = .* is not reachable"):
+        ctrl.extend_path(far, None if Q is None else Q[11:])
+    assert ctrl.path is path
+    new = ctrl.extend_path(P[11:], None if Q is None else Q[11:])
+    assert ctrl.path is new and new.n_seg >= path.n_seg + 10 and new.theta_end > path.theta_end
