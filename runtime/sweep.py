@@ -6,6 +6,7 @@ A study (TOML) names an experiment, an optional base config, the metrics and the
 
     [study]
     experiment = "compliance"          # "free-space" or "compliance"
+    robot = "delta"                    # optional: any generated robot (default "delta"), e.g. "ur5"
     config = "base.toml"               # optional, relative to the study file (as for simulate)
     metrics = ["peak_contact_force"]   # optional: extra metrics and the figures' metrics
     [base.impedance]                   # optional: config sections inline, applied after `config`
@@ -36,8 +37,11 @@ s of every random axis. With grid and random axes, every grid point runs the sam
 Every axis value is checked against the config schema before any run; a study that the schema
 refuses, an unknown key or metric, an empty axis or an unreachable scheduler fails with one line.
 
-Runs are keyed by the hash of their experiment and full merged config (stable JSON). Each run is
-one Dask task `run_one(experiment, cfg, metrics) -> row`; results are journalled in Parquet parts
+The robot's own experiment defaults are the base (an arm's from runtime/simulate_arm.py); its
+metrics add the orientation's (max_rot_error_after_settle, peak_contact_torque, ...).
+
+Runs are keyed by the hash of their experiment, robot (other than the DELTA) and full merged config
+(stable JSON). Each run is one Dask task `run_one(experiment, cfg, metrics, robot) -> row`; results are journalled in Parquet parts
 (DIR/runs/part-*.parquet, each written to a temporary name and renamed) as they arrive, and the
 study's table is rewritten the same way (DIR/results.parquet, DIR/results.csv). A restarted sweep
 skips every run whose hash is in the journal (with `--redo-failed`, every ok run). Tasks of
@@ -67,13 +71,13 @@ import numpy as np
 
 from . import config as cfgmod
 # the one place where the sweep touches the simulation and the generated library
-from .library import LibraryMissing, PfcgenError, generated_dir
+from .library import LibraryMissing, PfcgenError, generated_dir, load
 from .simulate import EXPERIMENTS, Simulation, summary
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "integers": ("low", "high")}
 AXIS_KEYS = {"key", "values", "linspace", "distribution", "low", "high", "mean", "std", "samples", "seed",
              "label", "scale"}
-STUDY_KEYS = {"experiment", "config", "metrics"}
+STUDY_KEYS = {"experiment", "config", "metrics", "robot"}
 TRACE_ENV = "PFCGEN_SWEEP_TRACE"  # a file: every run and library build appends a line (tests, audits)
 TABLE = "results"
 FAILED, OK = "failed", "ok"
@@ -103,12 +107,19 @@ METRICS = {
                          lambda log, s: float(log["t"][-1]) if log.get("stopped") else math.nan),
 }
 STANDARD_METRICS = tuple(METRICS)
+# recorded in every study of a robot with an orientation output, beside the standard ones
+ORIENTATION_METRICS = ("max_rot_error_after_settle_deg", "initial_rot_error_deg", "peak_contact_torque",
+                       "final_face_misalignment_deg")
 for _name, _unit, _scale in (("max_abs_xi1_after_settle", "mm", 1e3), ("max_abs_xi3_after_settle", "mm", 1e3),
                              ("eta1_final", "m", 1.0), ("steps", "", 1.0), ("final_contact_force", "N", 1.0),
                              ("max_inner_error_xi1_during_motion", "mm", 1e3),
                              ("max_inner_error_xi3_during_motion", "mm", 1e3),
                              ("max_inner_error_eta1_during_motion", "mm", 1e3),
-                             ("final_xi1_p", "mm", 1e3), ("final_xi3_p", "mm", 1e3), ("max_eta2", "m/s", 1.0)):
+                             ("final_xi1_p", "mm", 1e3), ("final_xi3_p", "mm", 1e3), ("max_eta2", "m/s", 1.0),
+                             # robots with an orientation output (NaN for the DELTA)
+                             ("max_rot_error_after_settle_deg", "deg", 1.0), ("initial_rot_error_deg", "deg", 1.0),
+                             ("peak_contact_torque", "N m", 1.0), ("final_contact_torque", "N m", 1.0),
+                             ("final_face_misalignment_deg", "deg", 1.0)):
     METRICS[_name] = (f"summary()['{_name}'] (NaN if absent)", _unit, _scale, _nan_if_missing(_name))
 
 
@@ -158,11 +169,12 @@ class Run:
 class Study:
     path: FsPath
     experiment: str
-    base: dict  # experiment defaults merged with `config` and [base]
+    base: dict  # the robot's experiment defaults merged with `config` and [base]
     axes: list[Axis]
     metrics: list[str]  # recorded: the standard metrics plus the study's
     plot_metrics: list[str]
     samples: int = 0
+    robot: str = "delta"
     runs: list[Run] = field(default_factory=list)
 
     @property
@@ -189,8 +201,10 @@ def _plain(v):
     return v
 
 
-def run_hash(experiment: str, cfg: dict) -> str:
-    text = json.dumps({"experiment": experiment, "config": cfg}, sort_keys=True, separators=(",", ":"), allow_nan=False)
+def run_hash(experiment: str, cfg: dict, robot: str = "delta") -> str:
+    """The run's key; the DELTA's hashes are those of studies without a robot (journals stay valid)."""
+    key = {"experiment": experiment, "config": cfg, **({"robot": robot} if robot != "delta" else {})}
+    text = json.dumps(key, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -311,7 +325,10 @@ def load_study(path) -> Study:
     experiment = st.get("experiment")
     if experiment not in EXPERIMENTS:
         raise SweepError(f"{p}: [study] experiment = {experiment!r} must be one of {', '.join(map(repr, EXPERIMENTS))}")
-    base = cfgmod.merge(EXPERIMENTS[experiment], {})
+    robot = st.get("robot", "delta")
+    if not isinstance(robot, str):
+        raise SweepError(f"{p}: [study] robot must be a robot name such as \"delta\" or \"ur5\"")
+    base = cfgmod.merge(_defaults(p, robot, experiment), {})
     if "config" in st:
         if not isinstance(st["config"], str):
             raise SweepError(f"{p}: [study] config must be a file name")
@@ -324,7 +341,8 @@ def load_study(path) -> Study:
     for m in metrics:
         if m not in METRICS:
             raise SweepError(f"{p}: unknown metric {m!r}; known: {', '.join(METRICS)}")
-    recorded = list(STANDARD_METRICS) + [m for m in metrics if m not in STANDARD_METRICS]
+    standard = list(STANDARD_METRICS) + (list(ORIENTATION_METRICS) if robot != "delta" else [])
+    recorded = standard + [m for m in metrics if m not in standard]
     plot_metrics = list(dict.fromkeys(metrics)) or [m for m in STANDARD_METRICS if m != "status_bits"]
 
     raw_axes = doc.get("axis", [])
@@ -349,9 +367,25 @@ def load_study(path) -> Study:
             raise SweepError(f"{p}: samples = {samples!r} must be a positive integer")
         for i, (a, s) in enumerate(random_specs):
             a.values = _draw(f"{p}: axis {axes.index(a) + 1} ({a.key})", s, samples, a.key)
-    study = Study(p, experiment, base, axes, recorded, plot_metrics, samples)
+    study = Study(p, experiment, base, axes, recorded, plot_metrics, samples, robot)
     study.runs = _design(study)
     return study
+
+
+def _defaults(where, robot: str, experiment: str) -> dict:
+    """The robot's experiment defaults (what Simulation merges a config onto)."""
+    if robot == "delta":
+        return EXPERIMENTS[experiment]
+    try:
+        lib = load(robot)
+    except PfcgenError as exc:  # not generated here: the one-line error names what to do
+        raise SweepError(f"{where}: [study] robot = {robot!r}: {exc}") from None
+    if lib.family != "urdf_arm":
+        raise SweepError(f"{where}: [study] robot = {robot!r} has family {lib.family!r}, which sweeps do not know")
+    from .robot import load_robot
+    from .simulate_arm import experiments
+
+    return experiments(load_robot(robot))[experiment]
 
 
 def _design(study: Study) -> list[Run]:
@@ -375,7 +409,7 @@ def _design(study: Study) -> list[Run]:
                 cfgmod.validate(cfg, where)
             except cfgmod.ConfigError as exc:
                 raise SweepError(str(exc)) from None
-            h = run_hash(study.experiment, cfg)
+            h = run_hash(study.experiment, cfg, study.robot)
             if h in seen:
                 raise SweepError(f"{where}: the same config as run {seen[h]} (two axis values give one run)")
             seen[h] = len(runs)
@@ -401,7 +435,7 @@ def _lock_path() -> FsPath:
     return FsPath(tempfile.gettempdir()) / f"pfcgen-build-{hashlib.sha256(folder.encode()).hexdigest()[:12]}.lock"
 
 
-def ensure_library(probe) -> None:
+def ensure_library(probe, robot: str = "delta") -> None:
     """After a LibraryMissing: generate and build the library into generated_dir().
 
     Worker processes on one machine serialise on a file lock; each runs `probe()` (which raises
@@ -415,31 +449,32 @@ def ensure_library(probe) -> None:
         except LibraryMissing:
             pass
         from pfcgen.codegen.generate import generate
+        from pfcgen.codegen.robots import get_robot
 
         from .build import build
 
         _trace("build")
-        generate(generated_dir(), verbose=False)
-        build(verbose=False)
+        generate(generated_dir(), get_robot(robot), verbose=False)
+        build(robot, verbose=False)
 
 
-def simulate(experiment: str, cfg: dict) -> dict:
+def simulate(experiment: str, cfg: dict, robot: str = "delta") -> dict:
     """One closed-loop run: config -> log. The engine is whatever the config asks for."""
-    return Simulation(cfg, experiment, progress=False).run()
+    return Simulation(cfg, experiment, progress=False, robot=robot).run()
 
 
-def run_one(experiment: str, cfg: dict, metrics: list[str]) -> dict:
+def run_one(experiment: str, cfg: dict, metrics: list[str], robot: str = "delta") -> dict:
     """A Dask task: one run -> one row (metrics, status, reason, seconds). Never raises for a run."""
-    h = run_hash(experiment, cfg)
+    h = run_hash(experiment, cfg, robot)
     _trace(f"run {h}")
     t0 = time.perf_counter()
     row = {"hash": h, **{m: math.nan for m in metrics}, "status": OK, "reason": ""}
     try:
         try:
-            log = simulate(experiment, cfg)
+            log = simulate(experiment, cfg, robot)
         except LibraryMissing:  # a worker without the generated library builds it, once per machine
-            ensure_library(lambda: Simulation(cfg, experiment, progress=False))
-            log = simulate(experiment, cfg)
+            ensure_library(lambda: Simulation(cfg, experiment, progress=False, robot=robot), robot)
+            log = simulate(experiment, cfg, robot)
         row.update(metrics_of(log, metrics))
         if log.get("stopped"):
             row.update(status=FAILED, reason=f"controller fault at {log['stopped']}")
@@ -600,7 +635,7 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
     table = Table(out, study)
     todo = [r for r in study.runs if not table.done(r.hash, redo_failed)]
     skipped = len(study.runs) - len(todo)
-    result = {"study": str(study.path), "experiment": study.experiment, "runs": len(study.runs),
+    result = {"study": str(study.path), "experiment": study.experiment, "robot": study.robot, "runs": len(study.runs),
               "skipped": skipped, "executed": 0, "failed": 0}
     t_submit = t_last = t0
     n_workers = 0
@@ -614,7 +649,7 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
             futures = []
             t_submit = time.perf_counter()
             for r in todo:  # the key is the run's hash: one task per config on the scheduler
-                f = client.submit(run_one, study.experiment, r.cfg, study.metrics, key=f"pfcgen-run-{r.hash}")
+                f = client.submit(run_one, study.experiment, r.cfg, study.metrics, study.robot, key=f"pfcgen-run-{r.hash}")
                 by_key[f.key] = r
                 futures.append(f)
             written = set()

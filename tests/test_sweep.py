@@ -21,7 +21,8 @@ import pandas as pd
 import pytest
 
 from pfcgen.runtime import cli, sweep
-from pfcgen.runtime.library import generated_dir
+from pfcgen.runtime.library import generated_dir, generated_robots
+from pfcgen.runtime.simulate import summary
 
 DASK = str(Path(sys.executable).with_name("dask"))
 pytestmark = pytest.mark.skipif(not Path(DASK).exists(), reason="dask[distributed] is not installed")
@@ -287,6 +288,8 @@ GOOD_AXIS = '[[axis]]\nkey = "plant.mass_error"\nvalues = [0.0, 0.1]\n'
     ('[study]\nexperiment = "free-space"\n[[axis]]\nkey = "sensor.noise"\ndistribution = "normal"\nmean = 0.1\n'
      'std = 0.1\nsamples = 50\n', "[sensor] noise = -"),  # a negative draw: the schema refuses it
     ('[study]\nexperiment = "free-space"\n[base.plant]\nfriction = 1.0\n' + GOOD_AXIS, "unknown key 'friction'"),
+    ('[study]\nexperiment = "free-space"\nrobot = "nosuchbot"\n' + GOOD_AXIS, "[study] robot = 'nosuchbot'"),
+    ('[study]\nexperiment = "free-space"\nrobot = 5\n' + GOOD_AXIS, "[study] robot must be a robot name"),
 ])
 def test_bad_studies_fail_before_any_run_with_one_line(tmp_path, capsys, text, message):
     assert message in _fails(tmp_path, capsys, text)
@@ -385,3 +388,24 @@ def test_figures_for_one_two_and_three_grid_axes(tmp_path):
                  "status": "failed" if r.index == 1 else "ok"} for r in study.runs]
         files = sweep_plots.figures(study, pd.DataFrame(rows), tmp_path / f"fig{n}")
         assert [f.name for f in files] == expected[n] and all(f.stat().st_size > 5000 for f in files)
+
+
+@pytest.mark.skipif("ur5" not in generated_robots(), reason="ur5 not generated")
+def test_a_study_of_an_arm_runs_its_experiment_with_its_metrics(tmp_path):
+    """[study] robot = "ur5": the arm's experiment defaults are the base, its rows carry the
+    orientation's metrics, and its hashes differ from the same config's for the DELTA."""
+    text = ('[study]\nexperiment = "free-space"\nrobot = "ur5"\n'
+            'metrics = ["max_rot_error_after_settle_deg"]\n[base.simulation]\nduration = 0.6\n'
+            '[[axis]]\nkey = "plant.mass_error"\nvalues = [0.0, 0.2]\n')
+    study = _study(tmp_path, text)
+    assert study.robot == "ur5" and study.base["path"]["orientations"]  # the arm's poses
+    assert all(r.hash != sweep.run_hash(study.experiment, r.cfg) for r in study.runs)
+    res = sweep.sweep(study, tmp_path / "out", workers=1, progress=False)
+    assert res["robot"] == "ur5" and res["executed"] == 2 and res["failed"] == 0
+    df = pd.read_parquet(res["table"])
+    rot = df["max_rot_error_after_settle_deg"]
+    assert rot.notna().all() and (rot < 1.0).all()  # from the 9.7 deg start, settled after 0.5 s
+    assert df["initial_rot_error_deg"].gt(5.0).all()
+    # the same runs through the Python API
+    log = sweep.simulate("free-space", study.runs[1].cfg, "ur5")
+    assert abs(summary(log)["max_rot_error_after_settle_deg"] - rot.iloc[1]) <= 1e-12
