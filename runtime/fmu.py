@@ -37,7 +37,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .library import PfcgenError, meta, robot_dir
+from .library import PfcgenError, generated_robots, meta, robot_dir
 
 TEMPLATE = FsPath(__file__).resolve().parent / "fmu_template"
 CORE_SOURCES = ("pfc_fmu.c",)
@@ -52,43 +52,48 @@ LOG_CATEGORIES = (("logStatusError", "errors: refused calls with their reason"),
 
 # controller parameters a master may change between communication steps (the rest is fixed:
 # changing them would change the meaning of the controller state, or they are numerics)
-TUNABLE = ("a_eta", "a_xi", "m_d", "d_d", "k_d", "tau_max", "alpha_max", "d_safe")
+TUNABLE = ("a_eta", "a_xi", "m_d", "d_d", "k_d", "tau_max", "alpha_max", "d_safe",
+           "a_r", "m_r_d", "d_r_d", "k_r_d")  # the last four: an arm's rotational gains and impedance
 HIDDEN = ("Ts",)  # the internal step: fixedInternalStepSize, not a parameter
 INTEGER = {"p_ctrl": ("mode",), "p_contact": ("enabled",)}
 
 
-def _generated_sources() -> tuple[FsPath, tuple[str, ...], tuple[str, ...]]:
+def _generated_sources(robot: str | None = None) -> tuple[FsPath, tuple[str, ...], tuple[str, ...]]:
     """The one place that knows where the generated C lives: (folder, C files, headers)."""
-    r = _robot_name()
+    r = _robot_name(robot)
     return robot_dir(r), (f"{r}_functions.c",), (f"{r}_functions.h", f"{r}.h", "pfcgen.h")
 
 
-def _robot_name() -> str:
-    return str(meta()["robot"]["name"])
+def _robot_name(robot: str | None = None) -> str:
+    return str(meta(robot)["robot"]["name"])
 
 
 def robots() -> list[str]:
-    return [_robot_name()]
+    return generated_robots()
 
 
-def sizes() -> dict[str, int]:
-    """Vector sizes of the FMU, all from the generated signatures."""
-    f = meta()["functions"]
+def sizes(robot: str | None = None) -> dict[str, int]:
+    """Vector sizes of the FMU, all from the generated signatures (NQUAT: path_quat's values per
+    segment, 0 for a robot without orientation)."""
+    f = meta(robot)["functions"]
 
-    def size(fn, kind, name):
+    def size(fn, kind, name, missing=None):
         for n, r, c in f[fn][kind]:
             if n == name:
                 return r * c
+        if missing is not None:
+            return missing
         raise PfcgenError(f"the generated {fn} has no {kind[:-1]} {name!r}: regenerate (`make generate`)")
 
-    nmax = meta()["nseg_max"]
+    nmax = meta(robot)["nseg_max"]
     return {"NQ": size("pfc_step", "inputs", "q"), "NF": size("pfc_step", "inputs", "f_meas"),
             "NFEXT": size("plant_step", "inputs", "f_ext"), "NREF_IN": size("pfc_reference", "outputs", "eta1_ref"),
-            "NCOEF": size("pfc_step", "inputs", "path_coeffs") // nmax, "NSEG_MAX": nmax}
+            "NCOEF": size("pfc_step", "inputs", "path_coeffs") // nmax,
+            "NQUAT": size("pfc_step", "inputs", "path_quat", 0) // nmax, "NSEG_MAX": nmax}
 
 
-def _layout(name: str) -> dict:
-    return meta()["layouts"][name]
+def _layout(name: str, robot: str | None = None) -> dict:
+    return meta(robot)["layouts"][name]
 
 
 # -- variables --------------------------------------------------------------------------------
@@ -117,8 +122,8 @@ def _units(unit: str, count: int) -> list[str]:
 
 
 def _layout_vars(lay_name: str, block: str, values, prefix: str = "", skip=(), variability=lambda n: "fixed",
-                 causality: str = "parameter", what: str = "") -> list[Var]:
-    lay = _layout(lay_name)
+                 causality: str = "parameter", what: str = "", robot: str | None = None) -> list[Var]:
+    lay = _layout(lay_name, robot)
     out = []
     values = None if values is None else np.asarray(values, dtype=float)
     for e in lay["entries"]:
@@ -136,78 +141,123 @@ def _layout_vars(lay_name: str, block: str, values, prefix: str = "", skip=(), v
     return out
 
 
+def _signal_units(unit: str, count: int) -> list[str]:
+    """The meta data's unit of a measured signal, one per element: "N, N m (sensor frame)" of a
+    6-entry wrench gives N for the force and N m for the moment."""
+    unit = unit.split("(")[0].strip()
+    parts = [u.strip() for u in unit.split(",") if u.strip()]
+    if len(parts) > 1 and count % len(parts) == 0:
+        return [u for u in parts for _ in range(count // len(parts))]
+    return [unit] * count
+
+
+def _signal_docs(robot: str | None) -> dict[str, str]:
+    """What q, dq, f_meas, f_ext are, from the meta data (units and sizes), for the descriptions."""
+    r = meta(robot)["robot"]
+    linear = r["units"]["q"] == "m"
+    joint = "drive (slide)" if linear else "joint"
+    f = ("force of the end-effector force sensor (x, y, z)" if r["f_size"] == 3 else
+         "wrench [f; mu] of the wrist force/torque sensor, in the sensor frame")
+    ext = ("force on the end-effector (x, y, z)" if r["f_size"] == 3 else
+           "wrench [f; mu] on the tool, in world axes at the tool frame's origin")
+    return {"q": f"{joint} positions", "dq": f"{joint} velocities", "tau": f"{joint} forces" if linear else
+            "joint torques", "f_meas": f, "f_ext": ext}
+
+
 def controller_vars(inp: dict) -> list[Var]:
-    s = sizes()
+    robot = inp.get("robot")
+    s = sizes(robot)
     nq, nf = s["NQ"], s["NF"]
+    units = meta(robot)["robot"]["units"]
+    doc = _signal_docs(robot)
     z = lambda n: [0.0] * n  # noqa: E731
     ref_names = (("eta1_ref", "m", "tangential reference eta1^d (eta1^p in position mode)"),
                  ("eta1_ref_dot", "m/s", "its first time derivative"),
                  ("eta1_ref_ddot", "m/s^2", "its second time derivative"))
     v = [
-        Var("q", "Q", 0, nq, "Real", "input", "continuous", list(map(float, inp["q0"])), ["m"] * nq,
-            "measured drive (slide) positions; pfc_init runs at the value of exitInitializationMode"),
-        Var("dq", "DQ", 0, nq, "Real", "input", "continuous", list(map(float, inp["dq0"])), ["m/s"] * nq,
-            "measured drive velocities"),
-        Var("f_meas", "F_MEAS", 0, nf, "Real", "input", "continuous", z(nf), ["N"] * nf,
-            "measured force of the end-effector force sensor (x, y, z)"),
+        Var("q", "Q", 0, nq, "Real", "input", "continuous", list(map(float, inp["q0"])), _signal_units(units["q"], nq),
+            f"measured {doc['q']}; pfc_init runs at the value of exitInitializationMode"),
+        Var("dq", "DQ", 0, nq, "Real", "input", "continuous", list(map(float, inp["dq0"])),
+            _signal_units(units["dq"], nq), f"measured {doc['dq'].replace('(slide) ', '')}"),
+        Var("f_meas", "F_MEAS", 0, nf, "Real", "input", "continuous", z(nf), _signal_units(units["f_meas"], nf),
+            f"measured {doc['f_meas']}"),
     ]
     v += [Var(n, "REF_IN", i, 1, "Real", "input", "continuous", [0.0], [u],
               f"{d}; used when reference_source = 1") for i, (n, u, d) in enumerate(ref_names[: s["NREF_IN"]])]
-    v.append(Var("tau", "TAU", 0, nq, "Real", "output", "discrete", None, ["N"] * nq,
-                 "drive forces of the last control step (saturated to +-tau_max; the safe output on a fault)"))
+    v.append(Var("tau", "TAU", 0, nq, "Real", "output", "discrete", None, _signal_units(units["tau"], nq),
+                 f"{doc['tau'].replace('(slide) ', '')} of the last control step (saturated to +-tau_max; the safe "
+                 "output on a fault)"))
     v += _layout_vars("diag", "DIAG", None, skip=("status",), variability=lambda n: "discrete", causality="output",
-                      what="diagnostics: ")
+                      what="diagnostics: ", robot=robot)
     v.append(Var("status", "STATUS", 0, 1, "Integer", "output", "discrete", None, [""],
                  "status bitmask of the last control step: " + ", ".join(
-                     f"{1 << b['bit']} {n}{' (fault)' if b['fault'] else ''}" for n, b in meta()["status_bits"].items())))
+                     f"{1 << b['bit']} {n}{' (fault)' if b['fault'] else ''}" for n, b in meta(robot)["status_bits"].items())))
     v += _layout_vars("p_ctrl", "P_CTRL", inp["p_ctrl"], skip=HIDDEN,
-                      variability=lambda n: "tunable" if n in TUNABLE else "fixed")
+                      variability=lambda n: "tunable" if n in TUNABLE else "fixed", robot=robot)
     v.append(Var("reference_source", "REF_SOURCE", 0, 1, "Integer", "parameter", "fixed", [0.0], [""],
                  "0: the tangential reference is generated inside (pfc_reference with reference.*, t since the "
                  "start), 1: it is read from the inputs eta1_ref, eta1_ref_dot, eta1_ref_ddot"))
-    v += _layout_vars("p_ref", "P_REF", inp["p_ref"], prefix="reference.", what="reference generator: ")
-    v += _layout_vars("p_robot", "P_ROBOT", inp["p_robot"], prefix="robot.", what="robot model of the controller: ")
+    v += _layout_vars("p_ref", "P_REF", inp["p_ref"], prefix="reference.", what="reference generator: ", robot=robot)
+    v += _layout_vars("p_robot", "P_ROBOT", inp["p_robot"], prefix="robot.", what="robot model of the controller: ",
+                      robot=robot)
     return v
 
 
 def plant_vars(inp: dict) -> list[Var]:
-    s = sizes()
+    robot = inp.get("robot")
+    s = sizes(robot)
     nq, nf, ne = s["NQ"], s["NF"], s["NFEXT"]
+    units = meta(robot)["robot"]["units"]
+    u = {k: _signal_units(units[k], n) for k, n in (("q", nq), ("dq", nq), ("tau", nq), ("f_meas", nf))}
+    u_ext = _signal_units(units["f_meas"], ne)
+    doc = _signal_docs(robot)
+    short = lambda k: doc[k].replace("(slide) ", "")  # noqa: E731
     z = lambda n: [0.0] * n  # noqa: E731
+    force = "force" if nf == 3 else "wrench"
     v = [
-        Var("tau", "TAU", 0, nq, "Real", "input", "continuous", z(nq), ["N"] * nq,
-            "drive forces, held over each internal step (a non-finite value counts as 0 and sets status 1)"),
-        Var("f_ext", "F_EXT", 0, ne, "Real", "input", "continuous", z(ne), ["N"] * ne,
-            "external force on the end-effector (x, y, z), besides the workpiece"),
-        Var("f_noise", "F_NOISE", 0, nf, "Real", "input", "continuous", z(nf), ["N"] * nf,
-            "sensor noise added to the force sensor in each internal step"),
-        Var("q", "Q", 0, nq, "Real", "output", "discrete", None, ["m"] * nq, "drive (slide) positions"),
-        Var("dq", "DQ", 0, nq, "Real", "output", "discrete", None, ["m/s"] * nq, "drive velocities"),
-        Var("f_meas", "F_MEAS", 0, nf, "Real", "output", "discrete", None, ["N"] * nf,
-            "force sensor output (first-order low-pass of the contact force, cutoff contact.cutoff)"),
-        Var("f_contact", "F_CONTACT", 0, ne, "Real", "output", "discrete", None, ["N"] * ne,
-            "contact force of the workpiece on the end-effector"),
+        Var("tau", "TAU", 0, nq, "Real", "input", "continuous", z(nq), u["tau"],
+            f"{short('tau')}, held over each internal step (a non-finite value counts as 0 and sets status 1)"),
+        Var("f_ext", "F_EXT", 0, ne, "Real", "input", "continuous", z(ne), u_ext,
+            f"external {doc['f_ext']}, besides the workpiece"),
+        Var("f_noise", "F_NOISE", 0, nf, "Real", "input", "continuous", z(nf), u["f_meas"],
+            f"sensor noise added to the {force} sensor in each internal step"),
+        Var("q", "Q", 0, nq, "Real", "output", "discrete", None, u["q"], doc["q"]),
+        Var("dq", "DQ", 0, nq, "Real", "output", "discrete", None, u["dq"], short("dq")),
+        Var("f_meas", "F_MEAS", 0, nf, "Real", "output", "discrete", None, u["f_meas"],
+            f"{force} sensor output (first-order low-pass of the contact {force}, cutoff contact.cutoff)"),
+        Var("f_contact", "F_CONTACT", 0, ne, "Real", "output", "discrete", None, u_ext,
+            f"contact {force} of the workpiece on the end-effector"),
         Var("status", "STATUS", 0, 1, "Integer", "output", "discrete", None, [""],
             "1: a non-finite input was replaced by 0; 2: the step gave a non-finite state, which is held"),
-        Var("q0", "Q0", 0, nq, "Real", "parameter", "fixed", list(map(float, inp["q0"])), ["m"] * nq,
-            "initial drive positions"),
-        Var("dq0", "DQ0", 0, nq, "Real", "parameter", "fixed", list(map(float, inp["dq0"])), ["m/s"] * nq,
-            "initial drive velocities"),
+        Var("q0", "Q0", 0, nq, "Real", "parameter", "fixed", list(map(float, inp["q0"])), u["q"],
+            f"initial {short('q')}"),
+        Var("dq0", "DQ0", 0, nq, "Real", "parameter", "fixed", list(map(float, inp["dq0"])), u["dq"],
+            f"initial {short('dq')}"),
     ]
-    v += _layout_vars("p_robot", "P_ROBOT", inp["p_plant"], prefix="robot.", what="simulated robot: ")
-    v += _layout_vars("p_contact", "P_CONTACT", inp["p_contact"], prefix="contact.", what="workpiece and sensor: ")
+    v += _layout_vars("p_robot", "P_ROBOT", inp["p_plant"], prefix="robot.", what="simulated robot: ", robot=robot)
+    v += _layout_vars("p_contact", "P_CONTACT", inp["p_contact"], prefix="contact.", what="workpiece and sensor: ",
+                      robot=robot)
     return v
 
 
 PATH_VARS = (("path.knots", "PATH_KNOTS", "path_knots", "knots theta_0 < ... < theta_l, padded increasing"),
              ("path.arclen", "PATH_ARCLEN", "path_arclen", "arc length from theta_0 to each knot"),
              ("path.coeffs", "PATH_COEFFS", "path_coeffs", "quartic coefficients [15 s + 5 axis + j] of (47b)"),
-             ("path.info", "PATH_INFO", "path_info", "n_seg, closed, theta_0, theta_end, length"))
+             ("path.info", "PATH_INFO", "path_info", "n_seg, closed, theta_0, theta_end, length"),
+             ("path.quat", "PATH_QUAT", "path_quat", "quartic coefficients of the sign-aligned quaternion keys "
+              "sigma_R (m_r = 3)"))
+
+
+def path_keys(inp: dict) -> list[str]:
+    """The path tables of this robot's path (path_quat only where the path has orientations)."""
+    return [key for _, _, key, _ in PATH_VARS if key in inp["path"]]
 
 
 def path_vars(inp: dict) -> list[Var]:
     out = []
     for name, block, key, doc in PATH_VARS:
+        if key not in inp["path"]:
+            continue
         vals = np.asarray(inp["path"][key], dtype=float).tolist()
         unit = "m" if key in ("path_knots", "path_arclen") else ""
         out.append(Var(name, block, 0, len(vals), "Real", "parameter", "fixed", vals, [unit] * len(vals),
@@ -262,20 +312,20 @@ def _c_double(x: float) -> str:
 
 def path_text(inp: dict) -> str:
     lines = ["# pfcgen path table: name count, then the values (exact C99 hex floats); written by `pfcgen fmu`"]
-    for key in ("path_knots", "path_arclen", "path_coeffs", "path_info"):
+    for key in path_keys(inp):
         vals = np.asarray(inp["path"][key], dtype=float)
         lines.append(f"{key} {vals.size}")
         lines += [_c_double(x) for x in vals]
     return "\n".join(lines) + "\n"
 
 
-def _ids(kind: str, fmi: int) -> str:
-    return f"pfcgen_{_robot_name()}_{kind}"
+def _ids(kind: str, fmi: int, robot: str | None = None) -> str:
+    return f"pfcgen_{_robot_name(robot)}_{kind}"
 
 
 def _guid(kind: str, fmi: int, inp: dict, var_list: list[Var]) -> str:
     h = hashlib.sha256()
-    gen, cfiles, hfiles = _generated_sources()
+    gen, cfiles, hfiles = _generated_sources(inp.get("robot"))
     for f in cfiles + hfiles:
         h.update((gen / f).read_bytes())
     for f in CORE_SOURCES + CORE_HEADERS + (FMI_LAYER[fmi],):
@@ -298,10 +348,11 @@ def _log_categories() -> list[str]:
 
 
 def model_description(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str, sources: list[str]) -> str:
-    ident = _ids(kind, fmi)
+    robot = inp.get("robot")
+    ident = _ids(kind, fmi, robot)
     what = ("path following and compliance control (Bischof, Glueck, Kugi), one control step per 1 ms"
             if kind == "controller" else "simulated robot with its contact model (RK4 sub-steps per internal step)")
-    desc = f"pfcgen {_robot_name()} {kind}: {what}; experiment {inp['experiment']}"
+    desc = f"pfcgen {_robot_name(robot)} {kind}: {what}; experiment {inp['experiment']}"
     ts = repr(float(inp["Ts"]))
     stop = repr(float(inp["steps"] * inp["Ts"]))
     head = ['<?xml version="1.0" encoding="UTF-8"?>']
@@ -388,16 +439,17 @@ def build_description(ident: str, fmi: int, sources: list[str]) -> str:
 
 
 def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str) -> str:
-    s = sizes()
+    robot = inp.get("robot")
+    s = sizes(robot)
     frame = inp["sim"].ctrl.frame
     step = "pfc_step" if frame == "parallel-transport" else "pfc_step_frenet"
-    lay = _layout("p_ctrl")
-    ns = {e["name"]: e["size"] for e in lay["entries"]}
+    lay = _layout("p_ctrl", robot)
+    ident = _ids(kind, fmi, robot)
     lines = [
-        f"/* fmu_config.h - {_ids(kind, fmi)}, FMI {fmi}.0, written by `pfcgen fmu`; do not edit. */",
+        f"/* fmu_config.h - {ident}, FMI {fmi}.0, written by `pfcgen fmu`; do not edit. */",
         "#ifndef PFC_FMU_CONFIG_H",
         "#define PFC_FMU_CONFIG_H",
-        f'#define PFC_FMU_MODEL_IDENTIFIER "{_ids(kind, fmi)}"',
+        f'#define PFC_FMU_MODEL_IDENTIFIER "{ident}"',
         f'#define PFC_FMU_GUID "{guid}"',
         f"#define PFC_FMU_FMI_VERSION {fmi}",
         f"#define PFC_FMU_PLANT {int(kind == 'plant')}",
@@ -405,7 +457,8 @@ def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str
         f'#define PFC_FMU_PATH_FILE "{PATH_FILE}"',
         f"#define PFC_FMU_NVARS {len(var_list)}",
         *[f"#define PFC_FMU_{k} {v}  /* from the generated signatures */" for k, v in s.items() if k != "NSEG_MAX"],
-        *[f"#define PFC_FMU_P_{n.upper()}_N {ns[n]}" for n in ("a_eta", "a_xi", "m_d", "d_d", "k_d", "e_ref")],
+        *[f"#define PFC_FMU_P_{e['name'].upper()}_N {e['size']}  /* entries of p_ctrl.{e['name']} */"
+          for e in lay["entries"]],
         f"#define PFC_FMU_STEP {step}  /* control.frame = {frame} */",
         f"#define PFC_FMU_STEP_WORK {step}_work",
         f"#define PFC_FMU_START_REF_SOURCE 0.0",
@@ -433,7 +486,8 @@ def vars_header(kind: str, fmi: int, inp: dict, var_list: list[Var]) -> str:
             f"{_VARI[v.variability]}, {v.offset}, {v.count}}},  /* vr {i} */" for i, v in enumerate(var_list)]
     p_robot = inp["p_plant"] if kind == "plant" else inp["p_robot"]
     return "\n".join([
-        f"/* fmu_vars.h - value references and start values of {_ids(kind, fmi)} (FMI {fmi}.0), written by",
+        f"/* fmu_vars.h - value references and start values of {_ids(kind, fmi, inp.get('robot'))} (FMI {fmi}.0), "
+        "written by",
         " * `pfcgen fmu` from the same table as modelDescription.xml; do not edit. Included by pfc_fmu.c only. */",
         "#ifndef PFC_FMU_VARS_H",
         "#define PFC_FMU_VARS_H",
@@ -463,9 +517,9 @@ def platform_folder(fmi: int) -> str:
     return f"{arch}-linux"
 
 
-def _object_cache(cc: str, src: FsPath, include: FsPath) -> FsPath:
-    """pfcgen_functions.c compiled once per content and flags (the FMUs differ only in the small files)."""
-    _, _, headers = _generated_sources()
+def _object_cache(cc: str, src: FsPath, include: FsPath, robot: str | None = None) -> FsPath:
+    """<robot>_functions.c compiled once per content and flags (the FMUs differ only in the small files)."""
+    _, _, headers = _generated_sources(robot)
     key = hashlib.sha256(src.read_bytes() + b"".join((include / h).read_bytes() for h in headers) +
                          " ".join((cc, *CFLAGS)).encode()).hexdigest()
     d = FsPath(tempfile.gettempdir()) / f"pfcgen-fmu-objects-{os.getuid() if hasattr(os, 'getuid') else 0}"
@@ -479,13 +533,13 @@ def _object_cache(cc: str, src: FsPath, include: FsPath) -> FsPath:
     return obj
 
 
-def compile_binary(src_dir: FsPath, sources: list[str], out: FsPath, cc: str = "gcc") -> None:
-    gen, cfiles, _ = _generated_sources()
+def compile_binary(src_dir: FsPath, sources: list[str], out: FsPath, cc: str = "gcc", robot: str | None = None) -> None:
+    gen, cfiles, _ = _generated_sources(robot)
     objs = []
     with tempfile.TemporaryDirectory() as tmp:
         for s in sources:
             if s in cfiles:
-                objs.append(str(_object_cache(cc, src_dir / s, src_dir)))
+                objs.append(str(_object_cache(cc, src_dir / s, src_dir, robot)))
                 continue
             o = FsPath(tmp) / (FsPath(s).stem + ".o")
             r = subprocess.run([cc, *CFLAGS, "-Werror", "-I", str(src_dir), "-c", str(src_dir / s), "-o", str(o)],
@@ -497,11 +551,18 @@ def compile_binary(src_dir: FsPath, sources: list[str], out: FsPath, cc: str = "
         subprocess.run([cc, *LDFLAGS, *objs, "-o", str(out), *LIBS], check=True, capture_output=True, text=True)
 
 
-def export_inputs(experiment: str = "free-space", cfg: dict | None = None) -> dict:
-    """The run inputs of `pfcgen simulate EXPERIMENT` with cfg: start values of every variable."""
-    from .embed import run_inputs
+def export_inputs(experiment: str = "free-space", cfg: dict | None = None, robot: str | None = None) -> dict:
+    """The run inputs of `pfcgen simulate EXPERIMENT --robot ROBOT` with cfg: start values of every variable."""
+    from .embed import DEFAULT_ROBOT, run_inputs
 
-    inp = run_inputs(experiment, cfg or {})
+    robot = robot or DEFAULT_ROBOT
+    if robot not in robots():
+        raise PfcgenError(f"unknown robot {robot!r}; generated: {', '.join(robots()) or 'none'} "
+                          f"(`pfcgen generate --robot {robot}` first)")
+    inp = run_inputs(experiment, cfg or {}, robot)
+    if inp["sim"].__class__.__name__ == "ArmSimulation" and getattr(inp["sim"], "engine", "generated") != "generated":
+        raise PfcgenError("[plant] engine = \"mujoco\": the plant FMU holds the generated plant only; export "
+                          "with the generated plant (the default)")
     if inp["noise"] is not None:
         raise PfcgenError("[sensor] noise > 0: the plant FMU has no random generator; feed the input f_noise "
                           "instead and export with noise = 0")
@@ -513,17 +574,22 @@ def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-s
     """Write the FMU `out`; returns a summary (identifier, GUID, variables, size)."""
     if fmi not in FMI_LAYER:
         raise PfcgenError(f"--fmi must be 2 or 3, got {fmi}")
-    if robot is not None and robot not in robots():
-        raise PfcgenError(f"unknown robot {robot!r}; generated: {', '.join(robots())}")
-    gen, cfiles, hfiles = _generated_sources()
+    if inputs is not None:
+        if robot is not None and robot != inputs.get("robot"):
+            raise PfcgenError(f"the inputs are of robot {inputs.get('robot')!r}, not {robot!r}")
+        robot = inputs.get("robot")
+    elif robot is not None and robot not in robots():
+        raise PfcgenError(f"unknown robot {robot!r}; generated: {', '.join(robots()) or 'none'}")
+    gen, cfiles, hfiles = _generated_sources(robot)
     missing = [f for f in cfiles + hfiles if not (gen / f).exists()]
     if missing:
         raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or `pfcgen generate`) first")
     kind = "plant" if plant else "controller"
-    inp = inputs or export_inputs(experiment, cfg)
+    inp = inputs or export_inputs(experiment, cfg, robot)
+    robot = inp["robot"]
     var_list = variables(kind, fmi, inp)
     guid = _guid(kind, fmi, inp, var_list)
-    ident = _ids(kind, fmi)
+    ident = _ids(kind, fmi, robot)
     sources = list(cfiles) + list(CORE_SOURCES) + [FMI_LAYER[fmi]]
     out = FsPath(out)
     with tempfile.TemporaryDirectory() as tmp:
@@ -541,7 +607,7 @@ def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-s
         (root / "resources" / PATH_FILE).write_text(path_text(inp))
         (root / "modelDescription.xml").write_text(model_description(kind, fmi, inp, var_list, guid, sources))
         if not source_only:
-            compile_binary(src, sources, root / "binaries" / platform_folder(fmi) / f"{ident}.so", cc)
+            compile_binary(src, sources, root / "binaries" / platform_folder(fmi) / f"{ident}.so", cc, robot)
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp_zip = out.with_name(out.name + ".part")
         with zipfile.ZipFile(tmp_zip, "w", zipfile.ZIP_DEFLATED) as z:
@@ -550,7 +616,7 @@ def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-s
                     z.write(p, p.relative_to(root).as_posix())
         tmp_zip.replace(out)
     n_scalars = sum(v.count for v in var_list if v.causality != "independent")
-    return {"fmu": str(out), "kind": kind, "fmi": fmi, "model_identifier": ident, "guid": guid,
+    return {"fmu": str(out), "robot": robot, "kind": kind, "fmi": fmi, "model_identifier": ident, "guid": guid,
             "experiment": inp["experiment"], "variables": len(var_list), "scalars": n_scalars,
             "by_causality": {c: sum(1 for v in var_list if v.causality == c)
                              for c in ("input", "output", "parameter", "independent")},
@@ -578,7 +644,7 @@ def add_parser(sub) -> None:
     f.add_argument("out", help="output file, e.g. out/fmu/controller.fmu")
     f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
     f.add_argument("--plant", action="store_true", help="the simulated robot with its contact model instead")
-    f.add_argument("--robot", help="robot (default: the generated one)")
+    f.add_argument("--robot", help="robot, any that `pfcgen generate` wrote (default: delta)")
     f.add_argument("--experiment", choices=["free-space", "compliance"], default="free-space",
                    help="whose defaults (path, reference, gains, workpiece) give the start values")
     f.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate); its "

@@ -10,6 +10,7 @@
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,35 +20,82 @@
 
 #define COUNT(a) (sizeof(a) / sizeof((a)[0]))
 
-/* The order of inputs and outputs this file relies on; checked against the generated names
- * at instantiate (the same lists as pfc_loop.c). */
-static const char *const STEP_IN[] = {"q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot",
-                                      "path_knots", "path_arclen", "path_coeffs", "path_info"};
-static const char *const STEP_OUT[] = {"tau", "x_next", "diag"};
-static const char *const INIT_IN[] = {"q", "p_ctrl", "path_knots", "path_arclen", "path_coeffs", "path_info"};
-static const char *const INIT_OUT[] = {"x0", "status"};
-static const char *const REF_IN[] = {"t", "p_ref"};
-static const char *const REF_OUT[] = {"eta1_ref", "t_end"};
-static const char *const PLANT_IN[] = {"q", "dq", "tau", "f_ext", "p_robot", "p_contact", "path_knots",
-                                       "path_coeffs", "path_info", "theta_c", "f_sensor", "f_noise", "dt"};
-static const char *const PLANT_OUT[] = {"q_next", "dq_next", "theta_c_next", "f_sensor_next", "f_contact"};
+/* The instance's buffer of each argument of the generated functions, by the argument's name:
+ * bound at instantiate from the functions' own name_in/name_out/sparsity (the names of the
+ * meta data's signatures), so the core needs no per-robot list of positions. A row with a role
+ * applies to that function only and is looked up before the rows of every function (role 0):
+ * the plant's tau, f_ext and f_noise are the held copies of the inputs, pfc_step's tau the
+ * output. A robot's plant without theta_c (an arm's plate plant) simply never binds it. */
+struct pfc_sig {
+  const char *role, *name;
+  size_t offset, count;
+};
+#define SIG(role, name, field) \
+  { role, name, offsetof(struct pfc_fmu, field), sizeof(((struct pfc_fmu *)0)->field) / sizeof(double) }
+static const struct pfc_sig SIGNALS[] = {
+    SIG("plant", "tau", tau_used), SIG("plant", "f_ext", f_ext_used), SIG("plant", "f_noise", f_noise_used),
+    SIG("plant", "f_contact", f_contact_next), SIG("plant", "f_sensor", f_meas),
+    SIG(0, "q", q), SIG(0, "dq", dq), SIG(0, "f_meas", f_meas), SIG(0, "x", x), SIG(0, "ref", ref),
+    SIG(0, "p_ctrl", p_ctrl), SIG(0, "p_robot", p_robot), SIG(0, "p_ref", p_ref), SIG(0, "p_contact", p_contact),
+    SIG(0, "path_knots", path_knots), SIG(0, "path_arclen", path_arclen), SIG(0, "path_coeffs", path_coeffs),
+    SIG(0, "path_info", path_info), SIG(0, "path_quat", path_quat), SIG(0, "t", t_ref), SIG(0, "dt", dt),
+    SIG(0, "theta_c", theta_c),
+    SIG("step", "tau", tau), SIG(0, "x_next", x_next), SIG(0, "diag", diag), SIG(0, "x0", x0),
+    SIG(0, "status", init_status), SIG(0, "eta1_ref", eta1_ref), SIG(0, "t_end", t_end), SIG(0, "q_next", q_next),
+    SIG(0, "dq_next", dq_next), SIG(0, "theta_c_next", theta_c_next), SIG(0, "f_sensor_next", f_sensor_next)};
+#undef SIG
 
 typedef const char *(*name_fn)(casadi_int);
+typedef const casadi_int *(*sparsity_fn)(casadi_int);
 typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+typedef casadi_int (*count_fn)(void);
 
-static int same_names(name_fn name, casadi_int n, const char *const *expected, size_t n_expected) {
+/* the number of entries of a dense argument, -1 if it is not dense (CasADi: nrow, ncol, colind, row) */
+static long dense_size(const casadi_int *sp) {
+  casadi_int n;
+  if (sp == 0) return -1;
+  n = sp[0] * sp[1];
+  if (sp[2] == 1) return (long)n;  /* compact dense form {nrow, ncol, 1} */
+  return sp[2 + sp[1]] == n ? (long)n : -1;
+}
+
+static const struct pfc_sig *find_sig(const char *role, const char *name) {
+  size_t i;
+  for (i = 0; i < COUNT(SIGNALS); ++i)
+    if (SIGNALS[i].role && strcmp(SIGNALS[i].role, role) == 0 && strcmp(SIGNALS[i].name, name) == 0)
+      return &SIGNALS[i];
+  for (i = 0; i < COUNT(SIGNALS); ++i)
+    if (!SIGNALS[i].role && strcmp(SIGNALS[i].name, name) == 0) return &SIGNALS[i];
+  return 0;
+}
+
+/* bind one side (inputs or outputs) of a generated function; 0 and a logged reason if a name is
+ * unknown or its size differs from the instance's buffer */
+static int bind_side(struct pfc_fmu *F, const char *role, const char *fname, casadi_int n, name_fn name,
+                     sparsity_fn sparsity, const double **in, double **out) {
   casadi_int i;
-  if (n != (casadi_int)n_expected) return 0;
   for (i = 0; i < n; ++i) {
     const char *s = name(i);
-    if (s == 0 || strcmp(s, expected[i]) != 0) return 0;
+    long size = dense_size(sparsity(i));
+    const struct pfc_sig *g = s ? find_sig(role, s) : 0;
+    if (g == 0 || size < 0 || (size_t)size != g->count) {
+      pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "%s %s %s of the generated C: %s (this FMU's buffer: %zu): "
+                  "re-export the FMU", fname, in ? "input" : "output", s ? s : "(unnamed)", g == 0 ? "unknown to pfc_fmu.c" :
+                  size < 0 ? "not dense" : "another size", g ? g->count : (size_t)0);
+      return 0;
+    }
+    if (in)
+      in[i] = (const double *)((const char *)F + g->offset);
+    else
+      out[i] = (double *)((char *)F + g->offset);
   }
   return 1;
 }
 
-#define SIGNATURE_OK_(F, IN, OUT) \
-  (same_names(F##_name_in, F##_n_in(), IN, COUNT(IN)) && same_names(F##_name_out, F##_n_out(), OUT, COUNT(OUT)))
-#define SIGNATURE_OK(F, IN, OUT) SIGNATURE_OK_(F, IN, OUT) /* F may be a macro (PFC_FMU_STEP) */
+#define BIND(F, FN, role, fn)                                                                \
+  (bind_side(F, role, #FN, FN##_n_in(), FN##_name_in, FN##_sparsity_in, (fn)->arg, 0) && \
+   bind_side(F, role, #FN, FN##_n_out(), FN##_name_out, FN##_sparsity_out, 0, (fn)->res))
+#define BIND_(F, FN, role, fn) BIND(F, FN, role, fn) /* FN may be a macro (PFC_FMU_STEP) */
 
 #if PFC_FMU_NREF_IN != 3
 #error "pfc_reference must give eta1^d and its first two time derivatives"
@@ -96,27 +144,6 @@ static void unwire(struct pfc_fmu *F, struct pfc_fmu_fn *fn) {
   memset(fn, 0, sizeof *fn);
 }
 
-static void connect(struct pfc_fmu *F) {
-  const double **a;
-  double **r;
-  a = F->step.arg, r = F->step.res;
-  a[0] = F->q, a[1] = F->dq, a[2] = F->f_meas, a[3] = F->x, a[4] = F->ref, a[5] = F->p_ctrl;
-  a[6] = F->p_robot, a[7] = F->path_knots, a[8] = F->path_arclen, a[9] = F->path_coeffs, a[10] = F->path_info;
-  r[0] = F->tau, r[1] = F->x_next, r[2] = F->diag;
-  a = F->init.arg, r = F->init.res;
-  a[0] = F->q, a[1] = F->p_ctrl, a[2] = F->path_knots, a[3] = F->path_arclen, a[4] = F->path_coeffs;
-  a[5] = F->path_info;
-  r[0] = F->x0, r[1] = &F->init_status;
-  a = F->reference.arg, r = F->reference.res;
-  a[0] = &F->t_ref, a[1] = F->p_ref;
-  r[0] = F->eta1_ref, r[1] = &F->t_end;
-  a = F->plant.arg, r = F->plant.res;
-  a[0] = F->q, a[1] = F->dq, a[2] = F->tau_used, a[3] = F->f_ext_used, a[4] = F->p_robot, a[5] = F->p_contact;
-  a[6] = F->path_knots, a[7] = F->path_coeffs, a[8] = F->path_info, a[9] = &F->theta_c, a[10] = F->f_meas;
-  a[11] = F->f_noise_used, a[12] = &F->dt;
-  r[0] = F->q_next, r[1] = F->dq_next, r[2] = &F->theta_c_next, r[3] = F->f_sensor_next, r[4] = F->f_contact_next;
-}
-
 /* -- path resource -------------------------------------------------------------------------- */
 
 static int read_table(FILE *f, const char *name, double *dst, int size) {
@@ -152,7 +179,8 @@ static int load_path(struct pfc_fmu *F) {
   ok = read_table(f, "path_knots", F->path_knots, PFC_NSEG_MAX + 1) &&
        read_table(f, "path_arclen", F->path_arclen, PFC_NSEG_MAX + 1) &&
        read_table(f, "path_coeffs", F->path_coeffs, PFC_FMU_NCOEF * PFC_NSEG_MAX) &&
-       read_table(f, "path_info", F->path_info, PFC_PATH_INFO_SIZE);
+       read_table(f, "path_info", F->path_info, PFC_PATH_INFO_SIZE) &&
+       (PFC_FMU_NQUAT == 0 || read_table(f, "path_quat", F->path_quat, PFC_FMU_NQUAT * PFC_NSEG_MAX));
   fclose(f);
   if (!ok) pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "%s: malformed path table (sizes of this build: "
                        "%d knots, %d coefficients)", file, PFC_NSEG_MAX + 1, PFC_FMU_NCOEF * PFC_NSEG_MAX);
@@ -185,6 +213,7 @@ static double *block(struct pfc_fmu *F, int b) {
     case PFC_B_PATH_ARCLEN: return F->path_arclen;
     case PFC_B_PATH_COEFFS: return F->path_coeffs;
     case PFC_B_PATH_INFO: return F->path_info;
+    case PFC_B_PATH_QUAT: return F->path_quat;
     default: return 0;
   }
 }
@@ -235,9 +264,29 @@ static const char *check_parameters(struct pfc_fmu *F) {
 #if PFC_FMU_PLANT
   if (!all_finite(F->p_contact, PFC_CONTACT_SIZE)) return "a contact parameter is not finite";
   if (!all_finite(F->q0, PFC_FMU_NQ) || !all_finite(F->dq0, PFC_FMU_NQ)) return "q0 or dq0 is not finite";
+  /* the checks of the entries this robot's layouts have (pfcgen.h's macros of the layout tables) */
+#if defined(PFC_CONTACT_R_GROOVE) && defined(PFC_CONTACT_R_BALL)
   if (!(F->p_contact[PFC_CONTACT_R_GROOVE] > F->p_contact[PFC_CONTACT_R_BALL]))
     return "contact.r_groove must be larger than contact.r_ball";
+#endif
+#if defined(PFC_ROBOT_M_SLIDE) && defined(PFC_ROBOT_M_PLATE)
   if (!(F->p_robot[PFC_ROBOT_M_SLIDE] > 0 && F->p_robot[PFC_ROBOT_M_PLATE] > 0)) return "the masses must be positive";
+#endif
+#ifdef PFC_ROBOT_MASS_SCALE
+  if (!(F->p_robot[PFC_ROBOT_MASS_SCALE] > 0)) return "robot.mass_scale must be positive";
+#endif
+#ifdef PFC_CONTACT_R_DISC
+  if (!(F->p_contact[PFC_CONTACT_R_DISC] > 0)) return "contact.r_disc must be positive";
+#endif
+#ifdef PFC_CONTACT_PLATE_NORMAL
+  {
+    const double *n = F->p_contact + PFC_CONTACT_PLATE_NORMAL;
+    if (!(n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 0)) return "contact.plate_normal must be a non-zero direction";
+  }
+#endif
+#ifdef PFC_CONTACT_CUTOFF
+  if (!(F->p_contact[PFC_CONTACT_CUTOFF] > 0)) return "contact.cutoff must be positive";
+#endif
 #else
   if (!all_finite(p, PFC_P_SIZE)) return "a controller parameter is not finite";
   if (!all_finite(F->p_ref, PFC_PREF_SIZE)) return "a reference parameter is not finite";
@@ -258,7 +307,26 @@ static const char *check_parameters(struct pfc_fmu *F) {
     if (!(p[PFC_P_D_D + i] > 0)) return "the impedance dampings d_d must be positive (35)";
   for (i = 0; i < PFC_FMU_P_K_D_N; ++i)
     if (!(p[PFC_P_K_D + i] > 0)) return "the impedance stiffnesses k_d must be positive (35)";
-  if (!(p[PFC_P_TAU_MAX] > 0)) return "tau_max must be positive";
+  for (i = 0; i < PFC_FMU_P_TAU_MAX_N; ++i)
+    if (!(p[PFC_P_TAU_MAX + i] > 0)) return "tau_max must be positive";
+#if defined(PFC_P_A_R) && PFC_FMU_P_A_R_N == 3
+  {
+    const double *a = p + PFC_P_A_R;
+    if (!(a[0] > 0 && a[1] > 0 && a[2] > 0 && a[2] * a[1] > a[0]))
+      return "gains a_r make the rotational (49) unstable: need all a_r > 0 and a_r[3] a_r[2] > a_r[1]";
+  }
+#endif
+#ifdef PFC_P_M_R_D
+  for (i = 0; i < PFC_FMU_P_M_R_D_N; ++i)
+    if (!(p[PFC_P_M_R_D + i] > 0)) return "the rotational impedance inertias m_r_d must be positive (35d)";
+  for (i = 0; i < PFC_FMU_P_D_R_D_N; ++i)
+    if (!(p[PFC_P_D_R_D + i] > 0)) return "the rotational impedance dampings d_r_d must be positive (35d)";
+  for (i = 0; i < PFC_FMU_P_K_R_D_N; ++i)
+    if (!(p[PFC_P_K_R_D + i] > 0)) return "the rotational impedance stiffnesses k_r_d must be positive (35d)";
+#endif
+#ifdef PFC_P_ROT_ERROR_MAX
+  if (!(p[PFC_P_ROT_ERROR_MAX] > 0)) return "rot_error_max must be positive";
+#endif
   if (!(p[PFC_P_ALPHA_MAX] > 0 && p[PFC_P_ALPHA_MAX] < 1)) return "alpha_max must be in (0, 1) (12)";
   if (!(p[PFC_P_D_SAFE] >= 0)) return "d_safe must be non-negative";
   if (!(p[PFC_P_NEWTON_TOL] > 0)) return "newton_tol must be positive";
@@ -401,20 +469,14 @@ struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *res
     return 0;
   }
   snprintf(F->resources, sizeof F->resources, "%s", resources);
-  if (!SIGNATURE_OK(PFC_FMU_STEP, STEP_IN, STEP_OUT) || !SIGNATURE_OK(pfc_init, INIT_IN, INIT_OUT) ||
-      !SIGNATURE_OK(pfc_reference, REF_IN, REF_OUT) || !SIGNATURE_OK(plant_step, PLANT_IN, PLANT_OUT)) {
-    pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "the generated functions' inputs and outputs differ from "
-                "what pfc_fmu.c expects: re-export the FMU");
-    pfc_fmu_delete(F);
-    return 0;
-  }
   if (!wire(F, &F->step, PFC_FMU_STEP_WORK, "pfc_step") || !wire(F, &F->init, pfc_init_work, "pfc_init") ||
       !wire(F, &F->reference, pfc_reference_work, "pfc_reference") ||
-      !wire(F, &F->plant, plant_step_work, "plant_step")) {
+      !wire(F, &F->plant, plant_step_work, "plant_step") || !BIND_(F, PFC_FMU_STEP, "step", &F->step) ||
+      !BIND(F, pfc_init, "init", &F->init) || !BIND(F, pfc_reference, "reference", &F->reference) ||
+      !BIND(F, plant_step, "plant", &F->plant)) {
     pfc_fmu_delete(F);
     return 0;
   }
-  connect(F);
   if (pfc_fmu_reset(F) != PFC_FMU_OK) {
     pfc_fmu_delete(F);
     return 0;

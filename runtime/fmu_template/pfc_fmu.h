@@ -7,7 +7,10 @@
  * one process. Every variable lives in a block of doubles of the instance; the table
  * pfc_fmu_vars[] of fmu_config.h (written by `pfcgen fmu` from the layout tables of the
  * generated meta data) maps each value reference onto a block, an offset and a count.
- * Only the generic names of pfcgen.h are used (pfc_step, PFC_X_SIZE, PFC_DIAG_*, ...).
+ * Only the generic names of pfcgen.h are used (pfc_step, PFC_X_SIZE, PFC_DIAG_*, ...), and the
+ * generated functions' arguments are bound by their names at instantiate (pfc_fmu.c, SIGNALS[]),
+ * so one core serves every robot: the DELTA's notch plant and an arm's plate plant differ in
+ * their signatures (theta_c, the path tables), not in this file.
  */
 #ifndef PFC_FMU_H
 #define PFC_FMU_H
@@ -35,7 +38,7 @@ enum {
   PFC_B_TIME, PFC_B_P_CTRL, PFC_B_P_ROBOT, PFC_B_P_REF, PFC_B_P_CONTACT, PFC_B_Q, PFC_B_DQ, PFC_B_F_MEAS,
   PFC_B_REF_IN, PFC_B_TAU, PFC_B_DIAG, PFC_B_STATUS, PFC_B_REF_SOURCE, PFC_B_Q0, PFC_B_DQ0, PFC_B_F_EXT,
   PFC_B_F_NOISE, PFC_B_F_CONTACT, PFC_B_PATH_KNOTS, PFC_B_PATH_ARCLEN, PFC_B_PATH_COEFFS, PFC_B_PATH_INFO,
-  PFC_B_COUNT
+  PFC_B_PATH_QUAT, PFC_B_COUNT
 };
 
 struct pfc_var {
@@ -84,6 +87,7 @@ struct pfc_fmu {
   double q0[PFC_FMU_NQ], dq0[PFC_FMU_NQ], f_ext[PFC_FMU_NFEXT], f_noise[PFC_FMU_NF], f_contact[PFC_FMU_NFEXT];
   double path_knots[PFC_NSEG_MAX + 1], path_arclen[PFC_NSEG_MAX + 1], path_coeffs[PFC_FMU_NCOEF * PFC_NSEG_MAX],
       path_info[PFC_PATH_INFO_SIZE];
+  double path_quat[PFC_FMU_BUF(PFC_FMU_NQUAT * PFC_NSEG_MAX)]; /* orientation spline (m_r = 3), else unused */
 
   /* controller internals */
   double x[PFC_X_SIZE], x_next[PFC_X_SIZE], x0[PFC_X_SIZE], init_status, ref[PFC_REF_SIZE];
