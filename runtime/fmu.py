@@ -243,21 +243,25 @@ def plant_vars(inp: dict) -> list[Var]:
 PATH_VARS = (("path.knots", "PATH_KNOTS", "path_knots", "knots theta_0 < ... < theta_l, padded increasing"),
              ("path.arclen", "PATH_ARCLEN", "path_arclen", "arc length from theta_0 to each knot"),
              ("path.coeffs", "PATH_COEFFS", "path_coeffs", "quartic coefficients [15 s + 5 axis + j] of (47b)"),
-             ("path.info", "PATH_INFO", "path_info", "n_seg, closed, theta_0, theta_end, length"),
-             ("path.quat", "PATH_QUAT", "path_quat", "quartic coefficients of the sign-aligned quaternion keys "
-              "sigma_R (m_r = 3)"))
+             ("path.info", "PATH_INFO", "path_info", "n_seg, closed, theta_0, theta_end, length"))
+# a path with orientations (m_r = 3) has one table more
+PATH_QUAT_VAR = ("path.quat", "PATH_QUAT", "path_quat", "quartic coefficients of the sign-aligned quaternion keys, "
+                 "20 per segment (4 components x 5 powers), sigma_R (m_r = 3)")
+
+
+def path_table_vars(inp: dict) -> list[tuple]:
+    """The rows of PATH_VARS (and PATH_QUAT_VAR) of this run's path tables."""
+    return [row for row in PATH_VARS + (PATH_QUAT_VAR,) if row[2] in inp["path"]]
 
 
 def path_keys(inp: dict) -> list[str]:
     """The path tables of this robot's path (path_quat only where the path has orientations)."""
-    return [key for _, _, key, _ in PATH_VARS if key in inp["path"]]
+    return [key for _, _, key, _ in path_table_vars(inp)]
 
 
 def path_vars(inp: dict) -> list[Var]:
     out = []
-    for name, block, key, doc in PATH_VARS:
-        if key not in inp["path"]:
-            continue
+    for name, block, key, doc in path_table_vars(inp):
         vals = np.asarray(inp["path"][key], dtype=float).tolist()
         unit = "m" if key in ("path_knots", "path_arclen") else ""
         out.append(Var(name, block, 0, len(vals), "Real", "parameter", "fixed", vals, [unit] * len(vals),

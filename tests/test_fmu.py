@@ -868,7 +868,9 @@ def test_arm_c_starts_from_the_xml_start_values(arm_fmus, arm_inputs, fmi):
         checked += 1
     assert checked >= 40
     if fmi == 3:
-        for name, _, key, _ in fmumod.PATH_VARS:
+        rows = fmumod.path_table_vars(arm_inputs["compliance"])
+        assert [r[0] for r in rows] == [r[0] for r in fmumod.PATH_VARS] + ["path.quat"]
+        for name, _, key, _ in rows:
             assert np.array_equal(inst.get(name), arm_inputs["compliance"]["path"][key])
     inst.s.freeInstance()
 
