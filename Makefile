@@ -123,14 +123,16 @@ sweep-figures: sweep
 # `make fmu` writes the controller and the plant as FMI 2.0 and 3.0 co-simulation FMUs (binary for
 # this platform + sources/) into $(FMU_DIR); FMU_ARGS e.g. --experiment compliance --config x.toml.
 # `make fmu-bench` prints the variables, sizes and the time per doStep (FMPy and a native C host).
-FMU_DIR ?= $(OUT)/fmu
+# FMU_ROBOT: any generated robot (`make fmu FMU_ROBOT=ur5` writes the arm's into $(OUT)/fmu/ur5).
+FMU_ROBOT ?= delta
+FMU_DIR ?= $(if $(filter delta,$(FMU_ROBOT)),$(OUT)/fmu,$(OUT)/fmu/$(FMU_ROBOT))
 FMU_ARGS ?=
 .PHONY: fmu fmu-bench
 fmu: build
-	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi2.fmu --fmi 2 $(FMU_ARGS)
-	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi3.fmu --fmi 3 $(FMU_ARGS)
-	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi2.fmu --fmi 2 --plant $(FMU_ARGS)
-	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi3.fmu --fmi 3 --plant $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi2.fmu --robot $(FMU_ROBOT) --fmi 2 $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/controller_fmi3.fmu --robot $(FMU_ROBOT) --fmi 3 $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi2.fmu --robot $(FMU_ROBOT) --fmi 2 --plant $(FMU_ARGS)
+	$(PFCGEN) fmu $(FMU_DIR)/plant_fmi3.fmu --robot $(FMU_ROBOT) --fmi 3 --plant $(FMU_ARGS)
 
 fmu-bench: fmu
 	$(PY) -m pfcgen.runtime.fmu_bench $(FMU_DIR)

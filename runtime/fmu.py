@@ -191,7 +191,8 @@ def controller_vars(inp: dict) -> list[Var]:
                       what="diagnostics: ", robot=robot)
     v.append(Var("status", "STATUS", 0, 1, "Integer", "output", "discrete", None, [""],
                  "status bitmask of the last control step: " + ", ".join(
-                     f"{1 << b['bit']} {n}{' (fault)' if b['fault'] else ''}" for n, b in meta(robot)["status_bits"].items())))
+                     f"{1 << b['bit']} {n}{' (fault)' if b['fault'] else ''}"
+                     for n, b in meta(robot)["status_bits"].items())))
     v += _layout_vars("p_ctrl", "P_CTRL", inp["p_ctrl"], skip=HIDDEN,
                       variability=lambda n: "tunable" if n in TUNABLE else "fixed", robot=robot)
     v.append(Var("reference_source", "REF_SOURCE", 0, 1, "Integer", "parameter", "fixed", [0.0], [""],

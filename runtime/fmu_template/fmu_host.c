@@ -111,6 +111,18 @@ static double now(void) {
     }                                                             \
   } while (0)
 
+static int by_value(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+/* min, median and 99th percentile of the n per-step times (sorts them), in us */
+static void print_stats(const char *what, double *d, long n) {
+  qsort(d, (size_t)n, sizeof *d, by_value);
+  printf(" %s_us_min_median_p99 %.3f %.3f %.3f", what, 1e6 * d[0], 1e6 * d[n / 2],
+         1e6 * d[(long)(0.99 * (double)(n - 1))]);
+}
+
 int main(int argc, char **argv) {
   static const fmi2CallbackFunctions cb = {logger, calloc, free, 0, 0};
   struct fmu C, P;
@@ -118,6 +130,7 @@ int main(int argc, char **argv) {
   double q[MAXN], dq[MAXN], f[MAXN], tau[MAXN], tc = 0.0, tp = 0.0, t0, h;
   size_t nq, nf, i;
   long k, steps;
+  double *dc, *dp; /* the time of each doStep */
   if (argc != 17) {
     fprintf(stderr, "usage: see fmu_host.c\n");
     return 2;
@@ -126,6 +139,13 @@ int main(int argc, char **argv) {
   h = atof(argv[8]);
   nq = vrs(argv[9], cq), vrs(argv[10], cdq), nf = vrs(argv[11], cf), vrs(argv[12], ctau);
   vrs(argv[13], pq), vrs(argv[14], pdq), vrs(argv[15], pf), vrs(argv[16], ptau);
+  if (steps < 1) {
+    fprintf(stderr, "STEPS must be at least 1\n");
+    return 2;
+  }
+  dc = (double *)malloc((size_t)steps * sizeof *dc);
+  dp = (double *)malloc((size_t)steps * sizeof *dp);
+  if (!dc || !dp) return 1;
   if (!load(&C, argv[1]) || !load(&P, argv[4])) return 1;
   C.c = C.instantiate("controller", 1, argv[2], argv[3], &cb, 0, 0);
   P.c = P.instantiate("plant", 1, argv[5], argv[6], &cb, 0, 0);
@@ -149,18 +169,25 @@ int main(int argc, char **argv) {
     CHECK(C.set(C.c, cf, nf, f));
     t0 = now();
     CHECK(C.step(C.c, t, h, 1));
-    tc += now() - t0;
+    dc[k] = now() - t0;
+    tc += dc[k];
     CHECK(C.get(C.c, ctau, nq, tau));
     CHECK(P.set(P.c, ptau, nq, tau));
     t0 = now();
     CHECK(P.step(P.c, t, h, 1));
-    tp += now() - t0;
+    dp[k] = now() - t0;
+    tp += dp[k];
     CHECK(P.get(P.c, pq, nq, q));
     CHECK(P.get(P.c, pdq, nq, dq));
     CHECK(P.get(P.c, pf, nf, f));
   }
-  printf("steps %ld controller_doStep_us %.3f plant_doStep_us %.3f q", steps, 1e6 * tc / (double)steps,
+  printf("steps %ld controller_doStep_us %.3f plant_doStep_us %.3f", steps, 1e6 * tc / (double)steps,
          1e6 * tp / (double)steps);
+  print_stats("controller", dc, steps);
+  print_stats("plant", dp, steps);
+  free(dc);
+  free(dp);
+  printf(" q");
   for (i = 0; i < nq; ++i) printf(" %.17g", q[i]);
   printf("\n");
   CHECK(C.terminate(C.c));

@@ -92,6 +92,18 @@ static double now(void) {
     }                                                             \
   } while (0)
 
+static int by_value(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+/* min, median and 99th percentile of the n per-step times (sorts them), in us */
+static void print_stats(const char *what, double *d, long n) {
+  qsort(d, (size_t)n, sizeof *d, by_value);
+  printf(" %s_us_min_median_p99 %.3f %.3f %.3f", what, 1e6 * d[0], 1e6 * d[n / 2],
+         1e6 * d[(long)(0.99 * (double)(n - 1))]);
+}
+
 static fmi3Status step(struct fmu *F, double t, double h) {
   bool event = false, stop = false, early = false;
   double last = 0.0;
@@ -104,6 +116,7 @@ int main(int argc, char **argv) {
   double q[MAXN], dq[MAXN], f[MAXN], tau[MAXN], tc = 0.0, tp = 0.0, t0, h;
   size_t nq, nf, i;
   long k, steps;
+  double *dc, *dp; /* the time of each doStep */
   if (argc != 19) {
     fprintf(stderr, "usage: see fmu_host3.c\n");
     return 2;
@@ -119,6 +132,13 @@ int main(int argc, char **argv) {
     fprintf(stderr, "NQ and NF must be in 1..%d\n", MAXN);
     return 2;
   }
+  if (steps < 1) {
+    fprintf(stderr, "STEPS must be at least 1\n");
+    return 2;
+  }
+  dc = (double *)malloc((size_t)steps * sizeof *dc);
+  dp = (double *)malloc((size_t)steps * sizeof *dp);
+  if (!dc || !dp) return 1;
   if (!load(&C, argv[1]) || !load(&P, argv[4])) return 1;
   C.c = C.instantiate("controller", argv[2], argv[3], false, true, false, false, 0, 0, 0, logger, 0);
   P.c = P.instantiate("plant", argv[5], argv[6], false, true, false, false, 0, 0, 0, logger, 0);
@@ -140,18 +160,25 @@ int main(int argc, char **argv) {
     CHECK(C.set(C.c, &cf, 1, f, nf));
     t0 = now();
     CHECK(step(&C, t, h));
-    tc += now() - t0;
+    dc[k] = now() - t0;
+    tc += dc[k];
     CHECK(C.get(C.c, &ctau, 1, tau, nq));
     CHECK(P.set(P.c, &ptau, 1, tau, nq));
     t0 = now();
     CHECK(step(&P, t, h));
-    tp += now() - t0;
+    dp[k] = now() - t0;
+    tp += dp[k];
     CHECK(P.get(P.c, &pq, 1, q, nq));
     CHECK(P.get(P.c, &pdq, 1, dq, nq));
     CHECK(P.get(P.c, &pf, 1, f, nf));
   }
-  printf("steps %ld controller_doStep_us %.3f plant_doStep_us %.3f q", steps, 1e6 * tc / (double)steps,
+  printf("steps %ld controller_doStep_us %.3f plant_doStep_us %.3f", steps, 1e6 * tc / (double)steps,
          1e6 * tp / (double)steps);
+  print_stats("controller", dc, steps);
+  print_stats("plant", dp, steps);
+  free(dc);
+  free(dp);
+  printf(" q");
   for (i = 0; i < nq; ++i) printf(" %.17g", q[i]);
   printf("\n");
   CHECK(C.terminate(C.c));

@@ -80,8 +80,8 @@ static int bind_side(struct pfc_fmu *F, const char *role, const char *fname, cas
     const struct pfc_sig *g = s ? find_sig(role, s) : 0;
     if (g == 0 || size < 0 || (size_t)size != g->count) {
       pfc_fmu_log(F, PFC_FMU_FATAL, "logStatusFatal", "%s %s %s of the generated C: %s (this FMU's buffer: %zu): "
-                  "re-export the FMU", fname, in ? "input" : "output", s ? s : "(unnamed)", g == 0 ? "unknown to pfc_fmu.c" :
-                  size < 0 ? "not dense" : "another size", g ? g->count : (size_t)0);
+                  "re-export the FMU", fname, in ? "input" : "output", s ? s : "(unnamed)",
+                  g == 0 ? "unknown to pfc_fmu.c" : size < 0 ? "not dense" : "another size", g ? g->count : (size_t)0);
       return 0;
     }
     if (in)
