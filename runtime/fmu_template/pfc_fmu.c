@@ -477,6 +477,11 @@ struct pfc_fmu *pfc_fmu_new(const char *name, const char *token, const char *res
     pfc_fmu_delete(F);
     return 0;
   }
+  {
+    casadi_int i;
+    for (i = 0; i < plant_step_n_in(); ++i)
+      if (strcmp(plant_step_name_in(i), "theta_c") == 0) F->plant_theta_c = 1;
+  }
   if (pfc_fmu_reset(F) != PFC_FMU_OK) {
     pfc_fmu_delete(F);
     return 0;
@@ -532,16 +537,20 @@ int pfc_fmu_exit_init(struct pfc_fmu *F) {
     return PFC_FMU_ERROR;
   }
 #endif
-  /* global initialisation (V-B 1) at the first q, as Controller.reset; the plant takes theta*_0 as
-   * the starting contact parameter theta_c, as Simulation.run */
-  if (pfc_init(F->init.arg, F->init.res, F->init.iw, F->init.w, 0) != 0 || F->init_status != 0.0) {
+  /* global initialisation (V-B 1) at the first q, as Controller.reset; a plant with a contact
+   * parameter theta_c (the DELTA's notch) starts it at theta*_0, as Simulation.run; a plant
+   * without one (an arm's plate) needs no controller function at all */
+  if ((!PFC_FMU_PLANT || F->plant_theta_c) &&
+      (pfc_init(F->init.arg, F->init.res, F->init.iw, F->init.w, 0) != 0 || F->init_status != 0.0)) {
     pfc_fmu_log(F, PFC_FMU_ERROR, "logStatusError", "pfc_init failed at q = (%g, %g, %g): status %g", F->q[0],
                 PFC_FMU_NQ > 1 ? F->q[1 % PFC_FMU_NQ] : 0.0, PFC_FMU_NQ > 2 ? F->q[2 % PFC_FMU_NQ] : 0.0,
                 F->init_status);
     return PFC_FMU_ERROR;
   }
-  memcpy(F->x, F->x0, sizeof F->x);
-  F->theta_c = F->x0[PFC_X_THETA_STAR];
+  if (!PFC_FMU_PLANT || F->plant_theta_c) {
+    memcpy(F->x, F->x0, sizeof F->x);
+    F->theta_c = F->x0[PFC_X_THETA_STAR];
+  }
   memset(F->tau, 0, sizeof F->tau);
   memset(F->diag, 0, sizeof F->diag);
   memset(F->ref, 0, sizeof F->ref);

@@ -95,6 +95,7 @@ struct pfc_fmu {
   /* plant internals */
   double tau_used[PFC_FMU_NQ], f_ext_used[PFC_FMU_NFEXT], f_noise_used[PFC_FMU_NF], theta_c, dt;
   double q_next[PFC_FMU_NQ], dq_next[PFC_FMU_NQ], theta_c_next, f_sensor_next[PFC_FMU_NF], f_contact_next[PFC_FMU_NFEXT];
+  int plant_theta_c; /* plant_step has a contact parameter theta_c (started at theta*_0 of pfc_init) */
 
   struct pfc_fmu_fn step, init, reference, plant;
 };
