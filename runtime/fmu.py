@@ -5,7 +5,8 @@ The FMU wraps the generated C (pfc_step, pfc_init, pfc_reference, plant_step) in
 of runtime/fmu_template/ (pfc_fmu.c) and one FMI layer (fmi2_functions.c or fmi3_functions.c,
 which declare the FMI types themselves from the standard's signatures: no FMI header is
 needed, none is copied). Everything run-specific is written here from the generated meta data
-(`library.meta()`) and from the same Simulation setup as `pfcgen simulate`:
+(`library.meta(robot)`, any robot `pfcgen generate` wrote: `--robot NAME`) and from the same
+Simulation setup as `pfcgen simulate --robot NAME`:
 
   modelDescription.xml      every variable with unit, description, start, causality and
                             variability, from the layout tables (p_ctrl, p_robot, p_ref,
@@ -565,9 +566,6 @@ def export_inputs(experiment: str = "free-space", cfg: dict | None = None, robot
         raise PfcgenError(f"unknown robot {robot!r}; generated: {', '.join(robots()) or 'none'} "
                           f"(`pfcgen generate --robot {robot}` first)")
     inp = run_inputs(experiment, cfg or {}, robot)
-    if inp["sim"].__class__.__name__ == "ArmSimulation" and getattr(inp["sim"], "engine", "generated") != "generated":
-        raise PfcgenError("[plant] engine = \"mujoco\": the plant FMU holds the generated plant only; export "
-                          "with the generated plant (the default)")
     if inp["noise"] is not None:
         raise PfcgenError("[sensor] noise > 0: the plant FMU has no random generator; feed the input f_noise "
                           "instead and export with noise = 0")
@@ -592,6 +590,9 @@ def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-s
     kind = "plant" if plant else "controller"
     inp = inputs or export_inputs(experiment, cfg, robot)
     robot = inp["robot"]
+    if plant and getattr(inp["sim"], "engine", "generated") != "generated":
+        raise PfcgenError(f"[plant] engine = {inp['sim'].engine!r}: the plant FMU holds the generated plant only; "
+                          "export it with the generated plant (the default)")
     var_list = variables(kind, fmi, inp)
     guid = _guid(kind, fmi, inp, var_list)
     ident = _ids(kind, fmi, robot)

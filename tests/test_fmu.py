@@ -933,3 +933,17 @@ def test_cli_arm_fmu(tmp_path, capsys):
     text = capsys.readouterr().out
     assert f'"robot": "{ARM}"' in text and f'"model_identifier": "pfcgen_{ARM}_plant"' in text
     assert validate_fmu(str(out)) == []
+
+
+def test_arm_mujoco_plant_refused(tmp_path, arm_inputs):
+    """The plant FMU holds the generated plant: a MuJoCo plant is refused with the reason; the
+    controller of that config exports (its law does not depend on the simulated plant)."""
+    from pfcgen.runtime.library import PfcgenError
+
+    cfg = {"plant": {"engine": "mujoco"}}
+    with pytest.raises(PfcgenError, match="plant FMU holds the generated plant only"):
+        fmumod.export_fmu(tmp_path / "p.fmu", plant=True, cfg=cfg, robot=ARM, source_only=True)
+    s = fmumod.export_fmu(tmp_path / "c.fmu", cfg=cfg, robot=ARM, source_only=True)
+    assert s["kind"] == "controller" and validate_fmu(s["fmu"]) == []
+    with pytest.raises(PfcgenError, match="inputs are of robot"):
+        fmumod.export_fmu(tmp_path / "x.fmu", robot="delta", inputs=arm_inputs["free-space"], source_only=True)
