@@ -947,3 +947,22 @@ def test_arm_mujoco_plant_refused(tmp_path, arm_inputs):
     assert s["kind"] == "controller" and validate_fmu(s["fmu"]) == []
     with pytest.raises(PfcgenError, match="inputs are of robot"):
         fmumod.export_fmu(tmp_path / "x.fmu", robot="delta", inputs=arm_inputs["free-space"], source_only=True)
+
+
+def test_fmu_bench_on_the_arm(tmp_path, arm_fmus):
+    """`make fmu-bench FMU_ROBOT=ur5`'s numbers: the robot, the variables of each FMU, and per-call
+    statistics that are ordered (min <= median <= p99) for FMPy and both C hosts."""
+    from pfcgen.runtime import fmu_bench
+
+    for name in fmu_bench.NAMES:
+        kind, fmi = name.split("_fmi")
+        shutil.copyfile(arm_fmus[("free-space", int(fmi), kind)], tmp_path / f"{name}.fmu")
+    r = fmu_bench.bench(tmp_path)
+    assert r["robot"] == ARM
+    assert r["fmus"]["controller_fmi2"]["variables"] == len(read_model_description(
+        str(tmp_path / "controller_fmi2.fmu")).modelVariables)
+    stats = [*r["fmpy_doStep_stats_us"].values(), *r["fmpy_closed_loop_period_stats_us"].values()]
+    stats += [r[f"native_fmi{v}"][f"{k}_stats_us"] for v in (2, 3) for k in ("controller", "plant")]
+    for s in stats:
+        assert 0 < s["min"] <= s["median"] <= s["p99"]
+    assert fmu_bench.main([str(tmp_path / "missing")]) == 1
