@@ -163,12 +163,12 @@ class _Changes_run:
     at the current theta* (Path.drop_before, Path.extend, Path.rows_after, as Controller.extend_path)
     and, after the run, the ChangeSchedule's events and paths (the log's path_*)."""
 
-    def __init__(self, sim, n, live: dict, keep: list):
+    def __init__(self, sim, n, live: dict, keep: list, log: dict):
         from .controller import AMBIGUITY_MARGIN
         from .path_changes import END_MARGIN, build_swap_path
 
         ctrl, Ts = sim.ctrl, float(sim.Ts)
-        self.sim, self.keep, self.error = sim, keep, None
+        self.sim, self.keep, self.error, self.log = sim, keep, None, log
         self.changes = list(sim.changes)
         self.k, t_k = [], [k * Ts for k in range(n)]
         for ch in self.changes:  # ChangeSchedule.apply: before the first step k with k Ts >= at
@@ -215,7 +215,9 @@ class _Changes_run:
             ch = self.changes[j]
             base = self.current.drop_before(theta, keep=2)  # Controller.extend_path(drop_passed=True, keep_behind=2)
             new = base.extend(ch["points"], ch.get("orientations"), theta_star=theta)
-            check_extension_reachable(self.sim.ctrl.robot, base, new)
+            ctrl, k = self.sim.ctrl, self.k[j]  # the latest measured q: the step before the change's
+            q = self.log["q"][k - 1].copy() if k else (ctrl._q.copy() if ctrl.steps else None)
+            check_extension_reachable(ctrl.robot, base, new, theta, q)
             rows = new.rows_after(base)
             m = len(rows["knots"])
             self.rows["path_knots"][:m] = rows["knots"]
@@ -289,7 +291,7 @@ def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_f
         if name == "p_ref" and a is not sim.tangential.p_ref:
             raise PfcgenError("p_ref must be a float64 array: the C engine writes a retargeted plan into it")
         table[i] = _RunInput(role, name.encode(), a.ctypes.data_as(_dp), a.size)
-    changes = _Changes_run(sim, n, live, keep) if sim.changes else None
+    changes = _Changes_run(sim, n, live, keep, log) if sim.changes else None
     states = (_RunState * (len(state_from_x0) + 1))()
     for i, (name, x_index) in enumerate(state_from_x0):
         states[i] = _RunState(name.encode(), int(x_index))
