@@ -167,6 +167,64 @@ def test_engine_sources_allocate_nothing_and_do_no_io():
             assert not re.search(rf"\b{word}\b", code), f"{name} uses {word}"
 
 
+COUNTED_RUN = """
+import ctypes, sys
+import numpy as np
+from pfcgen.runtime import c_engine, config as cfgmod
+from pfcgen.runtime.simulate import Simulation
+mc = ctypes.CDLL(None)
+on, count = mc.pfc_count_on, mc.pfc_count
+count.restype = ctypes.c_long
+on(1); np.zeros(10 ** 6); on(0)  # the counter counts: a numpy allocation is seen
+seen = count()
+robot, experiment, cfg_file = sys.argv[1:4]
+sim = Simulation(cfgmod.load(cfg_file) if cfg_file != "-" else {}, experiment, progress=False, robot=robot, engine="c")
+so = c_engine.engine_library(sim.ctrl.lib)
+run = so.pfc_engine_run
+def counted(*args):
+    on(1)
+    try:
+        return run(*args)
+    finally:
+        on(0)
+so.pfc_engine_run = counted
+rows = c_engine._Changes_run._rows
+def uncounted(self, *args):  # an extension's rows: Path.extend in Python (not the C loop)
+    on(0)
+    try:
+        return rows(self, *args)
+    finally:
+        on(1)
+c_engine._Changes_run._rows = uncounted
+log = sim.run()
+print(seen, count() - seen, len(log["t"]), len(log.get("path_change_t", [])))
+"""
+
+
+@pytest.mark.parametrize("robot, experiment, config", [("delta", "compliance", "-"), ("ur5", "free-space", "-"),
+                                                       ("delta", "free-space", "delta_path_stream.toml"),
+                                                       ("ur5", "free-space", "ur5_path_swap.toml")])
+def test_the_c_loop_allocates_nothing(tmp_path, robot, experiment, config):
+    """Issue 12's "the C loop core swaps and extends without allocation", and a plain run: malloc,
+    calloc, realloc and free counted (LD_PRELOAD of tests/malloc_count.c) during pfc_engine_run."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    need(robot)
+    here = Path(__file__).resolve().parent
+    lib = tmp_path / "libmalloc_count.so"
+    subprocess.run(["gcc", "-O2", "-shared", "-fPIC", str(here / "malloc_count.c"), "-o", str(lib)], check=True)
+    cfg = "-" if config == "-" else str(TEMPLATE.parent / "configs" / config)
+    r = subprocess.run([sys.executable, "-c", COUNTED_RUN, robot, experiment, cfg], capture_output=True, text=True,
+                       timeout=600, env={**__import__("os").environ, "LD_PRELOAD": str(lib)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    seen, allocations, steps, changes = map(int, r.stdout.split())
+    assert seen >= 1 and steps > 1000
+    assert changes == {"-": 0, "delta_path_stream.toml": 19, "ur5_path_swap.toml": 1}[config]
+    assert allocations == 0
+
+
 def test_missing_engine_library_is_named(tmp_path, monkeypatch):
     need("delta")
     from pfcgen.runtime import library
