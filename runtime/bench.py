@@ -481,6 +481,28 @@ def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=
     return out
 
 
+def sweep_run_split(runs: int = 10, study_file=None) -> dict:
+    """Where a sweep run's time goes, per engine: median setup (Simulation(...)) and run() of
+    `runs` runs spread over the shipped Monte Carlo study, one after the other in this process."""
+    from .simulate import Simulation
+    from .sweep import SHIPPED_MONTE_CARLO, load_study, metrics_of
+
+    study = load_study(study_file or SHIPPED_MONTE_CARLO)
+    picked = study.runs[::max(1, len(study.runs) // runs)][:runs]
+    out = {"runs": len(picked), "load_avg": [round(x, 2) for x in os.getloadavg()]}
+    for engine in ("c", "python"):
+        setup, run = [], []
+        for r in picked:
+            t0 = time.perf_counter()
+            sim = Simulation(r.cfg, study.experiment, progress=False, engine=engine)
+            t1 = time.perf_counter()
+            metrics_of(sim.run(), study.metrics)
+            setup.append(t1 - t0)
+            run.append(time.perf_counter() - t1)
+        out[engine] = {"setup_s": round(float(np.median(setup)), 4), "run_s": round(float(np.median(run)), 4)}
+    return out
+
+
 def sweep_line(sw: dict) -> str:
     """The table's line of sweep.throughput (pfcgen bench --sweep)."""
     engine = f", engine {sw['engine']}" if "engine" in sw else ""

@@ -205,3 +205,10 @@ def test_sweep_throughput_rows_name_the_engine(monkeypatch):
     line = benchmod.sweep_line(fake)
     assert line == ("sweep throughput (20 runs of study_free_space_monte_carlo.toml, engine c): "
                     "1.50 runs/s with 1 worker, 2.50 runs/s with 2 workers")
+
+
+def test_sweep_run_split_times_setup_and_run_per_engine():
+    r = benchmod.sweep_run_split(runs=2)
+    assert r["runs"] == 2 and len(r["load_avg"]) == 3
+    for engine in ("c", "python"):
+        assert 0 < r[engine]["setup_s"] < r[engine]["run_s"] + 10, r
