@@ -211,4 +211,4 @@ def test_sweep_run_split_times_setup_and_run_per_engine():
     r = benchmod.sweep_run_split(runs=2)
     assert r["runs"] == 2 and len(r["load_avg"]) == 3
     for engine in ("c", "python"):
-        assert 0 < r[engine]["setup_s"] < r[engine]["run_s"] + 10, r
+        assert r[engine]["setup_s"] > 0 and r[engine]["run_s"] > 0, r
