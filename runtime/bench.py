@@ -447,6 +447,86 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
             **plant_native}
 
 
+# -- the C engine: a whole run in one call into C (runtime/c_engine.py) ------------------------------
+
+def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=None) -> dict:
+    """Real-time factor of Simulation.run with the Python loop and with the C engine, per experiment:
+    `repeats` runs of each, interleaved (a burst of load hits both); wall time of run() alone (the
+    setup excluded, as in simulation()); the largest difference of the two logs."""
+    from .simulate import Simulation
+
+    out = {}
+    for key, (experiment, _, _) in (experiments or modes(robot)).items():
+        walls = {"python": [], "c": []}
+        logs = {}
+        for _ in range(repeats):
+            for engine in ("python", "c"):
+                sim = Simulation({}, experiment, progress=False, robot=robot, engine=engine)
+                t0 = time.perf_counter()
+                logs[engine] = sim.run()
+                walls[engine].append(time.perf_counter() - t0)
+        simulated = len(logs["c"]["t"]) * sim.Ts
+        r = {"simulated_s": simulated, "runs": repeats}
+        for engine, w in walls.items():
+            w = np.array(w)
+            r[engine] = {"realtime_factor": round(simulated / float(w.min()), 2),
+                         "realtime_factor_median": round(simulated / float(np.median(w)), 2),
+                         "wall_s": {"min": round(float(w.min()), 4), "median": round(float(np.median(w)), 4),
+                                    "p99": round(float(np.percentile(w, 99, method="higher")), 4)}}
+        r["speedup"] = round(r["c"]["realtime_factor"] / r["python"]["realtime_factor"], 2)
+        r["max_abs_log_diff"] = max(float(np.max(np.abs(np.asarray(logs["python"][k], float) -
+                                                        np.asarray(logs["c"][k], float))))
+                                    for k in ("q", "dq", "tau", "f_meas", "f_contact", "eta1", "xi1", "xi3"))
+        out[key] = r
+    return out
+
+
+def sweep_run_split(runs: int = 10, study_file=None) -> dict:
+    """Where a sweep run's time goes, per engine: median setup (Simulation(...)) and run() of
+    `runs` runs spread over the shipped Monte Carlo study, one after the other in this process."""
+    from .simulate import Simulation
+    from .sweep import SHIPPED_MONTE_CARLO, load_study, metrics_of
+
+    study = load_study(study_file or SHIPPED_MONTE_CARLO)
+    picked = study.runs[::max(1, len(study.runs) // runs)][:runs]
+    out = {"runs": len(picked), "load_avg": [round(x, 2) for x in os.getloadavg()]}
+    for engine in ("c", "python"):
+        setup, run = [], []
+        for r in picked:
+            t0 = time.perf_counter()
+            sim = Simulation(r.cfg, study.experiment, progress=False, engine=engine)
+            t1 = time.perf_counter()
+            metrics_of(sim.run(), study.metrics)
+            setup.append(t1 - t0)
+            run.append(time.perf_counter() - t1)
+        out[engine] = {"setup_s": round(float(np.median(setup)), 4), "run_s": round(float(np.median(run)), 4)}
+    return out
+
+
+def sweep_line(sw: dict) -> str:
+    """The table's line of sweep.throughput (pfcgen bench --sweep)."""
+    engine = f", engine {sw['engine']}" if "engine" in sw else ""
+    return (f"sweep throughput ({sw['runs']} runs of {FsPath(sw['study']).name}{engine}): " +
+            ", ".join(f"{sw['runs_per_s'][n]:.2f} runs/s with {n} worker{'s' if n != '1' else ''}"
+                      for n in sw["runs_per_s"]))
+
+
+def engine_rows(result: dict) -> list[str]:
+    """The table's lines of engine_comparison (one robot)."""
+    e = result.get("engine")
+    if not e:
+        return []
+    lines = [f"{'whole run (real-time factor, best / median)':44s} {'free_space':>18s} {'compliance':>18s}"]
+    for engine, label in (("python", "Python loop (engine python)"), ("c", "C engine (engine c, one call)")):
+        cells = [f"{e[k][engine]['realtime_factor']:.1f} / {e[k][engine]['realtime_factor_median']:.1f}x"
+                 for k in MODES]
+        lines.append(f"{'  ' + label:44s} {cells[0]:>18s} {cells[1]:>18s}")
+    lines.append(f"{'  C engine / Python loop':44s} {e['free_space']['speedup']:>17.1f}x {e['compliance']['speedup']:>17.1f}x")
+    lines.append(f"{'  max |log difference|':44s} {e['free_space']['max_abs_log_diff']:>18.1e} "
+                 f"{e['compliance']['max_abs_log_diff']:>18.1e}")
+    return lines
+
+
 # -- build ---------------------------------------------------------------------------------------
 
 def build_time(work: FsPath, robot: str = "delta") -> dict:
@@ -594,6 +674,10 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
         if "rot_error" in Layout("diag", robot).entries:
             r["state"]["rot_error"] = float(nat["outputs"][2][Layout("diag", robot).index("rot_error")])
         result[key] = r
+    log("whole runs: Python loop and C engine ...")
+    result["engine"] = engine_comparison(robot, count["sim_repeats"])
+    for key, e in result["engine"].items():
+        result[key]["engine_realtime_factor"] = {k: e[k]["realtime_factor"] for k in ("python", "c")}
     levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
     if not quick:
         for opt in OPT_LEVELS:
@@ -702,10 +786,9 @@ def table(result: dict) -> str:
     if len(robots) > 1:
         lines += ["", *side_by_side(robots)]
     if "sweep" in result:  # pfcgen bench --sweep
-        sw = result["sweep"]
-        lines += ["", f"sweep throughput ({sw['runs']} runs of {FsPath(sw['study']).name}): " +
-                  ", ".join(f"{sw['runs_per_s'][n]:.2f} runs/s with {n} worker{'s' if n != '1' else ''}"
-                            for n in sw["runs_per_s"])]
+        lines += ["", sweep_line(result["sweep"])]
+        if "sweep_python" in result:
+            lines.append(sweep_line(result["sweep_python"]))
     if load_line(result):
         lines += ["", load_line(result)]
     return "\n".join(lines)
@@ -757,6 +840,7 @@ def robot_table(result: dict) -> list[str]:
                 for key in MODES),
               f"clean generate + build: {result['build_s']:.2f} s (generate {result['generate_s']:.2f} s, "
               f"compile {result['compile_s']:.2f} s)   target <= {BUILD_TARGET_S[fam]:g} s"]
+    lines += ["", *engine_rows(result)] if result.get("engine") else []
     lines += ["", f"{'flags':14s} {'compile s':>9s} {'native free_space':>22s} {'native compliance':>22s} "
               f"{'instr fs':>9s} {'instr cp':>9s}"]
     for opt, e in result["opt_levels"].items():
@@ -807,6 +891,9 @@ def side_by_side(robots: dict) -> list[str]:
     row("callgrind instructions / step", lambda R, r: r["callgrind_instructions"], ",.0f")
     row("SX operations", lambda R, r: r["sx_ops"], ",d")
     row("simulation real-time factor (x)", lambda R, r: r["sim_realtime_factor"], ".1f")
+    for engine in ("python", "c"):  # engine_comparison: the whole run, each engine
+        row(f"  whole run, engine {engine} (x)",
+            lambda R, r, e=engine: r["engine_realtime_factor"][e] if "engine_realtime_factor" in r else None, ".1f")
     row("clean generate + build (s)", lambda R, r: R["build_s"], ".1f")
     missed = [f"{name}.{t['name']}" for name, R in robots.items() for t in R["targets"] if not t["met"]]
     lines.append("targets missed: " + (", ".join(missed) if missed else "none"))
@@ -826,7 +913,9 @@ def _cmd_bench(args):
         from .sweep import throughput
 
         print("bench: sweep throughput with 1 and 2 workers ...", file=sys.stderr, flush=True)
-        result["sweep"] = throughput(runs=20 if args.quick else 60)
+        result["sweep"] = throughput(runs=20 if args.quick else 60)  # the C engine, the sweeps' default
+        print("bench: the same with the Python loop ...", file=sys.stderr, flush=True)
+        result["sweep_python"] = throughput(runs=20 if args.quick else 60, engine="python")
     if args.json:
         print(json.dumps(result, indent=1, default=_json_default))
     else:

@@ -162,3 +162,10 @@ def test_integrator_key_checked():
     with pytest.raises(PfcgenError, match=r"robot 'arm' has no plant_step_fast.*use \"rk4\""):
         plant_role({"integrator": "fast"}, NoFast())
     assert plant_role({}, NoFast()) == "plant_step"
+
+
+def test_c_engine_refuses_the_fast_plant():
+    """The C engine's loop core binds plant_step: the fast plant is the Python loop's (a clear error,
+    not a silent plant_step)."""
+    with pytest.raises(PfcgenError, match=r'engine = "c": the loop core binds plant_step, not plant_step_fast'):
+        Simulation({"plant": {"integrator": "fast"}, "simulation": {"engine": "c"}}, "free-space", progress=False)
