@@ -452,19 +452,24 @@ def simulation(experiment: str, repeats: int, plant_exe: FsPath | None = None, w
 def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=None) -> dict:
     """Real-time factor of Simulation.run with the Python loop and with the C engine, per experiment:
     `repeats` runs of each, interleaved (a burst of load hits both); wall time of run() alone (the
-    setup excluded, as in simulation()); the largest difference of the two logs."""
+    setup excluded, as in simulation()); the largest difference of the two logs. For a robot with
+    plant_step_fast also "c_fast": the C engine on the fast plant ([plant] integrator = "fast"), with
+    the largest deviation of its q and tool position from the RK4 plant's run."""
     from .simulate import Simulation
 
+    variants = {"python": ("python", {}), "c": ("c", {})}
+    if "plant_step_fast" in meta(robot)["functions"]:
+        variants["c_fast"] = ("c", {"plant": {"integrator": "fast"}})
     out = {}
     for key, (experiment, _, _) in (experiments or modes(robot)).items():
-        walls = {"python": [], "c": []}
+        walls = {v: [] for v in variants}
         logs = {}
         for _ in range(repeats):
-            for engine in ("python", "c"):
-                sim = Simulation({}, experiment, progress=False, robot=robot, engine=engine)
+            for v, (engine, cfg) in variants.items():
+                sim = Simulation(cfg, experiment, progress=False, robot=robot, engine=engine)
                 t0 = time.perf_counter()
-                logs[engine] = sim.run()
-                walls[engine].append(time.perf_counter() - t0)
+                logs[v] = sim.run()
+                walls[v].append(time.perf_counter() - t0)
         simulated = len(logs["c"]["t"]) * sim.Ts
         r = {"simulated_s": simulated, "runs": repeats}
         for engine, w in walls.items():
@@ -477,6 +482,8 @@ def engine_comparison(robot: str = "delta", repeats: int = REPEATS, experiments=
         r["max_abs_log_diff"] = max(float(np.max(np.abs(np.asarray(logs["python"][k], float) -
                                                         np.asarray(logs["c"][k], float))))
                                     for k in ("q", "dq", "tau", "f_meas", "f_contact", "eta1", "xi1", "xi3"))
+        if "c_fast" in logs:
+            r["fast_vs_rk4_max_abs_q"] = float(np.max(np.abs(logs["c_fast"]["q"] - logs["c"]["q"])))
         out[key] = r
     return out
 
@@ -517,13 +524,19 @@ def engine_rows(result: dict) -> list[str]:
     if not e:
         return []
     lines = [f"{'whole run (real-time factor, best / median)':44s} {'free_space':>18s} {'compliance':>18s}"]
-    for engine, label in (("python", "Python loop (engine python)"), ("c", "C engine (engine c, one call)")):
+    for engine, label in (("python", "Python loop (engine python)"), ("c", "C engine (engine c, one call)"),
+                          ("c_fast", "C engine, fast plant (integrator fast)")):
+        if engine not in e["free_space"]:
+            continue
         cells = [f"{e[k][engine]['realtime_factor']:.1f} / {e[k][engine]['realtime_factor_median']:.1f}x"
                  for k in MODES]
         lines.append(f"{'  ' + label:44s} {cells[0]:>18s} {cells[1]:>18s}")
     lines.append(f"{'  C engine / Python loop':44s} {e['free_space']['speedup']:>17.1f}x {e['compliance']['speedup']:>17.1f}x")
     lines.append(f"{'  max |log difference|':44s} {e['free_space']['max_abs_log_diff']:>18.1e} "
                  f"{e['compliance']['max_abs_log_diff']:>18.1e}")
+    if "fast_vs_rk4_max_abs_q" in e["free_space"]:
+        lines.append(f"{'  fast plant: max |q - q of RK4| (m)':44s} {e['free_space']['fast_vs_rk4_max_abs_q']:>18.1e} "
+                     f"{e['compliance']['fast_vs_rk4_max_abs_q']:>18.1e}")
     return lines
 
 
@@ -677,7 +690,7 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
     log("whole runs: Python loop and C engine ...")
     result["engine"] = engine_comparison(robot, count["sim_repeats"])
     for key, e in result["engine"].items():
-        result[key]["engine_realtime_factor"] = {k: e[k]["realtime_factor"] for k in ("python", "c")}
+        result[key]["engine_realtime_factor"] = {k: e[k]["realtime_factor"] for k in ("python", "c", "c_fast") if k in e}
     levels, opt_exes = {"-O2": compile_s}, {"-O2": exe}
     if not quick:
         for opt in OPT_LEVELS:
@@ -891,7 +904,7 @@ def side_by_side(robots: dict) -> list[str]:
     row("callgrind instructions / step", lambda R, r: r["callgrind_instructions"], ",.0f")
     row("SX operations", lambda R, r: r["sx_ops"], ",d")
     row("simulation real-time factor (x)", lambda R, r: r["sim_realtime_factor"], ".1f")
-    for engine in ("python", "c"):  # engine_comparison: the whole run, each engine
+    for engine in ("python", "c", "c_fast"):  # engine_comparison: the whole run, each engine
         row(f"  whole run, engine {engine} (x)",
             lambda R, r, e=engine: r["engine_realtime_factor"][e] if "engine_realtime_factor" in r else None, ".1f")
     row("clean generate + build (s)", lambda R, r: R["build_s"], ".1f")

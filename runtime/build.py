@@ -48,15 +48,24 @@ ENGINE_SOURCES = ("pfc_loop.c", "pfc_loop_path.c", "pfc_path.c", "pfc_engine.c")
 # core, its path changes, the path table functions and the whole-run driver
 
 
-def engine_library(robot: str):
-    """The C engine's library of a generated robot (next to its libpfcgen_<robot>.so)."""
-    return generated_dir() / robot / f"libpfcloop_{robot}.so"
+# the plants the C engine is built for, and its library's suffix for each ([plant] integrator)
+ENGINE_PLANTS = {"plant_step": "", "plant_step_fast": "_fast"}
+
+
+def engine_library(robot: str, plant: str = "plant_step"):
+    """The C engine's library of a generated robot for one plant function (next to its
+    libpfcgen_<robot>.so): libpfcloop_<robot>.so for plant_step, libpfcloop_<robot>_fast.so for
+    plant_step_fast."""
+    return generated_dir() / robot / f"libpfcloop_{robot}{ENGINE_PLANTS[plant]}.so"
 
 
 def build_engine(robot: str = "delta", cc: str | None = None, verbose=True) -> float:
     """Compile the loop core pfc_loop.c and pfc_engine.c for `robot` into libpfcloop_<robot>.so, linked
-    against the robot's libpfcgen_<robot>.so (found next to it at load time); return seconds taken."""
+    against the robot's libpfcgen_<robot>.so (found next to it at load time), and, where the robot
+    has plant_step_fast, once more with it as the loop's plant (libpfcloop_<robot>_fast.so); return
+    seconds taken."""
     from .embed import TEMPLATE, loop_sizes_source
+    from .library import meta
 
     src, lib = robot_sources(robot)
     if not lib.exists():
@@ -65,10 +74,12 @@ def build_engine(robot: str = "delta", cc: str | None = None, verbose=True) -> f
     (folder / "pfc_loop_sizes.h").write_text(loop_sizes_source(robot))
     cc = cc or os.environ.get("CC", "gcc")
     # -Bsymbolic: the loop core's own calls stay inside this library when several robots' are loaded
-    cmd = [cc, *CFLAGS, "-Wextra", "-shared", f"-I{folder}", f"-I{TEMPLATE}", *(str(TEMPLATE / f) for f in ENGINE_SOURCES),
-           f"-L{folder}", f"-l:{lib.name}", "-Wl,-rpath,$ORIGIN", "-Wl,-Bsymbolic", "-o", str(engine_library(robot)), "-lm"]
-    if verbose:
-        print(shlex.join(cmd), flush=True)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    for plant in (p for p in ENGINE_PLANTS if p in meta(robot)["functions"]):
+        cmd = [cc, *CFLAGS, "-Wextra", "-shared", f"-I{folder}", f"-I{TEMPLATE}", f"-DPFC_LOOP_PLANT_FN={plant}",
+               *(str(TEMPLATE / f) for f in ENGINE_SOURCES), f"-L{folder}", f"-l:{lib.name}", "-Wl,-rpath,$ORIGIN",
+               "-Wl,-Bsymbolic", "-o", str(engine_library(robot, plant)), "-lm"]
+        if verbose:
+            print(shlex.join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
     return time.perf_counter() - t0

@@ -97,16 +97,25 @@ def check_engine(engine) -> str:
     return engine
 
 
-def engine_library_path(lib: RobotLibrary):
-    return lib.folder / f"libpfcloop_{lib.name}.so"
+def plant_of(sim) -> str:
+    """The plant function a simulation steps (plant_step unless [plant] integrator = "fast")."""
+    plant = getattr(sim, "plant", None)
+    return plant.name if plant is not None else "plant_step"
+
+
+def engine_library_path(lib: RobotLibrary, plant: str = "plant_step"):
+    from .build import ENGINE_PLANTS
+
+    return lib.folder / f"libpfcloop_{lib.name}{ENGINE_PLANTS[plant]}.so"
 
 
 _CACHE: dict = {}
 
 
-def engine_library(lib: RobotLibrary) -> ctypes.CDLL:
-    """The robot's libpfcloop_<robot>.so, checked against its meta (sizes) and library (age)."""
-    path = engine_library_path(lib)
+def engine_library(lib: RobotLibrary, plant: str = "plant_step") -> ctypes.CDLL:
+    """The robot's libpfcloop_<robot>.so (libpfcloop_<robot>_fast.so for plant_step_fast), checked
+    against its meta (sizes) and library (age)."""
+    path = engine_library_path(lib, plant)
     key = str(path)
     if key in _CACHE:
         return _CACHE[key]
@@ -141,10 +150,6 @@ def check_supported(sim) -> None:
     if getattr(sim, "engine", "generated") == "mujoco":
         raise PfcgenError("[simulation] engine = \"c\" runs the generated plant: [plant] engine = \"mujoco\" is "
                           "simulated in Python only (use [simulation] engine = \"python\")")
-    if getattr(sim, "plant", None) is not None and sim.plant.name != "plant_step":
-        raise PfcgenError(f"[simulation] engine = \"c\": the loop core binds plant_step, not {sim.plant.name} "
-                          "([plant] integrator = \"fast\" runs in the Python loop: use [simulation] engine = "
-                          "\"python\")")
     if sim.ctrl.frame != "parallel-transport":
         raise PfcgenError(f"[simulation] engine = \"c\": the loop core calls pfc_step (parallel transport), not "
                           f"[control] frame = {sim.ctrl.frame!r} (use [simulation] engine = \"python\")")
@@ -275,7 +280,7 @@ def run_into(sim, log: dict, q0, dq0, noise, n: int, p_plant, p_contact, state_f
 
     ctrl = sim.ctrl
     lib = ctrl.lib
-    so = engine_library(lib)
+    so = engine_library(lib, plant_of(sim))
     Ts = float(sim.Ts)
     keep = []  # every buffer C reads, alive until the call returns
 

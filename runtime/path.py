@@ -516,12 +516,30 @@ class Path:
     def arc_length_at(self, theta) -> np.ndarray:
         """Arc length from theta_0 to theta (composite Gauss-Legendre inside the segment)."""
         s, th = self.segment_of(theta)
-        xg, wg = np.polynomial.legendre.leggauss(12)
+        xg, wg = _gauss(12)
         a = self.knots[s]
         half = (np.asarray(th) - a) / 2
         pts = (a + half)[..., None] + half[..., None] * xg
         speed = np.linalg.norm(self.evaluate(pts, 1), axis=-1)
         return self.arclen[s] + half * np.sum(speed * wg, axis=-1)
+
+    def theta_at_arc_length(self, eta, samples: int = 4001) -> float:
+        """theta where the arc length reaches eta: linear interpolation of arc_length_at on `samples`
+        points evenly spread over [theta_0, theta_end] (np.interp on that table, the same number),
+        with the bracket found by bisection, so that only ~log2(samples) points are evaluated."""
+        th = np.linspace(self.theta_0, self.theta_end, samples)
+        lo, hi = 0, samples - 1  # arc_length_at(th[lo]) <= eta < arc_length_at(th[hi]) once bracketed
+        if not float(eta) > float(self.arc_length_at(th[lo])):
+            return float(th[0])
+        if not float(eta) < float(self.arc_length_at(th[hi])):
+            return float(th[-1])
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if float(self.arc_length_at(th[mid])) <= eta:
+                lo = mid
+            else:
+                hi = mid
+        return float(np.interp(eta, self.arc_length_at(th[lo:hi + 1]), th[lo:hi + 1]))
 
     # -- paths that change while they are followed ---------------------------------------------
     def extend(self, points, quaternions=None, theta_star=None) -> "Path":

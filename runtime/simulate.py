@@ -176,7 +176,7 @@ class Simulation:
         self.t_end_motion = float(self.reference.output("t_end")[0])
         if self.loop_engine == "c":
             c_engine.check_supported(self)
-            c_engine.engine_library(lib)  # missing or stale: LibraryMissing now, not at run()
+            c_engine.engine_library(lib, c_engine.plant_of(self))  # missing or stale: LibraryMissing now
 
     def contact_parameters(self) -> np.ndarray:
         lay = Layout("p_contact", self.robot.lib)
@@ -229,10 +229,8 @@ class Simulation:
     def initial_state(self):
         c = self.cfg
         eta_start = c["reference"]["start"]
-        # parameter of the reference start point: invert the arc length on the knot table
-        th = np.linspace(self.path.theta_0, self.path.theta_end, 4001)
-        s = self.path.arc_length_at(th)
-        theta0 = float(np.interp(eta_start, s, th))
+        # parameter of the reference start point: invert the arc length on a table of 4001 samples
+        theta0 = self.path.theta_at_arc_length(eta_start)
         offset = c["initial"].get("offset")
         if offset is None:  # with a workpiece: the ball starts seated in the (displaced) notch
             offset = c.get("workpiece", {}).get("displacement", [0.0, 0.0, 0.0])

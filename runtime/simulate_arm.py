@@ -155,7 +155,7 @@ class ArmSimulation:
         self.reference = self.tangential.fn
         if self.loop_engine == "c":
             c_engine.check_supported(self)
-            c_engine.engine_library(lib)  # missing or stale: LibraryMissing now, not at run()
+            c_engine.engine_library(lib, c_engine.plant_of(self))  # missing or stale: LibraryMissing now
 
     def _impedance_params(self) -> dict:
         imp = self.cfg.get("impedance", {})
@@ -220,8 +220,7 @@ class ArmSimulation:
 
     def initial_state(self):
         c = self.cfg
-        th = np.linspace(self.path.theta_0, self.path.theta_end, 4001)
-        theta0 = float(np.interp(c["reference"]["start"], self.path.arc_length_at(th), th))
+        theta0 = self.path.theta_at_arc_length(c["reference"]["start"])  # on a table of 4001 samples
         y0 = self.path.evaluate(theta0) + np.asarray(c["initial"].get("offset", [0.0, 0.0, 0.0]), dtype=float)
         R0 = self.path.orientation(theta0) @ Rotation.from_rotvec(c["initial"].get("rotation_offset", [0, 0, 0])).as_matrix()
         if self.cfg.get("workpiece") is not None and "offset" not in c["initial"]:

@@ -233,6 +233,8 @@ def test_engine_comparison_measures_both_engines_on_the_same_run():
     c = r["compliance"]
     assert c["simulated_s"] == pytest.approx(2.0) and c["runs"] == 1 and c["max_abs_log_diff"] == 0.0
     assert c["c"]["realtime_factor"] > 0 and c["python"]["realtime_factor"] > 0
+    # the DELTA has the fast plant: the C engine on it, within the 1 um of the RK4 plant
+    assert c["c_fast"]["realtime_factor"] > 0 and 0 < c["fast_vs_rk4_max_abs_q"] < 1e-6
     assert benchmod.engine_rows({"engine": {}}) == []
 
 

@@ -164,8 +164,22 @@ def test_integrator_key_checked():
     assert plant_role({}, NoFast()) == "plant_step"
 
 
-def test_c_engine_refuses_the_fast_plant():
-    """The C engine's loop core binds plant_step: the fast plant is the Python loop's (a clear error,
-    not a silent plant_step)."""
-    with pytest.raises(PfcgenError, match=r'engine = "c": the loop core binds plant_step, not plant_step_fast'):
-        Simulation({"plant": {"integrator": "fast"}, "simulation": {"engine": "c"}}, "free-space", progress=False)
+@pytest.mark.parametrize("experiment", ["free-space", "compliance"])
+@pytest.mark.parametrize("stiction", [False, True])
+def test_c_engine_runs_the_fast_plant_as_the_python_loop(experiment, stiction):
+    """[plant] integrator = "fast" with [simulation] engine = "c": the loop core built with
+    PFC_LOOP_PLANT = plant_step_fast (libpfcloop_delta_fast.so) gives the Python loop's log."""
+    from pfcgen.runtime import c_engine
+
+    cfg = {"plant": {"integrator": "fast", "stiction": stiction}}
+    py = Simulation(cfg, experiment, progress=False).run()
+    sim = Simulation({**cfg, "simulation": {"engine": "c"}}, experiment, progress=False)
+    assert c_engine.plant_of(sim) == "plant_step_fast"
+    assert c_engine.engine_library_path(sim.ctrl.lib, "plant_step_fast").name == "libpfcloop_delta_fast.so"
+    c = sim.run()
+    assert set(c) == set(py) and len(c["t"]) == len(py["t"]) > 1000
+    for k in ("q", "dq", "tau", "eta1", "xi1", "xi3", "f_meas", "f_contact"):
+        assert np.max(np.abs(np.asarray(c[k]) - np.asarray(py[k]))) <= 1e-12, k
+    # and it is the fast plant: not plant_step's trajectory bit for bit
+    rk4 = Simulation({"plant": {"stiction": stiction}, "simulation": {"engine": "c"}}, experiment, progress=False).run()
+    assert 0 < np.max(np.abs(rk4["q"] - c["q"])) < 1e-5

@@ -116,3 +116,17 @@ def test_table_layout(complex_path):
     s, a, j = 3, 1, 2
     assert t["path_coeffs"][15 * s + 5 * a + j] == complex_path.coeffs[s, a, j]
     assert len(complex_path.points) == len(COMPLEX_PATH)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_theta_at_arc_length_is_the_interpolated_table_bit_for_bit(closed):
+    """Path.theta_at_arc_length (the experiments' start parameter) equals np.interp on the whole
+    4001-sample table of arc_length_at, though it evaluates only the bisection's samples."""
+    from pfcgen.runtime.simulate import COMPLEX_PATH
+
+    p = Path.from_points(COMPLEX_PATH, closed=closed)
+    th = np.linspace(p.theta_0, p.theta_end, 4001)
+    s = p.arc_length_at(th)
+    etas = np.concatenate([np.random.default_rng(3).uniform(-0.01, s[-1] + 0.01, 500), s[:20], s[-3:], [0.0]])
+    for eta in etas:
+        assert p.theta_at_arc_length(eta) == float(np.interp(eta, s, th)), eta

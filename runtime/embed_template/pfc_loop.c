@@ -22,10 +22,14 @@ struct pfc_fun_info {
 
 #define FUN_INFO(F) \
   { #F, F, F##_n_in, F##_n_out, F##_name_in, F##_name_out, F##_sparsity_in, F##_sparsity_out, F##_work }
-/* The plant's binding is this entry and the plant_* buffers of struct pfc_loop (pfc_loop.h): another
- * plant function with plant_step's inputs and outputs goes in there. */
+/* The plant role's function is PFC_LOOP_PLANT_FN (pfc_loop.h: plant_step, or plant_step_fast, which
+ * has the same inputs and outputs); its role name stays "plant_step" for the run data's scoping. */
+#define FUN_INFO_AS_(ROLE, F) \
+  { ROLE, F, F##_n_in, F##_n_out, F##_name_in, F##_name_out, F##_sparsity_in, F##_sparsity_out, F##_work }
+#define FUN_INFO_AS(ROLE, F) FUN_INFO_AS_(ROLE, F) /* F macro-expanded first: the robot's symbol */
 static const struct pfc_fun_info FUNS[PFC_LOOP_N_FUN] = {FUN_INFO(pfc_init), FUN_INFO(pfc_reference),
-                                                         FUN_INFO(pfc_step), FUN_INFO(plant_step)};
+                                                         FUN_INFO(pfc_step),
+                                                         FUN_INFO_AS("plant_step", PFC_LOOP_PLANT_FN)};
 
 /* The signals the loop owns, with the sizes it relies on; every other one is sized by its function. */
 struct pfc_own {

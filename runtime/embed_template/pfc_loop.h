@@ -45,6 +45,15 @@ struct pfc_run {
   long steps;                                  /* rows of f_noise */
 };
 
+/* The plant the loop steps: plant_step (RK4, 10 sub-steps), or -DPFC_LOOP_PLANT_FN=plant_step_fast for
+ * a robot that has the fast plant ([plant] integrator = "fast"; the C engine's libpfcloop_<robot>_fast.so). */
+#ifndef PFC_LOOP_PLANT_FN
+#define PFC_LOOP_PLANT_FN plant_step
+#endif
+#define PFC_LOOP_CAT_(a, b) a##b
+#define PFC_LOOP_CAT(a, b) PFC_LOOP_CAT_(a, b)
+#define PFC_LOOP_PLANT_SZ(what) PFC_LOOP_CAT(PFC_LOOP_PLANT_FN, what) /* e.g. delta_plant_step_SZ_ARG */
+
 /* CasADi allows a size of 0; C99 does not allow an array of length 0. */
 #define PFC_BUF(n) ((n) > 0 ? (n) : 1)
 
@@ -97,10 +106,10 @@ struct pfc_loop {
   double *step_res[PFC_BUF(pfc_step_SZ_RES)], *step_carry[PFC_BUF(pfc_step_SZ_RES)];
   casadi_int step_carry_size[PFC_BUF(pfc_step_SZ_RES)], step_iw[PFC_BUF(pfc_step_SZ_IW)];
   double step_w[PFC_BUF(pfc_step_SZ_W)];
-  const double *plant_arg[PFC_BUF(plant_step_SZ_ARG)];
-  double *plant_res[PFC_BUF(plant_step_SZ_RES)], *plant_carry[PFC_BUF(plant_step_SZ_RES)];
-  casadi_int plant_carry_size[PFC_BUF(plant_step_SZ_RES)], plant_iw[PFC_BUF(plant_step_SZ_IW)];
-  double plant_w[PFC_BUF(plant_step_SZ_W)];
+  const double *plant_arg[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_ARG))];
+  double *plant_res[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_RES))], *plant_carry[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_RES))];
+  casadi_int plant_carry_size[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_RES))], plant_iw[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_IW))];
+  double plant_w[PFC_BUF(PFC_LOOP_PLANT_SZ(_SZ_W))];
 };
 
 /* Error codes of pfc_loop_init / pfc_loop_step (0 is success). */
