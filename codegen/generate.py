@@ -28,7 +28,10 @@ from .orientation_path import N_COEF_R, lookup_quat, omega_sigma, quat_table_sym
 from .spline_path import N_COEF, lookup_segment, sigma_derivatives, table_symbols
 from .feedback_law import feedback_law
 
-CODEGEN_OPTIONS = {"with_header": True, "casadi_int": CASADI_INT, "casadi_real": "double"}
+# static_aux: CasADi's helpers (casadi_sq, casadi_fabs, casadi_fmax, casadi_copy, ...) as static
+# functions: extern ones in a -fPIC library are interposable, so gcc called them instead of inlining
+# (issue 11: about 1,050 of the DELTA step's 9,641 instructions; the same numbers bit for bit)
+CODEGEN_OPTIONS = {"with_header": True, "static_aux": True, "casadi_int": CASADI_INT, "casadi_real": "double"}
 GENERIC_ROLES = ("pfc_", "plant_", "path_")  # roles robot-independent C calls through pfcgen.h
 
 
