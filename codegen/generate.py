@@ -365,42 +365,85 @@ def silence_unused_parameters(src: str) -> str:
 _SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){"
 
 
+def _static_symbol(src: str, name: str, before: int | None = None) -> str:
+    """The C symbol (casadi_fN) of CasADi's nested function `name`: the last definition before
+    `before` (every exported function carries its own copies of the functions it calls)."""
+    hits = [m for m in re.finditer(r"^/\* %s:\(.*\n(?:.*\n)?static int (casadi_f\d+)\(" % re.escape(name), src, re.M)
+            if before is None or m.start() < before]
+    if not hits:
+        raise RuntimeError(f"guard_steps: CasADi's C has no function {name}")
+    return hits[-1].group(1)
+
+
+def _abs_sum_lines(arrays) -> list[str]:
+    """C lines: 1 where the sum of |entries| of the arrays (name, size; a NULL array counts as
+    zeros) is within +-BIG. A sum of non-negative doubles is at least each term, and NaN or Inf
+    makes it NaN or Inf, so one comparison tests every entry; two partial sums, written out."""
+    lines = ["  casadi_real s0 = 0., s1 = 0.;", "  const casadi_real* v;"]
+    for name, n in arrays:
+        lines.append(f"  if ((v = {name})) {{")
+        lines += [f"    s0 += fabs(v[{j}]); s1 += fabs(v[{j + 1}]);" for j in range(0, n - 1, 2)]
+        if n % 2:
+            lines.append(f"    s0 += fabs(v[{n - 1}]);")
+        lines.append("  }")
+    return lines + [f"  return s0 + s1 <= {step.BIG!r};"]
+
+
 def guard_steps(src: str, spec: RobotSpec, functions) -> str:
     """The entry points pfc_step and pfc_step_frenet with a small C guard in front of CasADi's
     code: where every measured, carried and parameter input is finite and within +-BIG (one
-    sum of magnitudes), the common branch (pfc_step_as_is) is called directly, without the outer
-    MX level that tests and branches (its argument copies cost about 600 instructions); else the
-    whole generated step runs, tests again and sanitises. The guard only chooses between two
-    paths that give the same numbers, so its summation order does not matter. The branch uses
-    the entry point's argument, result and work arrays, which are sized for it (it is nested in
-    the entry point)."""
+    sum of magnitudes), the common branch without the output's per-entry replacement
+    (pfc_step_raw) is called directly, without the outer MX level that tests and branches (its
+    argument copies cost about 600 instructions); then one sum of magnitudes over the outputs,
+    and only where it is not within +-BIG the per-entry replacement (pfc_output_clean, on
+    copies, with the carried state x as it came in: x_next may be x itself). Where an input is
+    not finite, the whole generated step runs, tests again and sanitises. Each test only chooses
+    between two paths that give the same numbers, so its summation order does not matter. The
+    branches use the entry point's argument, result and work arrays, which are sized for them
+    (they are nested in the entry point)."""
     for f in functions:
         r = role(spec, f)
         if r not in ("pfc_step", "pfc_step_frenet"):
             continue
         tag = r[len("pfc_step"):]
-        common = re.search(r"^/\* pfc_step_as_is%s:\(.*\n(?:.*\n)?static int (casadi_f\d+)\(" % tag, src, re.M)
         sym = f.name()
         entry = re.search(r"^CASADI_SYMBOL_EXPORT int " + re.escape(sym + _SIGNATURE)
                           + r"\n  return (casadi_f\d+)\(arg, res, iw, w, mem\);\n\}\n", src, re.M)
-        if common is None or entry is None:
+        if entry is None:
             raise RuntimeError(f"guard_steps: CasADi's C for {sym} is not laid out as expected")
-        sizes = ", ".join(str(f.nnz_in(i)) for i in range(7))  # q, dq, f_meas, x, ref, p_ctrl, p_robot
+        common = _static_symbol(src, "pfc_step_raw" + tag)
+        clean = _static_symbol(src, "pfc_output_clean", entry.start())
+        n_x, n_diag = f.nnz_in(3), f.nnz_out(2)
+        assert f.name_in(3) == "x" and f.name_out(1) == "x_next" and f.nnz_out(1) == n_x
+        # q, dq, f_meas, x, ref, p_ctrl, p_robot: their sizes are known here, so the sums are
+        # written out (about 3.5 instructions per entry on x86-64 against 7 for a loop)
+        ins = [(f"arg[{i}]", f.nnz_in(i)) for i in range(7)]
         guard = "\n".join([
             f"/* {sym}: the common branch without the outer MX level where every input is finite (pfcgen) */",
             f"static int {sym}_inputs_finite(const casadi_real** arg) {{",
-            f"  static const casadi_int n[7] = {{{sizes}}};",
-            "  casadi_real s = 0.;",
-            "  casadi_int i, j;",
-            "  for (i = 0; i < 7; ++i)",
-            "    if (arg[i])",
-            "      for (j = 0; j < n[i]; ++j) s += fabs(arg[i][j]);",
-            f"  return s <= {step.BIG!r};",
+            *_abs_sum_lines(ins),
+            "}",
+            "",
+            f"static int {sym}_outputs_finite(casadi_real** res) {{",
+            *_abs_sum_lines([("res[1]", n_x), ("res[2]", n_diag)]),
             "}",
             "",
             f"CASADI_SYMBOL_EXPORT int {sym}{_SIGNATURE}",
-            f"  if ({sym}_inputs_finite(arg)) return {common.group(1)}(arg, res, iw, w, mem);",
-            f"  return {entry.group(1)}(arg, res, iw, w, mem);",
+            f"  casadi_real x0[{n_x}], x_raw[{n_x}], diag_raw[{n_diag}];",
+            "  const casadi_real* a[3];",
+            "  casadi_real* r[2];",
+            "  casadi_int j;",
+            f"  if (!{sym}_inputs_finite(arg)) return {entry.group(1)}(arg, res, iw, w, mem);",
+            f"  if (arg[3]) for (j = 0; j < {n_x}; ++j) x0[j] = arg[3][j];  /* x_next may be x */",
+            f"  else for (j = 0; j < {n_x}; ++j) x0[j] = 0.;",
+            f"  if ({common}(arg, res, iw, w, mem)) return 1;",
+            f"  if ({sym}_outputs_finite(res)) return 0;",
+            "  /* rare: some output entry is not finite; replace it (pfc_output_clean) */",
+            f"  for (j = 0; j < {n_x}; ++j) x_raw[j] = res[1] ? res[1][j] : 0.;",
+            f"  for (j = 0; j < {n_diag}; ++j) diag_raw[j] = res[2] ? res[2][j] : 0.;",
+            "  a[0] = x_raw; a[1] = diag_raw; a[2] = x0;",
+            "  r[0] = res[1]; r[1] = res[2];",
+            f"  return {clean}(a, r, iw, w, 0);",
             "}",
             ""])
         src = src[:entry.start()] + guard + src[entry.end():]

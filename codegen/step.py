@@ -274,7 +274,7 @@ def law_function(model: Model, frenet: bool = False):
         zr_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
                              ca.if_else(hold, z_r_prev, rr["z"]))
         x_next = ca.vertcat(x_next, zr_next, ca.if_else(fault, w_r, wr_next), ca.if_else(fault, dw_r, dwr_next))
-    x_next = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
+    # x_next and diag leave unreplaced: output_clean_function replaces their non-finite entries
 
     status = (flags_in + _bit(ca.logic_not(fk_ok), "FK_NO_SOLUTION") + _bit(singular, "SINGULAR")
               + _bit(outside, "OUTSIDE_NEIGHBOURHOOD") + _bit(not_conv, "NEWTON_NOT_CONVERGED")
@@ -291,7 +291,6 @@ def law_function(model: Model, frenet: bool = False):
         diag.update({"zeta": law["zeta"], "dzeta": law["Jhat_dq"][mt:], "zeta_p": rr["zeta_p"], "f_proj_r": tau_r,
                      "v_r": rr["v_r"], "rot_error": law["rot_error"]})
     diag_vec = ca.vertcat(*[diag[n] for n in DIAG.names()])
-    diag_vec = ca.vertcat(*[ca.if_else(ca.fabs(diag_vec[i]) <= BIG, diag_vec[i], 0.0) for i in range(DIAG.size)])
     assert diag_vec.numel() == DIAG.size
     # e_perp and v were symbols for the differentiation; now they take their values
     syms, vals = ca.vertcat(e_perp_sym, v_sym), ca.vertcat(e_perp, v)
@@ -304,7 +303,22 @@ def law_function(model: Model, frenet: bool = False):
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
-                    ["tau", "x_next", "diag"])
+                    ["tau", "x_next_raw", "diag_raw"])
+
+
+def output_clean_function(model: Model):
+    """pfc_output_clean: the step's outputs made finite, entry by entry: a non-finite (or beyond
+    +-BIG) entry of x_next is replaced by the carried state's, of diag by 0 (tau is already
+    finite and saturated in pfc_law). The identity where every entry is finite, so the C guard
+    in front of the step (generate.guard_steps) calls it only when one sum of magnitudes over
+    the outputs says some entry is not."""
+    L = layouts_of(model)
+    STATE, DIAG = L.state, L.diag
+    x_next, diag, x = ca.SX.sym("x_next_raw", STATE.size), ca.SX.sym("diag_raw", DIAG.size), ca.SX.sym("x", STATE.size)
+    x_clean = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
+    d_clean = ca.vertcat(*[ca.if_else(ca.fabs(diag[i]) <= BIG, diag[i], 0.0) for i in range(DIAG.size)])
+    return function("pfc_output_clean", [x_next, diag, x], [x_clean, d_clean], ["x_next_raw", "diag_raw", "x"],
+                    ["x_next", "diag"])
 
 
 def inputs_ok_function(model: Model):
@@ -414,6 +428,7 @@ class StepParts:
         self.newton_branches = _newton_branches(self.newton, self.arc, f"{model.name}_pfc_newton_switch{tag}")
         self.zoh = zoh_function(model)
         self.law = law_function(model, frenet)
+        self.clean = output_clean_function(model)
 
 
 def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
@@ -462,12 +477,17 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
     tables = (knots, arclen, coeffs, p_info, path_quat)
     outs = ["tau", "x_next", "diag"]
     tag = "_frenet" if frenet else ""
-    clean = function("pfc_step_as_is" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
-                                                              ca.MX(0.0)), names, outs)
+    # the common branch: the step on the inputs as they are (pfc_step_raw: without the output's
+    # per-entry replacement, which the C guard runs only where an output is not finite)
+    raw = ca.Function("pfc_step_raw" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
+                                                             ca.MX(0.0)), names, ["tau", "x_next_raw", "diag_raw"],
+                      {"cse": True, "never_inline": True})  # its own C function: the guard calls it
+    tau_r, x_next_r, diag_r = raw(*ins)
+    clean = function("pfc_step_as_is" + tag, ins, [tau_r, *parts.clean(x_next_r, diag_r, x)], names, outs)
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
-    dirty = function("pfc_step_sanitized" + tag, ins, step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables,
-                                                                  flags), names, outs)
+    tau_s, x_next_s, diag_s = step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables, flags)
+    dirty = function("pfc_step_sanitized" + tag, ins, [tau_s, *parts.clean(x_next_s, diag_s, xs)], names, outs)
     branch = switch(prefix + "pfc_step_switch" + tag, clean, dirty)
     ok = inputs_ok_function(model)(q, dq, f, x, ref, p_ctrl, p_robot)
     return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, branch(ok, *ins), names, outs)

@@ -146,6 +146,37 @@ def test_nonfinite_input_gives_the_safe_output(at_path, name, bad):
             np.testing.assert_array_equal(x_next[s.X.slice(e)], s.x[s.X.slice(e)])
 
 
+@pytest.mark.parametrize("case", ["gain", "impedance"])
+def test_finite_inputs_with_overflowing_outputs_give_the_vms_replaced_outputs(at_path, case):
+    """Finite inputs within +-1e150 whose step overflows (a gain of 1e150 on an integrator state
+    of 1e150; an impedance state of 1e150 in compliance mode, whose ZOH update of dw goes beyond
+    +-1e150 and is replaced by the carried dw): the C guard's rare branch
+    (pfc_output_clean after one sum over the outputs) gives the numbers of CasADi's VM, which
+    replaces entry by entry, finite, also with x_next written over x (the runtime's aliasing)."""
+    from pfcgen.runtime.bench import vm_function
+
+    s = at_path
+    x, p = s.x.copy(), s.p.copy()
+    if case == "gain":
+        x[s.X.slice("z")] = 1e150
+        p[s.P.slice("a_eta")] = 1e150
+    else:
+        x[s.X.slice("w")] = [1e150, 0.0, 0.0]
+        x[s.X.slice("dw")] = [0.25, 0.0, 0.0]
+        p[s.P.index("mode")] = 1.0
+    own = {"q": s.q, "dq": s.dq, "f_meas": s.f_meas, "x": x, "ref": s.ref, "p_ctrl": p, "p_robot": s.p_robot,
+           **s.table}
+    args = [own[n] for n in s.f.input_names]
+    vm = [np.asarray(o, dtype=float).ravel() for o in vm_function(s.robot.name).call(args)]
+    aliased = CFunction("pfc_step", s.lib)
+    aliased.alias("x_next", "x")
+    for f in (s.f, aliased):
+        out = f.evaluate(*args)
+        for a, b, name in zip(out, vm, ("tau", "x_next", "diag")):
+            assert np.all(np.isfinite(a)), name
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=0, err_msg=name)
+
+
 @pytest.mark.parametrize("entry", ["force", "torque"])
 def test_nonfinite_force_in_compliance_mode_holds_integrators_and_impedance(at_path, entry):
     """Compliance mode with non-zero integrator and impedance states: NaN in the measured force
