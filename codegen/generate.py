@@ -362,6 +362,21 @@ def silence_unused_parameters(src: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def inline_min_max(src: str) -> str:
+    """CasADi's casadi_fmax/casadi_fmin call C99 fmax/fmin, which gcc leaves to libm (about 20
+    calls a step); written as comparisons with the same results: the other argument where one
+    is NaN, else the larger (smaller), the first where both are equal (glibc's choice for +0
+    and -0, so the numbers stay the same bit for bit)."""
+    for name, op in (("fmax", ">="), ("fmin", "<=")):
+        body = re.compile(r"(static )?casadi_real casadi_%s\(casadi_real x, casadi_real y\) \{\n.*?\n\}\n" % name, re.S)
+        m = body.search(src)
+        if m is None or f"return {name}(x, y);" not in m.group(0):
+            raise RuntimeError(f"inline_min_max: CasADi's casadi_{name} is not laid out as expected")
+        src = src[:m.start()] + (f"{m.group(1) or ''}casadi_real casadi_{name}(casadi_real x, casadi_real y) {{\n"
+                                 f"  return (x {op} y || y != y) ? x : y;\n}}\n") + src[m.end():]
+    return src
+
+
 _SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){"
 
 
@@ -467,7 +482,7 @@ def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) 
     finally:
         os.chdir(cwd)
     c_file = folder / f"{base}.c"
-    c_file.write_text(guard_steps(silence_unused_parameters(c_file.read_text()), spec, functions))
+    c_file.write_text(guard_steps(inline_min_max(silence_unused_parameters(c_file.read_text())), spec, functions))
     robot_header = header(spec, functions)
     (folder / f"{spec.name}.h").write_text(robot_header)
     (folder / "pfcgen.h").write_text(generic_header(spec, robot_header, (folder / f"{base}.h").read_text()))
