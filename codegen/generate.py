@@ -104,6 +104,7 @@ def all_functions(spec: RobotSpec | None = None):
         step.step_function(model, spec.nominal_q, p_nom, prefix=pre),
         step.step_function(model, spec.nominal_q, p_nom, frenet=True, prefix=pre),
         step.init_function(model, prefix=pre),
+        step.zoh_setup_function(model, prefix=pre),
         reference.reference_function(prefix=pre),
         *spec.functions(spec),
         *path_functions(model, prefix=pre),
@@ -218,6 +219,8 @@ ARG_DOC = {
     "sigma_R": ("-", "path orientation sigma_R(theta), column-major"),
     "omega_sigma": ("rad/m", "angular velocity of sigma_R per unit theta, world axes"),
     "path_quat": ("-", "orientation table, see above (m_r = 3)"),
+    "zoh": ("-", "Phi (column-major), Gamma of the ZOH of (35) per impedance channel: p_ctrl's zoh"),
+    "zoh_for": ("-", "the impedance parameters and Ts they are for: p_ctrl's zoh_for"),
 }
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .layout import ZOH_SIZE  # per channel: Phi column-major (2x2), then Gamma (2)
+
 SMALL_DISC = 1e-10  # |Delta| Ts^2 below which the double-root series is used
 
 
@@ -55,9 +57,6 @@ def _phi_gamma(C, S, mu, m, d, k):
 def impedance_accel(w, dw, f, m, d, k):
     """(35): w'' = f/m - (d/m) w' - (k/m) w."""
     return f / m - d / m * dw - k / m * w
-
-
-ZOH_SIZE = 6  # per channel: Phi column-major (2x2), then Gamma (2)
 
 
 def zoh_entries(m, d, k, Ts, overdamped_only=False):

@@ -15,6 +15,7 @@ NEWTON_ITERS = 4  # fixed Newton iterations (37) per control step
 INIT_NEWTON_ITERS = 30  # Newton iterations after the global search in pfc_init
 INIT_SAMPLES_PER_SEGMENT = 16  # evenly spread samples per segment for the global search
 ARC_GAUSS_POINTS = 8  # Gauss-Legendre points for partial-segment arc length
+ZOH_SIZE = 6  # ZOH entries per impedance channel (35): Phi column-major (2x2), then Gamma (2)
 CASADI_INT = "long long int"  # one place for the integer type of the generated C
 PLANT_SUBSTEPS = 10  # RK4 sub-steps of the plant per control period
 
@@ -164,6 +165,13 @@ def control_layout(m_r: int = 0, tau_max=400.0) -> Layout:
             Entry("payload_mass", 1, 0.0, "kg", "mass of the tool behind the force/torque sensor (compensated)"),
             Entry("payload_com", 3, 0.0, "m", "its centre of mass in the sensor frame"),
         ]
+    n_ch = 3 + m_r  # impedance channels: translational, then rotational
+    entries += [  # last, so that the offsets above stay; zeros: the step computes the ZOH itself
+        Entry("zoh", ZOH_SIZE * n_ch, 0.0, "-",
+              "Phi (column-major) and Gamma of the exact ZOH of (35) per impedance channel, from pfc_zoh at set-up"),
+        Entry("zoh_for", 3 * n_ch + 1, 0.0, "-",
+              "the (m_d, d_d, k_d[, m_r_d, d_r_d, k_r_d], Ts) zoh is for; where they differ the step computes it"),
+    ]
     return Layout("p_ctrl", entries)
 
 

@@ -381,18 +381,29 @@ def _newton_branches(newton, arc, name):
     return switch(name, keep, relookup)
 
 
-def zoh_function(model: Model):
-    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
-    channel: a few exponentials each, evaluated only in compliance mode (a branch), and there
-    only the overdamped formulas (two exponentials) where every channel is overdamped (Table II:
-    zeta = 5) — the numbers the general formulas give there."""
-    L = layouts_of(model)
-    CONTROL = L.ctrl
-    p = ca.SX.sym("p_ctrl", CONTROL.size)
-    P = lambda name: blk(p, CONTROL, name)
-    Ts = P("Ts")
+def _zoh_channels(model: Model, P):
+    """(m, d, k) of every impedance channel (3 translational, m_r rotational) and Ts."""
     channels = [(P("m_d")[i], P("d_d")[i], P("k_d")[i]) for i in range(3)]
     channels += [(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i]) for i in range(model.m_r)]
+    return channels, P("Ts")
+
+
+def zoh_key(model: Model, P):
+    """The parameters the ZOH depends on, in the order of p_ctrl's zoh_for: m_d, d_d, k_d
+    (and m_r_d, d_r_d, k_r_d), Ts."""
+    names = ["m_d", "d_d", "k_d"] + (["m_r_d", "d_r_d", "k_r_d"] if model.m_r else [])
+    return ca.vertcat(*[P(n) for n in names], P("Ts"))
+
+
+def zoh_compute_function(model: Model):
+    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
+    channel from m, d, k, Ts: a few exponentials each, and only the overdamped formulas (two
+    exponentials) where every channel is overdamped (Table II: zeta = 5) — the numbers the
+    general formulas give there. MX: a branch between the two."""
+    CONTROL = layouts_of(model).ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    channels, Ts = _zoh_channels(model, P)
 
     def zoh(name, overdamped_only):
         out = sum((impedance.zoh_entries(m, d, k, Ts, overdamped_only) for m, d, k in channels), [])
@@ -405,7 +416,35 @@ def zoh_function(model: Model):
     general = switch(f"{model.name}_impedance_regime", zoh("impedance_zoh_overdamped", True),
                      zoh("impedance_zoh", False), kind="mode")
     q = ca.MX.sym("p_ctrl", CONTROL.size)
-    compliance = function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+    return function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+
+
+def zoh_setup_function(model: Model, prefix: str = ""):
+    """pfc_zoh: the ZOH of (35) for p_ctrl's impedance parameters and Ts, and those parameters
+    (p_ctrl's zoh, zoh_for), computed once at set-up by the same generated code the step runs
+    where they are not given (so the step's numbers are the same bit for bit either way)."""
+    CONTROL = layouts_of(model).ctrl
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    return function(prefix + "pfc_zoh", [q], [zoh_compute_function(model)(q), zoh_key(model, lambda n: blk(q, CONTROL, n))],
+                    ["p_ctrl"], ["zoh", "zoh_for"])
+
+
+def zoh_function(model: Model):
+    """The zoh vector of pfc_law: in compliance mode p_ctrl's zoh where p_ctrl's zoh_for equals
+    the impedance parameters and Ts (pfc_zoh filled them in at set-up), else computed here
+    (zoh_compute_function); in position mode zeros (unused)."""
+    CONTROL = layouts_of(model).ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    key, given_for = zoh_key(model, P), P("zoh_for")
+    same = 1
+    for i in range(key.numel()):
+        same = ca.logic_and(same, given_for[i] == key[i])
+    matches = function(f"{model.name}_impedance_given_for", [p], [same], ["p_ctrl"], ["same"])
+    given = function(f"{model.name}_impedance_given", [p], [P("zoh")], ["p_ctrl"], ["zoh"])
+    choose = switch(f"{model.name}_impedance_source", given, zoh_compute_function(model))
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    compliance = function(f"{model.name}_impedance_compliance_mode", [q], [choose(matches(q), q)], ["p_ctrl"], ["zoh"])
     position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(zoh_size(model))], ["p_ctrl"], ["zoh"])
     return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
 

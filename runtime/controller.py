@@ -133,6 +133,7 @@ class Controller:
         except PfcgenError as exc:
             raise ControllerError(str(exc)) from None
         check_gains(p, self.layout)
+        self._fill_zoh(p)
         self.p_ctrl = p
         s = self._step
         s.input("p_ctrl")[:] = p
@@ -149,6 +150,18 @@ class Controller:
         self._call = s._call
         n_in = sum(s.input(n).size for n in MEASURED)
         self.inputs = s.packed_in[:n_in]  # q, dq, f_meas, ref of the next step_packed(), one buffer
+
+    def _fill_zoh(self, p: np.ndarray) -> None:
+        """p_ctrl's zoh (Phi, Gamma of the ZOH of (35) per impedance channel) and zoh_for (the
+        parameters they are for) by the generated pfc_zoh, once: the step then takes them instead
+        of computing the exponentials every period, and computes them itself wherever p_ctrl's
+        impedance parameters or Ts differ from zoh_for. Left zero where not finite."""
+        if "zoh" not in self.layout.entries:  # a library generated before p_ctrl had them
+            return
+        zoh, zoh_for = CFunction("pfc_zoh", self.lib).evaluate(p)
+        if np.all(np.isfinite(zoh)) and np.all(np.isfinite(zoh_for)):
+            p[self.layout.slice("zoh")] = zoh
+            p[self.layout.slice("zoh_for")] = zoh_for
 
     @property
     def Ts(self) -> float:

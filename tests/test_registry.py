@@ -45,6 +45,23 @@ def golden():
     return np.load(GOLDEN)
 
 
+def _recorded_inputs(golden, f, k, zoh=False):
+    """Input set k of function f as recorded. p_ctrl was recorded before its entries zoh and
+    zoh_for were appended (issue 11): padded with zeros, which the step reads as "not given"
+    and computes the ZOH of (35) itself, as the recorded library did; zoh=True fills them by
+    pfc_zoh instead, as the Controller does (the step then takes them, the same numbers)."""
+    args = []
+    for name, buf in zip(f.input_names, f.inputs):
+        a = golden[f"{f.name}/in/{name}"][k]
+        if name == "p_ctrl" and a.size < buf.size:
+            a = np.concatenate([a, np.zeros(buf.size - a.size)])
+            if zoh:
+                lay = Layout("p_ctrl", "delta")
+                a[lay.slice("zoh")], a[lay.slice("zoh_for")] = CFunction("pfc_zoh", "delta").evaluate(a)
+        args.append(a)
+    return args
+
+
 @pytest.mark.parametrize("role", ROLES)
 def test_delta_functions_equal_the_pre_registry_library(golden, role):
     """Recorded from the single-robot library (tests/data/delta_golden.npz, 40 input sets each,
@@ -54,11 +71,14 @@ def test_delta_functions_equal_the_pre_registry_library(golden, role):
     n = golden[f"{role}/in/{f.input_names[0]}"].shape[0]
     atol = {name: _atol(role, name) for name in f.output_names}
     for k in range(n):
-        outs = f.evaluate(*[golden[f"{role}/in/{name}"][k] for name in f.input_names])
+        outs = f.evaluate(*_recorded_inputs(golden, f, k))
         for name, out in zip(f.output_names, outs):
             ref = golden[f"{role}/out/{name}"][k]
             assert np.all(np.abs(out - ref) <= 1e-15 * np.abs(ref) + atol[name]), \
                 f"{role} {name} set {k}: {np.max(np.abs(out - ref))}"
+        if role.startswith("pfc_step"):  # the ZOH given in p_ctrl (pfc_zoh): bit for bit the same
+            for name, out, given in zip(f.output_names, outs, f.evaluate(*_recorded_inputs(golden, f, k, zoh=True))):
+                np.testing.assert_array_equal(given, out, err_msg=f"{role} {name} set {k}, zoh given")
 
 
 @pytest.mark.parametrize("experiment", ["free-space", "compliance"])
