@@ -66,9 +66,11 @@ def lookup_segment(theta, knots, coeffs, path_info):
     Binary search over the knot table (bounded work), index clamped to the used
     segments so that theta_end itself belongs to the last one.
     """
-    idx = ca.low(knots, theta, {"lookup_mode": "binary"})
-    idx = ca.fmax(0, ca.fmin(idx, info(path_info, "n_seg") - 1))
-    c = coeffs[idx * N_COEF + ca.DM(list(range(N_COEF)))]
+    idx = ca.low(knots, theta, {"lookup_mode": "binary"})  # in [0, NSEG_MAX - 1], never NaN
+    idx = ca.fmax(0, ca.fmin(idx, info(path_info, "n_seg") - 1))  # fmin/fmax ignore a NaN n_seg
+    # column idx of the 15 x NSEG_MAX table: one offset in C (a pointer into the table), where
+    # an index per coefficient took a conversion and a bounds test each
+    c = ca.reshape(coeffs, N_COEF, NSEG_MAX)[:, idx]
     return idx, c, knots[idx]
 
 

@@ -53,7 +53,7 @@ LOG_CATEGORIES = (("logStatusError", "errors: refused calls with their reason"),
 # controller parameters a master may change between communication steps (the rest is fixed:
 # changing them would change the meaning of the controller state, or they are numerics)
 TUNABLE = ("a_eta", "a_xi", "m_d", "d_d", "k_d", "tau_max", "alpha_max", "d_safe")
-HIDDEN = ("Ts",)  # the internal step: fixedInternalStepSize, not a parameter
+HIDDEN = ("Ts", "zoh", "zoh_for")  # Ts: fixedInternalStepSize; zoh, zoh_for: filled in by the Controller (pfc_zoh)
 INTEGER = {"p_ctrl": ("mode",), "p_contact": ("enabled",)}
 
 
