@@ -334,25 +334,52 @@ def inputs_ok_function(model: Model):
 
 
 def newton_in_segment_function():
-    """NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic as
-    pfc_newton; in_segment = 1 when every iterate stays in that segment, i.e. when a segment
-    lookup at each iterate (knots strictly increasing) would have returned the same segment;
-    d_s: the arc length from theta to the last iterate in that segment (38)."""
+    """Up to NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic
+    as pfc_newton: NEWTON_ITERS - 1 steps, then the last one only where the step before it was
+    not below newton_tol (a branch: converged, the last step would move theta* by about
+    |step|^2 times the path's curvature, below newton_tol^2; NEWTON_NOT_CONVERGED still compares
+    the last step taken with newton_tol). in_segment = 1 when every iterate stays in that segment,
+    i.e. when a segment lookup at each iterate (knots strictly increasing) would have returned
+    the same segment; d_s: the arc length from theta to the last iterate in that segment (38)."""
     y = ca.SX.sym("y_t", 3)
     c = ca.SX.sym("c", N_COEF)
     ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
     _, _, _, p_info = table_symbols(ca.SX)
     step_max, th_next, first, last = ca.SX.sym("step_max"), ca.SX.sym("theta_next_knot"), ca.SX.sym("first"), ca.SX.sym("last")
+    tol = ca.SX.sym("newton_tol")
     newton = newton_function()
-    th0, in_seg, step = th, 1, 0
-    for _ in range(NEWTON_ITERS):
-        th, step = newton(y, c, ths, th, p_info, step_max)
-        in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
-    d_s = arc_length_between(c, ths, th0, th)
-    return function("pfc_newton_in_segment", [y, c, ths, th0, p_info, step_max, th_next, first, last],
-                    [th, step, in_seg, d_s],
-                    ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"],
-                    ["theta_next", "step", "in_segment", "d_s"])
+    ins = [y, c, ths, th, p_info, step_max, th_next, first, last]
+    names = ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"]
+
+    def iterate(th, in_seg, n):
+        step = 0
+        for _ in range(n):
+            th, step = newton(y, c, ths, th, p_info, step_max)
+            in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
+        return th, step, in_seg
+
+    th_h, step_h, in_h = iterate(th, 1, NEWTON_ITERS - 1)
+    head = function("pfc_newton_head", ins + [tol], [th_h, step_h, in_h, step_h <= tol], names + ["newton_tol"],
+                    ["theta_next", "step", "in_segment", "converged"])
+    th_k, step_k, in_k = ca.SX.sym("theta_k"), ca.SX.sym("step_k"), ca.SX.sym("in_segment_k")
+    tail_ins = ins[:3] + [th_k] + ins[4:] + [step_k, in_k]
+    tail_names = names[:3] + ["theta"] + names[4:] + ["step_in", "in_segment_in"]
+    th_l, step_l, in_l = iterate(th_k, in_k, 1)
+    last_step = function("pfc_newton_last", tail_ins, [th_l, step_l, in_l], tail_names, ["theta_next", "step", "in_segment"])
+    done = function("pfc_newton_done", tail_ins, [th_k, step_k, in_k], tail_names, ["theta_next", "step", "in_segment"])
+    finish = switch("pfc_newton_finish", done, last_step)
+    arc = function("pfc_newton_arc", [c, ths, th, th_k], [arc_length_between(c, ths, th, th_k)],
+                   ["c", "theta_s", "theta0", "theta"], ["d_s"])
+
+
+
+    def in_segment(y_m, c_m, ths_m, th_m, p_m, sm_m, tn_m, f_m, l_m, tol_m):
+        """MX: called in the step's common branch itself (a function around the three would
+        copy every argument once more, about as much as the skipped step saves)."""
+        th_1, step_1, in_1, conv = head(y_m, c_m, ths_m, th_m, p_m, sm_m, tn_m, f_m, l_m, tol_m)
+        th_2, step_2, in_2 = finish(conv, y_m, c_m, ths_m, th_1, p_m, sm_m, tn_m, f_m, l_m, step_1, in_1)
+        return th_2, step_2, in_2, arc(c_m, ths_m, th_m, th_2)
+    return in_segment
 
 
 def _newton_branches(newton, arc, name):
@@ -483,7 +510,8 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
     # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
     first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
     th_f, step_f, in_seg, d_s_f = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
-                                                          knots[idx0 + 1], first, last)
+                                                          knots[idx0 + 1], first, last,
+                                                          p_ctrl[CONTROL.index("newton_tol")])
     theta, step, c, ths, idx, d_s = parts.newton_branches(in_seg, y_t, theta0, knots, arclen, coeffs, p_info,
                                                           step_max, c0, ths0, idx0, th_f, step_f, d_s_f)
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
