@@ -95,8 +95,11 @@ def sanitize_function(model: Model):
 
 
 def output_function(model: Model):
+    """y_t = h(q), valid (>= 0 where h(q) exists) and the auxiliary symbols' values aux(q): the
+    step evaluates them once and passes valid and aux on to pfc_law."""
     q = model.q
-    return function(f"{model.name}_output", [q], [model.resolve(model.h[: model.m_t]), model.valid], ["q"], ["y_t", "valid"])
+    return function(f"{model.name}_output", [q], [model.resolve(model.h[: model.m_t]), model.valid, model.aux_value],
+                    ["q"], ["y_t", "valid", "aux"])
 
 
 def newton_function():
@@ -130,6 +133,8 @@ def law_function(model: Model, frenet: bool = False):
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
     zoh = ca.SX.sym("zoh", zoh_size(model))  # (35) over one period: zoh_function
+    valid_in = ca.SX.sym("valid")  # model.valid at q: output_function
+    aux_in = ca.SX.sym("aux", model.aux.numel())  # model.aux_value at q: output_function
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
@@ -220,7 +225,7 @@ def law_function(model: Model, frenet: bool = False):
 
     # guards (status bits, fault -> safe output); comparisons written so that NaN is a fault
     had = hadamard_ratio(J_hat)
-    fk_ok = model.valid >= 0
+    fk_ok = valid_in >= 0
     fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
     pos_bad = ca.logic_or(fault_in, ca.logic_not(fk_ok))  # no usable measured position
     pos_ok = ca.logic_not(pos_bad)
@@ -296,10 +301,13 @@ def law_function(model: Model, frenet: bool = False):
     syms, vals = ca.vertcat(e_perp_sym, v_sym), ca.vertcat(e_perp, v)
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
-    tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh]
+    # the auxiliary symbols (the DELTA's y) take the values the step's output_function computed,
+    # so pfc_law does not evaluate h(q) a second time
+    tau, x_next, diag_vec = (ca.substitute(ca.substitute(ex, syms, vals), model.aux, aux_in)
+                             for ex in (tau, x_next, diag_vec))
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh, valid_in, aux_in]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "d_s", "path_info", "newton_step", "flags_in", "zoh"]
+             "d_s", "path_info", "newton_step", "flags_in", "zoh", "valid", "aux"]
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
@@ -503,7 +511,7 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
     model = parts.model
     L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
-    y_t, _ = parts.output(q)
+    y_t, valid, aux = parts.output(q)
     theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
     idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
     step_max = p_ctrl[CONTROL.index("theta_step_max")]
@@ -516,7 +524,7 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
                                                           step_max, c0, ths0, idx0, th_f, step_f, d_s_f)
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
     zoh = parts.zoh(compliant, p_ctrl)
-    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh]
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh, valid, aux]
     if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
     return parts.law(*law_args)
@@ -615,7 +623,7 @@ def init_function(model: Model, prefix: str = ""):
     q = ca.MX.sym("q", model.m)
     p_ctrl = ca.MX.sym("p_ctrl", CONTROL.size)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
-    y_t, valid = output(q)
+    y_t, valid, _ = output(q)
     C = ca.reshape(coeffs, N_COEF, NSEG_MAX)
     res = search(ca.DM([1e300, 0.0]), y_t, C, knots[:NSEG_MAX].T, knots[1:].T,
                  ca.DM(list(range(NSEG_MAX))).T, p_info[0])
