@@ -156,8 +156,11 @@ def _op_count(f, rare=False, compliance=False):
     """Scalar operations of one evaluation: SX instructions, summed through the calls of an
     MX function (a mapaccum over N counts N times its body); through a branch (step.SWITCHES)
     the one taken in position mode (compliance=True: in compliance mode) and in the common case
-    (rare=True: the rare one, a non-finite input or a Newton iterate leaving its segment)."""
+    (rare=True: the rare one, a non-finite input or output, a Newton iterate leaving its segment,
+    the ZOH not given in p_ctrl, Newton's last step where the one before it was not converged)."""
     if f.is_a("SXFunction"):
+        if f.name() == "pfc_output_clean" and not rare:  # the C guard runs it only on the rare path
+            return 0
         return int(f.n_instructions())
     if f.name() in step.SWITCHES:
         if_true, if_false, kind = step.SWITCHES[f.name()]

@@ -1,13 +1,17 @@
 """Assembly of the one control step pfc_step and of its initialisation pfc_init.
 
-pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else):
-  one finiteness test of all inputs -> [rare branch: sanitize inputs] -> y = h(q)
-  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS x Newton (37) in that segment and the
-  arc-length increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the
-  segment: Newton again with a lookup per iterate, (38) from the knot table at both ends]
-  -> [compliance mode: the ZOH of (35)] -> pfc_law: frame (46), coordinates (13)-(20),
-  controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and safe
-  output, next state.
+pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else; the
+C guard in front of it is generate.guard_steps):
+  one finiteness test of all inputs (C guard) -> [rare branch: sanitize inputs] -> y = h(q)
+  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS - 1 Newton steps (37) in that segment
+  [-> the last one only where the step before was not below newton_tol] -> the arc-length
+  increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the segment:
+  Newton again with a lookup per iterate, (38) from the knot table at both ends]
+  -> [compliance mode: the ZOH of (35) from p_ctrl where it was filled in for these
+  parameters (pfc_zoh at set-up), else computed] -> pfc_law: frame (46), coordinates
+  (13)-(20), controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and
+  safe output, next state -> one finiteness test of the outputs (C guard) -> [rare branch:
+  pfc_output_clean replaces non-finite entries].
 """
 from __future__ import annotations
 

@@ -146,6 +146,39 @@ def test_nonfinite_input_gives_the_safe_output(at_path, name, bad):
             np.testing.assert_array_equal(x_next[s.X.slice(e)], s.x[s.X.slice(e)])
 
 
+def test_zoh_in_p_ctrl_is_taken_only_for_the_parameters_it_was_computed_for(at_path):
+    """Compliance mode with impedance states and a measured force: p_ctrl's zoh as the
+    Controller fills it in (pfc_zoh) gives the step's own ZOH bit for bit; after a change of an
+    impedance parameter (a stale zoh), the step computes the ZOH of the new parameters itself."""
+    s = at_path
+    ctrl = Controller(s.robot, s.path, mode="compliance", check_workspace=False)
+    p = ctrl.p_ctrl.copy()
+    key = np.concatenate([p[s.P.slice(n)] for n in ("m_d", "d_d", "k_d", "m_r_d", "d_r_d", "k_r_d", "Ts")
+                          if n in s.P.entries])
+    np.testing.assert_array_equal(p[s.P.slice("zoh_for")], key)
+    assert np.any(p[s.P.slice("zoh")] != 0)
+    x = s.x.copy()
+    x[s.X.slice("w")], x[s.X.slice("dw")] = [1e-4, -2e-4, 3e-4], [1e-3, 2e-3, -1e-3]
+    f = np.resize([1.5, -2.0, 0.5, 0.01, -0.02, 0.03], s.lib.f_size)
+
+    def step(p):
+        return s(p=p, x=x, f=f)[:3]
+
+    def computed(p):
+        p = p.copy()
+        p[s.P.slice("zoh_for")] = 0.0
+        return step(p)
+
+    for a, b in zip(step(p), computed(p)):
+        np.testing.assert_array_equal(a, b)
+    stale = p.copy()
+    stale[s.P.index("k_d") + 1] *= 2.0  # zoh, zoh_for are now for the old k_d
+    for a, b in zip(step(stale), computed(stale)):
+        np.testing.assert_array_equal(a, b)
+    w_next = s.X.slice("dw")
+    assert np.any(step(stale)[1][w_next] != step(p)[1][w_next])  # the new k_d acts
+
+
 @pytest.mark.parametrize("case", ["gain", "impedance"])
 def test_finite_inputs_with_overflowing_outputs_give_the_vms_replaced_outputs(at_path, case):
     """Finite inputs within +-1e150 whose step overflows (a gain of 1e150 on an integrator state
