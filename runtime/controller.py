@@ -7,6 +7,7 @@ buffers, calls the C function once and swaps x_next into x. No allocation per st
 from __future__ import annotations
 
 import ctypes
+import functools
 
 import numpy as np
 
@@ -147,9 +148,24 @@ class Controller:
         self._status_i = self.diag_layout.index("status")
         self._status = ctypes.c_double.from_buffer(self._diag, 8 * self._status_i)  # no numpy per step
         self._fault = lib.fault_mask
-        self._call = s._call
+        self._call = self._packed_call(s)
         n_in = sum(s.input(n).size for n in MEASURED)
         self.inputs = s.packed_in[:n_in]  # q, dq, f_meas, ref of the next step_packed(), one buffer
+
+    @staticmethod
+    def _packed_call(s: CFunction):
+        """The step as a call without arguments to convert: the library's <symbol>_call takes the
+        four pointers (arg, res, iw, w) in one array (about 0.2 us less per call through ctypes than
+        five arguments); the CFunction's own call for a library generated before it existed."""
+        symbol = s.robot.meta["functions"][s.name]["symbol"]
+        try:
+            raw = s.robot.lib[f"{symbol}_call"]
+        except AttributeError:
+            return s._call
+        raw.restype = ctypes.c_int
+        s._packed_ptrs = (ctypes.c_void_p * 4)(ctypes.addressof(s._arg), ctypes.addressof(s._res),
+                                               s._iw.ctypes.data, s._w.ctypes.data)  # kept with s
+        return functools.partial(raw, s._packed_ptrs)
 
     def _fill_zoh(self, p: np.ndarray) -> None:
         """p_ctrl's zoh (Phi, Gamma of the ZOH of (35) per impedance channel) and zoh_for (the
