@@ -422,7 +422,7 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
     (pfc_step_raw) is called directly, without the outer MX level that tests and branches (its
     argument copies cost about 600 instructions); then one sum of magnitudes over the outputs,
     and only where it is not within +-BIG the per-entry replacement (pfc_output_clean, on
-    copies, with the carried state x as it came in: x_next may be x itself). Where an input is
+    copies in the work vector, with the carried state x as it came in: x_next may be x itself). Where an input is
     not finite, the whole generated step runs, tests again and sanitises. Each test only chooses
     between two paths that give the same numbers, so its summation order does not matter. The
     branches use the entry point's argument, result and work arrays, which are sized for them
@@ -441,6 +441,10 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
         clean = _static_symbol(src, "pfc_output_clean", entry.start())
         n_x, n_diag = f.nnz_in(3), f.nnz_out(2)
         assert f.name_in(3) == "x" and f.name_out(1) == "x_next" and f.nnz_out(1) == n_x
+        # the rare replacement's copies of the raw outputs go to the work vector behind what
+        # pfc_output_clean uses of it (after the common branch w is free), not onto the stack
+        w_clean = step.output_clean_function(spec.model).sz_w()
+        assert f.sz_w() >= w_clean + n_x + n_diag, (f.sz_w(), w_clean)
         # q, dq, f_meas, x, ref, p_ctrl, p_robot: their sizes are known here, so the sums are
         # written out (about 3.5 instructions per entry on x86-64 against 7 for a loop)
         ins = [(f"arg[{i}]", f.nnz_in(i)) for i in range(7)]
@@ -455,7 +459,7 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
             "}",
             "",
             f"CASADI_SYMBOL_EXPORT int {sym}{_SIGNATURE}",
-            f"  casadi_real x0[{n_x}], x_raw[{n_x}], diag_raw[{n_diag}];",
+            f"  casadi_real x0[{n_x}], *x_raw = w + {w_clean}, *diag_raw = w + {w_clean + n_x};",
             "  const casadi_real* a[3];",
             "  casadi_real* r[2];",
             "  casadi_int j;",
