@@ -1,13 +1,17 @@
 """Assembly of the one control step pfc_step and of its initialisation pfc_init.
 
-pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else):
-  one finiteness test of all inputs -> [rare branch: sanitize inputs] -> y = h(q)
-  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS x Newton (37) in that segment and the
-  arc-length increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the
-  segment: Newton again with a lookup per iterate, (38) from the knot table at both ends]
-  -> [compliance mode: the ZOH of (35)] -> pfc_law: frame (46), coordinates (13)-(20),
-  controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and safe
-  output, next state.
+pfc_step (MX, around SX building blocks; a "branch" is a CasADi Switch, i.e. a C if/else; the
+C guard in front of it is generate.guard_steps):
+  one finiteness test of all inputs (C guard) -> [rare branch: sanitize inputs] -> y = h(q)
+  -> segment lookup at theta*_{k-1} -> NEWTON_ITERS - 1 Newton steps (37) in that segment
+  [-> the last one only where the step before was not below newton_tol] -> the arc-length
+  increment (38) over [theta*_{k-1}, theta*_k] -> [rare branch: an iterate left the segment:
+  Newton again with a lookup per iterate, (38) from the knot table at both ends]
+  -> [compliance mode: the ZOH of (35) from p_ctrl where it was filled in for these
+  parameters (pfc_zoh at set-up), else computed] -> pfc_law: frame (46), coordinates
+  (13)-(20), controller (49) or impedance (35) + inner loop (36), feedback law (30), guards and
+  safe output, next state -> one finiteness test of the outputs (C guard) -> [rare branch:
+  pfc_output_clean replaces non-finite entries].
 """
 from __future__ import annotations
 
@@ -95,8 +99,11 @@ def sanitize_function(model: Model):
 
 
 def output_function(model: Model):
+    """y_t = h(q), valid (>= 0 where h(q) exists) and the auxiliary symbols' values aux(q): the
+    step evaluates them once and passes valid and aux on to pfc_law."""
     q = model.q
-    return function(f"{model.name}_output", [q], [model.resolve(model.h[: model.m_t]), model.valid], ["q"], ["y_t", "valid"])
+    return function(f"{model.name}_output", [q], [model.resolve(model.h[: model.m_t]), model.valid, model.aux_value],
+                    ["q"], ["y_t", "valid", "aux"])
 
 
 def newton_function():
@@ -130,6 +137,8 @@ def law_function(model: Model, frenet: bool = False):
     newton_step = ca.SX.sym("newton_step")
     flags_in = ca.SX.sym("flags_in")
     zoh = ca.SX.sym("zoh", zoh_size(model))  # (35) over one period: zoh_function
+    valid_in = ca.SX.sym("valid")  # model.valid at q: output_function
+    aux_in = ca.SX.sym("aux", model.aux.numel())  # model.aux_value at q: output_function
     P = lambda name: blk(p, CONTROL, name)
     Ts = P("Ts")
     compliant = P("mode") > MODE_COMPLIANCE - 0.5
@@ -220,7 +229,7 @@ def law_function(model: Model, frenet: bool = False):
 
     # guards (status bits, fault -> safe output); comparisons written so that NaN is a fault
     had = hadamard_ratio(J_hat)
-    fk_ok = model.valid >= 0
+    fk_ok = valid_in >= 0
     fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
     pos_bad = ca.logic_or(fault_in, ca.logic_not(fk_ok))  # no usable measured position
     pos_ok = ca.logic_not(pos_bad)
@@ -274,7 +283,7 @@ def law_function(model: Model, frenet: bool = False):
         zr_next = ca.if_else(ca.logic_and(compliant, ca.logic_not(inner_i)), ca.DM.zeros(3),
                              ca.if_else(hold, z_r_prev, rr["z"]))
         x_next = ca.vertcat(x_next, zr_next, ca.if_else(fault, w_r, wr_next), ca.if_else(fault, dw_r, dwr_next))
-    x_next = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
+    # x_next and diag leave unreplaced: output_clean_function replaces their non-finite entries
 
     status = (flags_in + _bit(ca.logic_not(fk_ok), "FK_NO_SOLUTION") + _bit(singular, "SINGULAR")
               + _bit(outside, "OUTSIDE_NEIGHBOURHOOD") + _bit(not_conv, "NEWTON_NOT_CONVERGED")
@@ -291,20 +300,37 @@ def law_function(model: Model, frenet: bool = False):
         diag.update({"zeta": law["zeta"], "dzeta": law["Jhat_dq"][mt:], "zeta_p": rr["zeta_p"], "f_proj_r": tau_r,
                      "v_r": rr["v_r"], "rot_error": law["rot_error"]})
     diag_vec = ca.vertcat(*[diag[n] for n in DIAG.names()])
-    diag_vec = ca.vertcat(*[ca.if_else(ca.fabs(diag_vec[i]) <= BIG, diag_vec[i], 0.0) for i in range(DIAG.size)])
     assert diag_vec.numel() == DIAG.size
     # e_perp and v were symbols for the differentiation; now they take their values
     syms, vals = ca.vertcat(e_perp_sym, v_sym), ca.vertcat(e_perp, v)
     v_val = ca.substitute(v, e_perp_sym, e_perp)
     vals = ca.vertcat(e_perp, v_val)
-    tau, x_next, diag_vec = (model.resolve(ca.substitute(ex, syms, vals)) for ex in (tau, x_next, diag_vec))
-    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh]
+    # the auxiliary symbols (the DELTA's y) take the values the step's output_function computed,
+    # so pfc_law does not evaluate h(q) a second time
+    tau, x_next, diag_vec = (ca.substitute(ca.substitute(ex, syms, vals), model.aux, aux_in)
+                             for ex in (tau, x_next, diag_vec))
+    ins = [q, dq, f_meas, x, ref, p, p_robot, theta, c, ths, d_s_in, p_info, newton_step, flags_in, zoh, valid_in, aux_in]
     names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-             "d_s", "path_info", "newton_step", "flags_in", "zoh"]
+             "d_s", "path_info", "newton_step", "flags_in", "zoh", "valid", "aux"]
     if rot:
         ins, names = ins + [c_r], names + ["c_r"]
     return function("pfc_law_frenet" if frenet else "pfc_law", ins, [tau, x_next, diag_vec], names,
-                    ["tau", "x_next", "diag"])
+                    ["tau", "x_next_raw", "diag_raw"])
+
+
+def output_clean_function(model: Model):
+    """pfc_output_clean: the step's outputs made finite, entry by entry: a non-finite (or beyond
+    +-BIG) entry of x_next is replaced by the carried state's, of diag by 0 (tau is already
+    finite and saturated in pfc_law). The identity where every entry is finite, so the C guard
+    in front of the step (generate.guard_steps) calls it only when one sum of magnitudes over
+    the outputs says some entry is not."""
+    L = layouts_of(model)
+    STATE, DIAG = L.state, L.diag
+    x_next, diag, x = ca.SX.sym("x_next_raw", STATE.size), ca.SX.sym("diag_raw", DIAG.size), ca.SX.sym("x", STATE.size)
+    x_clean = ca.vertcat(*[ca.if_else(ca.fabs(x_next[i]) <= BIG, x_next[i], x[i]) for i in range(STATE.size)])
+    d_clean = ca.vertcat(*[ca.if_else(ca.fabs(diag[i]) <= BIG, diag[i], 0.0) for i in range(DIAG.size)])
+    return function("pfc_output_clean", [x_next, diag, x], [x_clean, d_clean], ["x_next_raw", "diag_raw", "x"],
+                    ["x_next", "diag"])
 
 
 def inputs_ok_function(model: Model):
@@ -320,25 +346,52 @@ def inputs_ok_function(model: Model):
 
 
 def newton_in_segment_function():
-    """NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic as
-    pfc_newton; in_segment = 1 when every iterate stays in that segment, i.e. when a segment
-    lookup at each iterate (knots strictly increasing) would have returned the same segment;
-    d_s: the arc length from theta to the last iterate in that segment (38)."""
+    """Up to NEWTON_ITERS Newton steps (37) in one segment (theta*_{k-1}'s), the same arithmetic
+    as pfc_newton: NEWTON_ITERS - 1 steps, then the last one only where the step before it was
+    not below newton_tol (a branch: converged, the last step would move theta* by about
+    |step|^2 times the path's curvature, below newton_tol^2; NEWTON_NOT_CONVERGED still compares
+    the last step taken with newton_tol). in_segment = 1 when every iterate stays in that segment,
+    i.e. when a segment lookup at each iterate (knots strictly increasing) would have returned
+    the same segment; d_s: the arc length from theta to the last iterate in that segment (38)."""
     y = ca.SX.sym("y_t", 3)
     c = ca.SX.sym("c", N_COEF)
     ths, th = ca.SX.sym("theta_s"), ca.SX.sym("theta")
     _, _, _, p_info = table_symbols(ca.SX)
     step_max, th_next, first, last = ca.SX.sym("step_max"), ca.SX.sym("theta_next_knot"), ca.SX.sym("first"), ca.SX.sym("last")
+    tol = ca.SX.sym("newton_tol")
     newton = newton_function()
-    th0, in_seg, step = th, 1, 0
-    for _ in range(NEWTON_ITERS):
-        th, step = newton(y, c, ths, th, p_info, step_max)
-        in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
-    d_s = arc_length_between(c, ths, th0, th)
-    return function("pfc_newton_in_segment", [y, c, ths, th0, p_info, step_max, th_next, first, last],
-                    [th, step, in_seg, d_s],
-                    ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"],
-                    ["theta_next", "step", "in_segment", "d_s"])
+    ins = [y, c, ths, th, p_info, step_max, th_next, first, last]
+    names = ["y_t", "c", "theta_s", "theta", "path_info", "step_max", "theta_next_knot", "first", "last"]
+
+    def iterate(th, in_seg, n):
+        step = 0
+        for _ in range(n):
+            th, step = newton(y, c, ths, th, p_info, step_max)
+            in_seg = ca.logic_and(in_seg, ca.logic_and(ca.logic_or(first, th >= ths), ca.logic_or(last, th < th_next)))
+        return th, step, in_seg
+
+    th_h, step_h, in_h = iterate(th, 1, NEWTON_ITERS - 1)
+    head = function("pfc_newton_head", ins + [tol], [th_h, step_h, in_h, step_h <= tol], names + ["newton_tol"],
+                    ["theta_next", "step", "in_segment", "converged"])
+    th_k, step_k, in_k = ca.SX.sym("theta_k"), ca.SX.sym("step_k"), ca.SX.sym("in_segment_k")
+    tail_ins = ins[:3] + [th_k] + ins[4:] + [step_k, in_k]
+    tail_names = names[:3] + ["theta"] + names[4:] + ["step_in", "in_segment_in"]
+    th_l, step_l, in_l = iterate(th_k, in_k, 1)
+    last_step = function("pfc_newton_last", tail_ins, [th_l, step_l, in_l], tail_names, ["theta_next", "step", "in_segment"])
+    done = function("pfc_newton_done", tail_ins, [th_k, step_k, in_k], tail_names, ["theta_next", "step", "in_segment"])
+    finish = switch("pfc_newton_finish", done, last_step)
+    arc = function("pfc_newton_arc", [c, ths, th, th_k], [arc_length_between(c, ths, th, th_k)],
+                   ["c", "theta_s", "theta0", "theta"], ["d_s"])
+
+
+
+    def in_segment(y_m, c_m, ths_m, th_m, p_m, sm_m, tn_m, f_m, l_m, tol_m):
+        """MX: called in the step's common branch itself (a function around the three would
+        copy every argument once more, about as much as the skipped step saves)."""
+        th_1, step_1, in_1, conv = head(y_m, c_m, ths_m, th_m, p_m, sm_m, tn_m, f_m, l_m, tol_m)
+        th_2, step_2, in_2 = finish(conv, y_m, c_m, ths_m, th_1, p_m, sm_m, tn_m, f_m, l_m, step_1, in_1)
+        return th_2, step_2, in_2, arc(c_m, ths_m, th_m, th_2)
+    return in_segment
 
 
 def _newton_branches(newton, arc, name):
@@ -367,18 +420,29 @@ def _newton_branches(newton, arc, name):
     return switch(name, keep, relookup)
 
 
-def zoh_function(model: Model):
-    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
-    channel: a few exponentials each, evaluated only in compliance mode (a branch), and there
-    only the overdamped formulas (two exponentials) where every channel is overdamped (Table II:
-    zeta = 5) — the numbers the general formulas give there."""
-    L = layouts_of(model)
-    CONTROL = L.ctrl
-    p = ca.SX.sym("p_ctrl", CONTROL.size)
-    P = lambda name: blk(p, CONTROL, name)
-    Ts = P("Ts")
+def _zoh_channels(model: Model, P):
+    """(m, d, k) of every impedance channel (3 translational, m_r rotational) and Ts."""
     channels = [(P("m_d")[i], P("d_d")[i], P("k_d")[i]) for i in range(3)]
     channels += [(P("m_r_d")[i], P("d_r_d")[i], P("k_r_d")[i]) for i in range(model.m_r)]
+    return channels, P("Ts")
+
+
+def zoh_key(model: Model, P):
+    """The parameters the ZOH depends on, in the order of p_ctrl's zoh_for: m_d, d_d, k_d
+    (and m_r_d, d_r_d, k_r_d), Ts."""
+    names = ["m_d", "d_d", "k_d"] + (["m_r_d", "d_r_d", "k_r_d"] if model.m_r else [])
+    return ca.vertcat(*[P(n) for n in names], P("Ts"))
+
+
+def zoh_compute_function(model: Model):
+    """Phi and Gamma of the exact ZOH discretisation of (35) (and (35d)) for every impedance
+    channel from m, d, k, Ts: a few exponentials each, and only the overdamped formulas (two
+    exponentials) where every channel is overdamped (Table II: zeta = 5) — the numbers the
+    general formulas give there. MX: a branch between the two."""
+    CONTROL = layouts_of(model).ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    channels, Ts = _zoh_channels(model, P)
 
     def zoh(name, overdamped_only):
         out = sum((impedance.zoh_entries(m, d, k, Ts, overdamped_only) for m, d, k in channels), [])
@@ -391,7 +455,35 @@ def zoh_function(model: Model):
     general = switch(f"{model.name}_impedance_regime", zoh("impedance_zoh_overdamped", True),
                      zoh("impedance_zoh", False), kind="mode")
     q = ca.MX.sym("p_ctrl", CONTROL.size)
-    compliance = function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+    return function(f"{model.name}_impedance_compliance", [q], [general(over(q), q)], ["p_ctrl"], ["zoh"])
+
+
+def zoh_setup_function(model: Model, prefix: str = ""):
+    """pfc_zoh: the ZOH of (35) for p_ctrl's impedance parameters and Ts, and those parameters
+    (p_ctrl's zoh, zoh_for), computed once at set-up by the same generated code the step runs
+    where they are not given (so the step's numbers are the same bit for bit either way)."""
+    CONTROL = layouts_of(model).ctrl
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    return function(prefix + "pfc_zoh", [q], [zoh_compute_function(model)(q), zoh_key(model, lambda n: blk(q, CONTROL, n))],
+                    ["p_ctrl"], ["zoh", "zoh_for"])
+
+
+def zoh_function(model: Model):
+    """The zoh vector of pfc_law: in compliance mode p_ctrl's zoh where p_ctrl's zoh_for equals
+    the impedance parameters and Ts (pfc_zoh filled them in at set-up), else computed here
+    (zoh_compute_function); in position mode zeros (unused)."""
+    CONTROL = layouts_of(model).ctrl
+    p = ca.SX.sym("p_ctrl", CONTROL.size)
+    P = lambda name: blk(p, CONTROL, name)
+    key, given_for = zoh_key(model, P), P("zoh_for")
+    same = 1
+    for i in range(key.numel()):
+        same = ca.logic_and(same, given_for[i] == key[i])
+    matches = function(f"{model.name}_impedance_given_for", [p], [same], ["p_ctrl"], ["same"])
+    given = function(f"{model.name}_impedance_given", [p], [P("zoh")], ["p_ctrl"], ["zoh"])
+    choose = switch(f"{model.name}_impedance_source", given, zoh_compute_function(model))
+    q = ca.MX.sym("p_ctrl", CONTROL.size)
+    compliance = function(f"{model.name}_impedance_compliance_mode", [q], [choose(matches(q), q)], ["p_ctrl"], ["zoh"])
     position = function(f"{model.name}_impedance_none", [p], [ca.SX.zeros(zoh_size(model))], ["p_ctrl"], ["zoh"])
     return switch(f"{model.name}_impedance_switch", compliance, position, kind="mode")
 
@@ -414,6 +506,7 @@ class StepParts:
         self.newton_branches = _newton_branches(self.newton, self.arc, f"{model.name}_pfc_newton_switch{tag}")
         self.zoh = zoh_function(model)
         self.law = law_function(model, frenet)
+        self.clean = output_clean_function(model)
 
 
 def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
@@ -422,19 +515,20 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
     model = parts.model
     L = layouts_of(model)
     STATE, CONTROL = L.state, L.ctrl
-    y_t, _ = parts.output(q)
+    y_t, valid, aux = parts.output(q)
     theta0 = clamp_theta(wrap_theta(x[STATE.index("theta_star")], p_info), p_info)
     idx0, c0, ths0 = lookup_segment(theta0, knots, coeffs, p_info)
     step_max = p_ctrl[CONTROL.index("theta_step_max")]
     # (37) in theta*_{k-1}'s segment, one lookup; only if an iterate leaves it, with a lookup each
     first, last = idx0 <= 0, idx0 >= p_info[PATH_INFO.index("n_seg")] - 1
     th_f, step_f, in_seg, d_s_f = parts.newton_in_segment(y_t, c0, ths0, theta0, p_info, step_max,
-                                                          knots[idx0 + 1], first, last)
+                                                          knots[idx0 + 1], first, last,
+                                                          p_ctrl[CONTROL.index("newton_tol")])
     theta, step, c, ths, idx, d_s = parts.newton_branches(in_seg, y_t, theta0, knots, arclen, coeffs, p_info,
                                                           step_max, c0, ths0, idx0, th_f, step_f, d_s_f)
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
     zoh = parts.zoh(compliant, p_ctrl)
-    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh]
+    law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh, valid, aux]
     if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
     return parts.law(*law_args)
@@ -462,12 +556,17 @@ def step_function(model: Model, q_nominal, p_robot_nominal, frenet: bool = False
     tables = (knots, arclen, coeffs, p_info, path_quat)
     outs = ["tau", "x_next", "diag"]
     tag = "_frenet" if frenet else ""
-    clean = function("pfc_step_as_is" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
-                                                              ca.MX(0.0)), names, outs)
+    # the common branch: the step on the inputs as they are (pfc_step_raw: without the output's
+    # per-entry replacement, which the C guard runs only where an output is not finite)
+    raw = ca.Function("pfc_step_raw" + tag, ins, step_core(parts, q, dq, f, x, ref, p_ctrl, p_robot, *tables,
+                                                             ca.MX(0.0)), names, ["tau", "x_next_raw", "diag_raw"],
+                      {"cse": True, "never_inline": True})  # its own C function: the guard calls it
+    tau_r, x_next_r, diag_r = raw(*ins)
+    clean = function("pfc_step_as_is" + tag, ins, [tau_r, *parts.clean(x_next_r, diag_r, x)], names, outs)
     qs, dqs, fs, xs, refs, pcs, prs, flags = sanitize(q, dq, f, x, ref, p_ctrl, p_robot,
                                                        ca.DM(q_nominal), ca.DM(p_robot_nominal))
-    dirty = function("pfc_step_sanitized" + tag, ins, step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables,
-                                                                  flags), names, outs)
+    tau_s, x_next_s, diag_s = step_core(parts, qs, dqs, fs, xs, refs, pcs, prs, *tables, flags)
+    dirty = function("pfc_step_sanitized" + tag, ins, [tau_s, *parts.clean(x_next_s, diag_s, xs)], names, outs)
     branch = switch(prefix + "pfc_step_switch" + tag, clean, dirty)
     ok = inputs_ok_function(model)(q, dq, f, x, ref, p_ctrl, p_robot)
     return function(prefix + ("pfc_step_frenet" if frenet else "pfc_step"), ins, branch(ok, *ins), names, outs)
@@ -528,7 +627,7 @@ def init_function(model: Model, prefix: str = ""):
     q = ca.MX.sym("q", model.m)
     p_ctrl = ca.MX.sym("p_ctrl", CONTROL.size)
     knots, arclen, coeffs, p_info = table_symbols(ca.MX)
-    y_t, valid = output(q)
+    y_t, valid, _ = output(q)
     C = ca.reshape(coeffs, N_COEF, NSEG_MAX)
     res = search(ca.DM([1e300, 0.0]), y_t, C, knots[:NSEG_MAX].T, knots[1:].T,
                  ca.DM(list(range(NSEG_MAX))).T, p_info[0])
