@@ -906,7 +906,7 @@ def side_by_side(robots: dict) -> list[str]:
     row("simulation real-time factor (x)", lambda R, r: r["sim_realtime_factor"], ".1f")
     for engine in ("python", "c", "c_fast"):  # engine_comparison: the whole run, each engine
         row(f"  whole run, engine {engine} (x)",
-            lambda R, r, e=engine: r["engine_realtime_factor"][e] if "engine_realtime_factor" in r else None, ".1f")
+            lambda R, r, e=engine: r.get("engine_realtime_factor", {}).get(e), ".1f")
     row("clean generate + build (s)", lambda R, r: R["build_s"], ".1f")
     missed = [f"{name}.{t['name']}" for name, R in robots.items() for t in R["targets"] if not t["met"]]
     lines.append("targets missed: " + (", ".join(missed) if missed else "none"))

@@ -211,18 +211,23 @@ def test_bench_reports_the_c_engines_realtime_factor_per_robot_and_experiment(be
     for name in ("delta", "ur5"):
         e = bench["robots"][name]["engine"]
         assert set(e) == set(MODES), name
+        engines = ("python", "c", "c_fast") if name == "delta" else ("python", "c")  # the DELTA's fast plant
         for mode in MODES:
             r = e[mode]
-            for engine in ("python", "c"):
+            assert set(engines) <= set(r) and ("c_fast" in r) == (name == "delta"), (name, mode)
+            for engine in engines:
                 w = r[engine]["wall_s"]
                 assert set(w) == STAT_KEYS and 0 < w["min"] <= w["median"] <= w["p99"], (name, mode, engine)
                 assert r[engine]["realtime_factor"] == pytest.approx(r["simulated_s"] / w["min"], rel=1e-2)
             assert r["speedup"] == pytest.approx(r["c"]["realtime_factor"] / r["python"]["realtime_factor"], rel=1e-2)
             assert r["max_abs_log_diff"] <= 1e-12, (name, mode)  # the two engines run the same loop
             assert bench["robots"][name][mode]["engine_realtime_factor"] == \
-                {k: r[k]["realtime_factor"] for k in ("python", "c")}
+                {k: r[k]["realtime_factor"] for k in engines}
+            if name == "delta":  # the bound for the fast plant against RK4 at 0.1 ms
+                assert 0 < r["fast_vs_rk4_max_abs_q"] < 1e-6, mode
     text = benchmod.table(bench)
     assert text.count("C engine (engine c, one call)") == 2 and text.count("Python loop (engine python)") == 2
+    assert text.count("C engine, fast plant (integrator fast)") == 1
     side = text.split("side by side (medians, us)")[1]
     assert "whole run, engine c (x)" in side and "whole run, engine python (x)" in side
 

@@ -230,7 +230,7 @@ def test_missing_engine_library_is_named(tmp_path, monkeypatch):
     from pfcgen.runtime import library
 
     lib = library.load("delta")
-    monkeypatch.setattr(c_engine, "engine_library_path", lambda lib: tmp_path / "libpfcloop_delta.so")
+    monkeypatch.setattr(c_engine, "engine_library_path", lambda lib, plant="plant_step": tmp_path / "libpfcloop_delta.so")
     monkeypatch.setattr(c_engine, "_CACHE", {})
     with pytest.raises(library.LibraryMissing, match=r"libpfcloop_delta.so not found: run `pfcgen build --robot delta`"):
         c_engine.engine_library(lib)
