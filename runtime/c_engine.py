@@ -146,7 +146,7 @@ def engine_library(lib: RobotLibrary, plant: str = "plant_step") -> ctypes.CDLL:
 
 
 def check_supported(sim) -> None:
-    """engine "c" runs what the loop core binds: the generated plant, pfc_step, no path changes."""
+    """engine "c" runs what the loop core binds: a generated plant (plant_step or plant_step_fast) and pfc_step."""
     if getattr(sim, "engine", "generated") == "mujoco":
         raise PfcgenError("[simulation] engine = \"c\" runs the generated plant: [plant] engine = \"mujoco\" is "
                           "simulated in Python only (use [simulation] engine = \"python\")")
