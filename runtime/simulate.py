@@ -85,6 +85,16 @@ class Progress:
         sys.stderr.flush()
 
 
+# the per-period arrays of a run's log (one row per control period)
+LOG_KEYS = ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag")
+
+
+def cut_log(log: dict, rows: int) -> None:
+    """Keep the first `rows` periods of the log's per-period arrays (a run stopped by a fault)."""
+    for key in LOG_KEYS:
+        log[key] = log[key][:rows]
+
+
 def plant_parameters(robot: DeltaRobot, plant_cfg: dict) -> np.ndarray:
     """The plant's p_robot: masses scaled by 1 + mass_error, Stribeck friction if stiction."""
     p = robot.p.copy()
@@ -287,8 +297,7 @@ class Simulation:
             from_x0 = [(s, sl.index(x)) for s, x in PLANT_STATE_FROM_X0.items() if s in plant.input_names]
             stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, from_x0, schedule)
             if rows < n:
-                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
-                    log[key] = log[key][:rows]
+                cut_log(log, rows)
             bar.update(rows - 1)
         for k in (range(n) if self.loop_engine == "python" else ()):  # the Python loop
             if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
@@ -311,8 +320,7 @@ class Simulation:
             if noise is not None:
                 f_noise[:] = noise[k]
             if stopped:
-                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
-                    log[key] = log[key][: k + 1]
+                cut_log(log, k + 1)
                 break
             plant()
             q[:], dq[:], theta_c[:], f_sensor[:] = q_next, dq_next, th_next, f_meas

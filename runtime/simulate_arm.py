@@ -246,7 +246,7 @@ class ArmSimulation:
         return q0, np.linalg.solve(self.robot.jacobian(q0), twist)
 
     def run(self) -> dict:
-        from .simulate import Progress
+        from .simulate import Progress, cut_log
 
         c = self.cfg
         Ts, m = self.Ts, self.robot.m
@@ -276,8 +276,7 @@ class ArmSimulation:
         if self.loop_engine == "c":  # the whole loop in one call into C (runtime/c_engine.py)
             stopped, rows = c_engine.run_into(self, log, q0, dq0, noise, n, self.p_plant, self.p_contact, schedule=schedule)
             if rows < n:
-                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
-                    log[key] = log[key][:rows]
+                cut_log(log, rows)
             bar.update(rows - 1)
         for k in (range(n) if self.loop_engine == "python" else ()):  # the Python loop
             if schedule.pending:  # [[path.changes]]: between step k - 1 and step k
@@ -297,8 +296,7 @@ class ArmSimulation:
             log["diag"][k] = ctrl.diag
             log["eta1_ref"][k] = eta_ref[0]
             if stopped:
-                for key in ("t", "q", "dq", "tau", "eta1_ref", "f_meas", "f_contact", "diag"):
-                    log[key] = log[key][: k + 1]
+                cut_log(log, k + 1)
                 break
             q, dq, f_sensor, f_contact = step_plant(tau, None if noise is None else noise[k])
             bar.update(k)

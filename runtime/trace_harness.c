@@ -22,34 +22,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
-
-#include "pfcgen.h" /* generic names of one robot: -I generated/<robot> */
 
 #ifndef BENCH_FUNCTION
 #define BENCH_FUNCTION plant_step
 #endif
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-#define F BENCH_FUNCTION
-#define F_WORK CAT(BENCH_FUNCTION, _work)
-#define F_N_IN CAT(BENCH_FUNCTION, _n_in)
-#define F_N_OUT CAT(BENCH_FUNCTION, _n_out)
-#define F_SPARSITY_IN CAT(BENCH_FUNCTION, _sparsity_in)
-#define F_SPARSITY_OUT CAT(BENCH_FUNCTION, _sparsity_out)
-
-static long long now_ns(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-}
-
-static int cmp_ll(const void *a, const void *b) {
-  long long x = *(const long long *)a, y = *(const long long *)b;
-  return (x > y) - (x < y);
-}
-
-static casadi_int dense_size(const casadi_int *sp) { return sp[0] * sp[1]; }
+#include "bench_harness.h" /* F, F_WORK, ..., now_ns, cmp_ll, dense_size */
 
 int main(int argc, char **argv) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w, i, n_in, n_out, row = 0, *offset, *iw;
