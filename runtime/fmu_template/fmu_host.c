@@ -17,6 +17,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "fmu_host.h" /* sym, now, print_stats */
+
 typedef void *fmi2Component;
 typedef unsigned int fmi2ValueReference;
 typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
@@ -60,15 +62,6 @@ static void logger(void *env, const char *name, fmi2Status st, const char *cat, 
   fputc('\n', stderr);
 }
 
-static void *sym(void *so, const char *name) {
-  void *p = dlsym(so, name);
-  if (!p) {
-    fprintf(stderr, "missing %s\n", name);
-    exit(2);
-  }
-  return p;
-}
-
 static int load(struct fmu *F, const char *path) {
   F->so = dlopen(path, RTLD_NOW | RTLD_LOCAL);
   if (!F->so) {
@@ -97,12 +90,6 @@ static size_t vrs(const char *s, fmi2ValueReference *out) {
   return n;
 }
 
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
 #define CHECK(x)                                                  \
   do {                                                            \
     if ((x) > fmi2Warning) {                                      \
@@ -110,18 +97,6 @@ static double now(void) {
       return 1;                                                   \
     }                                                             \
   } while (0)
-
-static int by_value(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-/* min, median and 99th percentile of the n per-step times (sorts them), in us */
-static void print_stats(const char *what, double *d, long n) {
-  qsort(d, (size_t)n, sizeof *d, by_value);
-  printf(" %s_us_min_median_p99 %.3f %.3f %.3f", what, 1e6 * d[0], 1e6 * d[n / 2],
-         1e6 * d[(long)(0.99 * (double)(n - 1))]);
-}
 
 int main(int argc, char **argv) {
   static const fmi2CallbackFunctions cb = {logger, calloc, free, 0, 0};

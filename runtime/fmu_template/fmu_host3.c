@@ -19,6 +19,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "fmu_host.h" /* sym, now, print_stats */
+
 typedef void *fmi3Instance;
 typedef uint32_t fmi3ValueReference;
 typedef enum { fmi3OK, fmi3Warning, fmi3Discard, fmi3Error, fmi3Fatal } fmi3Status;
@@ -52,15 +54,6 @@ static void logger(void *env, fmi3Status st, const char *cat, const char *msg) {
   fprintf(stderr, "[%d %s] %s\n", (int)st, cat, msg);
 }
 
-static void *sym(void *so, const char *name) {
-  void *p = dlsym(so, name);
-  if (!p) {
-    fprintf(stderr, "missing %s\n", name);
-    exit(2);
-  }
-  return p;
-}
-
 static int load(struct fmu *F, const char *path) {
   F->so = dlopen(path, RTLD_NOW | RTLD_LOCAL);
   if (!F->so) {
@@ -78,12 +71,6 @@ static int load(struct fmu *F, const char *path) {
   return 1;
 }
 
-static double now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
 #define CHECK(x)                                                  \
   do {                                                            \
     if ((x) > fmi3Warning) {                                      \
@@ -91,18 +78,6 @@ static double now(void) {
       return 1;                                                   \
     }                                                             \
   } while (0)
-
-static int by_value(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-/* min, median and 99th percentile of the n per-step times (sorts them), in us */
-static void print_stats(const char *what, double *d, long n) {
-  qsort(d, (size_t)n, sizeof *d, by_value);
-  printf(" %s_us_min_median_p99 %.3f %.3f %.3f", what, 1e6 * d[0], 1e6 * d[n / 2],
-         1e6 * d[(long)(0.99 * (double)(n - 1))]);
-}
 
 static fmi3Status step(struct fmu *F, double t, double h) {
   bool event = false, stop = false, early = false;
