@@ -10,10 +10,14 @@ from .projection import theta_star_dot
 from .transversal import path_coordinates
 
 
+def L_of(model: Model, E):
+    """L = diag(E, I_{m_r}) of (25)."""
+    return ca.diagcat(E, ca.SX.eye(model.m_r)) if model.m_r > 0 else E
+
+
 def J_hat_of(model: Model, E):
     """(25): J_hat = L J with L = diag(E, I_{m_r})."""
-    L = ca.diagcat(E, ca.SX.eye(model.m_r)) if model.m_r > 0 else E
-    return L @ model.J
+    return L_of(model, E) @ model.J
 
 
 def rotational_output(model: Model, c_r, theta_s, theta_star):
@@ -47,7 +51,10 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
     theta_star and e_perp are symbols; J_hat-dot dq is the time derivative of
     J_hat(q, theta*, e_perp) dq along the motion with ddq = 0, through q (dq),
     theta* (theta-dot* of (14)) and e_perp (e_perp-dot = e_perp' theta-dot*, (7)),
-    all by CasADi's jtimes.
+    all by CasADi's jtimes. Without a tool rotation it is taken by the product rule,
+    L-dot (J dq) + L (J-dot dq) with L of (25), so that the model's J-dot dq (which n of
+    (1a) shares, and which a model may derive from its own structure) is not differentiated
+    again through J.
 
     With a tool rotation (model.R, m_r = 3) the rotational rows are zeta2 = zeta1-dot (22'),
     the time derivative of (21') through q and theta* (theta-dot* of (14)); J_hat (25') is
@@ -59,16 +66,22 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
     dtheta = theta_star_dot(y_t, dy_t, c, theta_s, theta_star)  # (14)
     de_perp = e_perp_prime(e_perp, c, theta_s, theta_star) * dtheta  # (7)
     rot = {}
+    extra = [(theta_star, dtheta), (e_perp, de_perp)]
     if model.R is None:
         J_hat = J_hat_of(model, coords["E"])
         Jhat_dq = J_hat @ model.dq  # = [eta2, xi2, xi4, dy_r] by (16), (19), (20), (22)
+        # J_hat-dot dq = L-dot (J dq) + L (J-dot dq): the time derivative of L(q, theta*, e_perp) w
+        # with w = J dq held, plus L times the model's J-dot dq (which n of (1a) shares)
+        L, w = L_of(model, coords["E"]), ca.SX.sym("J_dq", model.m)
+        Jhat_dot_dq = (ca.substitute(model.time_derivative(L @ w, extra=extra), w, model.J @ model.dq)
+                       + L @ model.Jdot_dq())
     else:
         zeta, angle = rotational_output(model, c_r, theta_s, theta_star)  # (21')
         dzeta = rotational_rate(model, c_r, theta_s, theta_star, dtheta)  # (22')
         Jhat_dq = ca.vertcat(coords["E"] @ dy_t, dzeta)  # [eta2, xi2, xi4, zeta2]
         J_hat = ca.jacobian(Jhat_dq, model.dq)  # (25')
         rot = {"zeta": zeta, "rot_error": angle}
-    Jhat_dot_dq = model.time_derivative(Jhat_dq, extra=[(theta_star, dtheta), (e_perp, de_perp)])
+        Jhat_dot_dq = model.time_derivative(Jhat_dq, extra=extra)
     tau = model.n - tau_ext + model.D @ ca.solve(J_hat, v - Jhat_dot_dq)  # (30)
     return {
         "tau": tau, "J_hat": J_hat, "Jhat_dq": Jhat_dq, "Jhat_dot_dq": Jhat_dot_dq,

@@ -39,6 +39,14 @@ class Model:
     R: ca.SX | None = None  # tool rotation (world <- tool), m_r = 3 only
     g: ca.SX | None = None  # gravity magnitude (an entry of params), for the sensor's payload weight
     layouts: object = None  # the robot's Layouts (set by its RobotSpec; sized from m_r otherwise)
+    # J-dot dq where the model derives it from its own structure (the DELTA: from the closure
+    # constraints, by CasADi); None: the time derivative of J dq through q and aux
+    Jdot_dq_value: ca.SX | None = None
+    # D, n of the simulated plant where they are derived apart from the controller's (the DELTA:
+    # Lagrange's equations for the plant, the point-mass form for the controller; the same
+    # numbers to rounding); None: the plant takes D, n
+    D_plant: ca.SX | None = None
+    n_plant: ca.SX | None = None
 
     @property
     def m(self) -> int:
@@ -72,12 +80,17 @@ class Model:
         return ca.substitute(expr, self.aux, self.aux_value)
 
     def Jdot_dq(self) -> ca.SX:
-        """J-dot q-dot = d(J dq)/dq dq (footnote 1), by CasADi."""
+        """J-dot q-dot = d(J dq)/dq dq (footnote 1), by CasADi: the model's own where it
+        gives one (Jdot_dq_value), else the time derivative of J dq."""
+        if self.Jdot_dq_value is not None:
+            return self.Jdot_dq_value
         return self.time_derivative(self.J @ self.dq)
 
     def ddq(self, tau, tau_ext) -> ca.SX:
-        """Forward dynamics ddq = D^-1 (tau + tau_ext - n) (1a)."""
-        return ca.solve(self.D, tau + tau_ext - self.n)
+        """Forward dynamics of the simulated plant, ddq = D^-1 (tau + tau_ext - n) (1a)."""
+        D = self.D if self.D_plant is None else self.D_plant
+        n = self.n if self.n_plant is None else self.n_plant
+        return ca.solve(D, tau + tau_ext - n)
 
 
 def lagrange_dynamics(model_q, model_dq, T, V, tau_f, time_derivative, total_gradient):
@@ -85,4 +98,17 @@ def lagrange_dynamics(model_q, model_dq, T, V, tau_f, time_derivative, total_gra
     dT_ddq = ca.gradient(T, model_dq)
     D = ca.jacobian(dT_ddq, model_dq)
     n = time_derivative(dT_ddq) - total_gradient(T) + total_gradient(V) + tau_f
+    return D, n
+
+
+def point_mass_dynamics(bodies, V, tau_f, total_gradient):
+    """D and n of (1a) for a kinetic energy of point masses, T = 1/2 sum m_b |J_b dq|^2, where
+    each J_b is the Jacobian of a point's position and Jdot_dq_b its J_b-dot dq (by CasADi):
+    D = sum m_b J_b^T J_b and C dq = sum m_b J_b^T (J_b-dot dq). These are Lagrange's
+    equations for that T (the terms of dT/dq cancel against half of d/dt dT/ddq because the
+    second derivatives of a position are symmetric), with fewer operations than
+    differentiating T twice; lagrange_dynamics gives the same numbers to rounding.
+    bodies: (m_b, J_b, Jdot_dq_b) per point."""
+    D = sum(m_b * J_b.T @ J_b for m_b, J_b, _ in bodies)
+    n = sum(m_b * J_b.T @ jd_b for m_b, J_b, jd_b in bodies) + total_gradient(V) + tau_f
     return D, n

@@ -126,3 +126,24 @@ def test_jhat_dot_dq_matches_numpy_and_finite_differences(robot, complex_path, r
 
         fd = (jd(h) - jd(-h)) / (2 * h)
         assert np.max(np.abs(Jhat_dot_dq - fd)) < 1e-6 * max(1.0, np.max(np.abs(Jhat_dot_dq)))
+
+
+def test_point_mass_form_equals_lagrange_and_closure_jdot_equals_time_derivative(robot, rng):
+    """The controller's D, n (point-mass form, issue 11) equal the plant's (Lagrange's equations
+    of the same energies), and J-dot dq from the closure constraints equals the time derivative
+    of J dq through q and y, at random states, in CasADi's VM."""
+    import casadi as ca
+
+    from pfcgen.codegen.robots.delta import delta_model
+
+    model = delta_model()
+    args = [model.q, model.dq, model.params]
+    r = model.resolve
+    both = ca.Function("both", args, [r(model.D), r(model.D_plant), r(model.n), r(model.n_plant),
+                                      r(model.Jdot_dq_value), r(model.time_derivative(model.J @ model.dq))])
+    for q in _random_q(robot, rng, 20):
+        dq = rng.uniform(-0.8, 0.8, 3)
+        D, D_l, n, n_l, jd, jd_t = (np.array(v) for v in both(q, dq, robot.p))
+        assert np.max(np.abs(D - D_l)) <= 1e-14 * np.max(np.abs(D_l))
+        assert np.max(np.abs(n - n_l)) <= 1e-13 * np.max(np.abs(n_l))
+        assert np.max(np.abs(jd - jd_t)) <= 1e-13 * max(1.0, np.max(np.abs(jd_t)))

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..layout import Entry, Layout
-from ..model import Model, lagrange_dynamics
+from ..model import Model, lagrange_dynamics, point_mass_dynamics
 
 # Geometry: compile-time constants (a different robot is a regeneration).
 GEOMETRY = {
@@ -126,7 +126,10 @@ def delta_model(p_robot=None) -> Model:
     forward kinematics). J follows from the closure constraints Phi(y, q) = 0 by the
     implicit function theorem, J = -(dPhi/dy)^-1 dPhi/dq, with both partial
     derivatives by CasADi; this keeps the expressions (and the generated code) small.
-    D and n come from Lagrange's equations with lumped masses, differentiated by CasADi.
+    J-dot dq follows from the same constraints differentiated twice (closure_Jdot_dq).
+    The plant's D and n come from Lagrange's equations with lumped masses, differentiated
+    by CasADi; the controller's from the point-mass form of the same energies
+    (model.point_mass_dynamics), which takes J-dot dq instead of differentiating T twice.
     """
     q = ca.SX.sym("q", 3)
     dq = ca.SX.sym("dq", 3)
@@ -135,13 +138,31 @@ def delta_model(p_robot=None) -> Model:
     P = {e.name: p[ROBOT.index(e.name)] for e in ROBOT.entries}
     y_of_q, disc = forward_kinematics(q)
     Phi = closure_constraints(y, q)
-    J = -ca.solve(ca.jacobian(Phi, y), ca.jacobian(Phi, q))  # (2) via Phi(h(q), q) = 0
+    Phi_y = ca.jacobian(Phi, y)
+    J = -ca.solve(Phi_y, ca.jacobian(Phi, q))  # (2) via Phi(h(q), q) = 0
     T, V = energies(q, dq, y, J @ dq, P)
     tau_f = friction(dq, P["f_coulomb"], P["v_coulomb"], P["f_static"], P["v_stribeck"], P["d_visc"])
     model = Model(name="delta", q=q, dq=dq, params=p, h=y, J=J, D=None, n=None,
-                  aux=y, aux_value=y_of_q, aux_rate=J, valid=disc, m_t=3)
-    model.D, model.n = lagrange_dynamics(q, dq, T, V, tau_f, model.time_derivative, model.total_gradient)
+                  aux=y, aux_value=y_of_q, aux_rate=J, valid=disc, m_t=3,
+                  Jdot_dq_value=closure_Jdot_dq(Phi, Phi_y, y, q, J @ dq, dq))
+    # the simulated plant: Lagrange's equations of T, V; the controller: the point-mass form
+    # of the same T (slides: 1/2 m_slide |dq|^2, plate: 1/2 m_plate |J dq|^2), which shares
+    # J-dot dq with (30) (the same D, n to rounding: tests/test_kinematics_dynamics.py)
+    model.D_plant, model.n_plant = lagrange_dynamics(q, dq, T, V, tau_f, model.time_derivative,
+                                                     model.total_gradient)
+    bodies = [(P["m_slide"], ca.SX.eye(3), ca.SX.zeros(3)), (P["m_plate"], J, model.Jdot_dq())]
+    model.D, model.n = point_mass_dynamics(bodies, V, tau_f, model.total_gradient)
     return model
+
+
+def closure_Jdot_dq(Phi, Phi_y, y, q, dy, dq):
+    """J-dot dq from the closure constraints: differentiating Phi(y(t), q(t)) = 0 twice with
+    ddq = 0 gives Phi_y (J-dot dq) + Phi''[w, w] = 0 for w = (dy, dq), the second directional
+    derivative of Phi along w by CasADi (w held constant while differentiating). The same as
+    the time derivative of J dq through q and y, in fewer operations."""
+    x, w = ca.vertcat(y, q), ca.SX.sym("w", 6)
+    second = ca.jtimes(ca.jtimes(Phi, x, w), x, w)
+    return -ca.solve(Phi_y, ca.substitute(second, w, ca.vertcat(dy, dq)))
 
 
 def nominal_q():
