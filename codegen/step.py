@@ -22,7 +22,7 @@ from .functions import function
 from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law, hadamard_ratio
-from .layout import (ARC_GAUSS_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
+from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
                      NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts, status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
@@ -380,8 +380,14 @@ def newton_in_segment_function():
     last_step = function("pfc_newton_last", tail_ins, [th_l, step_l, in_l], tail_names, ["theta_next", "step", "in_segment"])
     done = function("pfc_newton_done", tail_ins, [th_k, step_k, in_k], tail_names, ["theta_next", "step", "in_segment"])
     finish = switch("pfc_newton_finish", done, last_step)
-    arc = function("pfc_newton_arc", [c, ths, th, th_k], [arc_length_between(c, ths, th, th_k)],
-                   ["c", "theta_s", "theta0", "theta"], ["d_s"])
+    # (38) over [theta*_{k-1}, theta*_k]: ARC_SHORT_POINTS Gauss-Legendre points where the interval
+    # is at most ARC_SHORT_FRACTION of the segment's knot span (every step of a run at path speed:
+    # the rule's error there is below rounding), else ARC_GAUSS_POINTS
+    arc_names = (["c", "theta_s", "theta0", "theta"], ["d_s"])
+    arc = switch("pfc_newton_arc_switch",
+                 function("pfc_newton_arc_short", [c, ths, th, th_k],
+                          [arc_length_between(c, ths, th, th_k, ARC_SHORT_POINTS)], *arc_names),
+                 function("pfc_newton_arc", [c, ths, th, th_k], [arc_length_between(c, ths, th, th_k)], *arc_names))
 
 
 
@@ -390,7 +396,8 @@ def newton_in_segment_function():
         copy every argument once more, about as much as the skipped step saves)."""
         th_1, step_1, in_1, conv = head(y_m, c_m, ths_m, th_m, p_m, sm_m, tn_m, f_m, l_m, tol_m)
         th_2, step_2, in_2 = finish(conv, y_m, c_m, ths_m, th_1, p_m, sm_m, tn_m, f_m, l_m, step_1, in_1)
-        return th_2, step_2, in_2, arc(c_m, ths_m, th_m, th_2)
+        short = ca.fabs(th_2 - th_m) <= ARC_SHORT_FRACTION * (tn_m - ths_m)
+        return th_2, step_2, in_2, arc(short, c_m, ths_m, th_m, th_2)
     return in_segment
 
 
@@ -582,10 +589,10 @@ def arc_length_in_segment(c, ths, theta):
     return arc_length_between(c, ths, ths, theta)
 
 
-def arc_length_between(c, ths, a, b):
+def arc_length_between(c, ths, a, b, points=ARC_GAUSS_POINTS):
     """Arc length of the segment (coefficients c, first knot ths) from theta = a to b
-    (Gauss-Legendre, ARC_GAUSS_POINTS)."""
-    xg, wg = _gauss_legendre(ARC_GAUSS_POINTS)
+    (Gauss-Legendre, `points` points)."""
+    xg, wg = _gauss_legendre(points)
     h = b - a
     total = 0
     for xi, wi in zip(xg, wg):

@@ -130,3 +130,42 @@ def test_theta_at_arc_length_is_the_interpolated_table_bit_for_bit(closed):
     etas = np.concatenate([np.random.default_rng(3).uniform(-0.01, s[-1] + 0.01, 500), s[:20], s[-3:], [0.0]])
     for eta in etas:
         assert p.theta_at_arc_length(eta) == float(np.interp(eta, s, th)), eta
+
+
+def _gauss_arc(path, a, b, points):
+    x, w = np.polynomial.legendre.leggauss(points)
+    th = a + 0.5 * (b - a) * (x + 1)
+    return 0.5 * (b - a) * np.sum(w * np.linalg.norm(path.evaluate(th, 1), axis=-1))
+
+
+@pytest.mark.parametrize("which", ["complex_path", "notch_path", "closed_path"])
+def test_short_arc_rule_is_exact_to_rounding_within_its_fraction(which, request, rng):
+    """The step's increment of eta1 (38) takes ARC_SHORT_POINTS Gauss-Legendre points over an
+    interval of at most ARC_SHORT_FRACTION of its segment's knot span: there, against 20 points,
+    its relative error is at rounding level on the shipped paths (measured at most 2.4e-15;
+    3 points would give 1.3e-11, 2 points 5.8e-8)."""
+    from pfcgen.codegen.layout import ARC_SHORT_FRACTION, ARC_SHORT_POINTS
+
+    path = request.getfixturevalue(which)
+    worst = 0.0
+    for _ in range(300):
+        s = rng.integers(path.n_seg)
+        k0, k1 = path.knots[s], path.knots[s + 1]
+        a = k0 + rng.uniform(0, 1 - ARC_SHORT_FRACTION) * (k1 - k0)
+        b = a + ARC_SHORT_FRACTION * (k1 - k0) * rng.choice([1.0, rng.uniform(0, 1)])
+        ref = _gauss_arc(path, a, b, 20)
+        worst = max(worst, abs(_gauss_arc(path, a, b, ARC_SHORT_POINTS) - ref) / ref)
+    assert worst <= 1e-14
+
+
+def test_generated_step_increments_eta1_by_the_arc_length(robot):
+    """In closed loop every step's increment of eta1 equals the arc length between theta*_{k-1}
+    and theta*_k (20-point Gauss-Legendre in numpy) to rounding: the generated short rule."""
+    from pfcgen.runtime.simulate import Simulation
+
+    sim = Simulation({"simulation": {"duration": 0.4}}, "free-space", progress=False)
+    log = sim.run()
+    th, eta1 = np.asarray(log["theta"]), np.asarray(log["eta1"])
+    for k in range(1, len(th)):
+        ref = _gauss_arc(sim.path, th[k - 1], th[k], 20)
+        assert abs((eta1[k] - eta1[k - 1]) - ref) <= 2 * np.spacing(abs(eta1[k])) + 1e-14 * abs(ref), k
