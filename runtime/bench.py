@@ -74,6 +74,8 @@ BUILD_TARGET_S = {"delta": 30.0, "urdf_arm": 60.0}
 
 # call counts (full, quick)
 REPEATS = 3  # timings on a shared machine: best of REPEATS runs, by median
+NATIVE_REPEATS = 7  # the native step: runs of 0.1 s each, so a burst of the shared machine's load
+# (seen here: one run's median 2x another's, minutes apart) spoils fewer of them
 COUNTS = {"native": (200_000, 20_000), "runtime": (20_000, 2_000), "vm": (2_000, 200), "vm_buffer": (20_000, 2_000),
           "numpy": (2_000, 200), "callgrind": (1_000, 100), "sim_repeats": (REPEATS, 1), "opt_native": (100_000, 20_000)}
 
@@ -591,7 +593,8 @@ def run(quick: bool = False, log=print, robots=ROBOTS) -> dict:
               "method": {
                   "native": f"C harness, clock_gettime(CLOCK_MONOTONIC) around each of {count['native']} calls "
                             "(one clock read included in each sample: timer_ns), best of "
-                            f"{REPEATS} runs by median; batch_mean_us: one clock pair around all calls",
+                            f"{NATIVE_REPEATS} runs by median (the modes interleaved); batch_mean_us: one clock "
+                            "pair around all calls",
                   "runtime": f"Controller.step, time.perf_counter_ns around each of {count['runtime']} calls "
                              f"(timer overhead included: timer_ns), best of {REPEATS} runs by median",
                   "vm": f"pfc_step(*numpy arrays) in CasADi's VM, {count['vm']} calls; vm_buffer_us: "
@@ -636,7 +639,7 @@ def bench_robot(robot: str, quick: bool, count: dict, work: FsPath, timer_ns: di
     exe, compile_s = compile_harness(gen, work, "-O2")
     plant_exe = link_harness(gen, work, "plant_step")
     native_runs = {key: [] for key in captured}
-    for _ in range(REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
+    for _ in range(NATIVE_REPEATS):  # the modes interleaved, so that a burst of load hits one run, not all
         for key, c in captured.items():
             native_runs[key].append(native_once(exe, c[3], count["native"]))
     for key, (sim, names, inputs, infile) in captured.items():
