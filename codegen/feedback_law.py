@@ -82,11 +82,65 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
         J_hat = ca.jacobian(Jhat_dq, model.dq)  # (25')
         rot = {"zeta": zeta, "rot_error": angle}
         Jhat_dot_dq = model.time_derivative(Jhat_dq, extra=extra)
-    tau = model.n - tau_ext + model.D @ ca.solve(J_hat, v - Jhat_dot_dq)  # (30)
+    J_hat_f = JhatFactor(J_hat)
+    tau = model.n - tau_ext + model.D @ J_hat_f.solve(v - Jhat_dot_dq)  # (30)
     return {
-        "tau": tau, "J_hat": J_hat, "Jhat_dq": Jhat_dq, "Jhat_dot_dq": Jhat_dot_dq,
+        "tau": tau, "J_hat": J_hat, "J_hat_factor": J_hat_f, "Jhat_dq": Jhat_dq, "Jhat_dot_dq": Jhat_dot_dq,
         "theta_dot": dtheta, "de_perp": de_perp, **coords, **rot,
     }
+
+
+class JhatFactor:
+    """J_hat^-1 b, J_hat^-T c and the Hadamard ratio of J_hat from one factorisation.
+
+    Above 3 x 3 (an arm's 6 x 6): A = L Q by modified Gram-Schmidt on the rows (L lower
+    triangular, the rows of Q orthonormal), so A^-1 b = Q^T L^-1 b, A^-T c = L^-T Q c and
+    |det A| = prod L_ii: the law (30), the projected wrench (34) and the SINGULAR test share
+    it instead of two symbolic solves and a third Gram-Schmidt. Up to 3 x 3 (the DELTA): CasADi's
+    solve and the cofactor determinant. Near a singular J_hat (Hadamard ratio below
+    hadamard_min) the step takes its safe output whatever the solves give."""
+
+    def __init__(self, A):
+        self.A = A
+        self.n = A.shape[0]
+        self.L = self.Q = None
+        if self.n > 3:
+            L, rows = ca.SX.zeros(self.n, self.n), []
+            for i in range(self.n):
+                u = A[i, :].T
+                for j, b in enumerate(rows):
+                    L[i, j] = ca.dot(b, u)
+                    u = u - L[i, j] * b
+                L[i, i] = ca.norm_2(u)
+                rows.append(u / ca.fmax(L[i, i], 1e-300))
+            self.L, self.Q = L, ca.horzcat(*rows).T
+
+    def solve(self, b):
+        """A^-1 b."""
+        if self.L is None:
+            return ca.solve(self.A, b)
+        z = []
+        for i in range(self.n):  # L z = b
+            z.append((b[i] - sum((self.L[i, j] * z[j] for j in range(i)), 0)) / self.L[i, i])
+        return self.Q.T @ ca.vertcat(*z)
+
+    def solve_transposed(self, c):
+        """A^-T c."""
+        if self.L is None:
+            return ca.solve(self.A.T, c)
+        w, x = self.Q @ c, [None] * self.n
+        for i in reversed(range(self.n)):  # L^T x = Q c
+            x[i] = (w[i] - sum((self.L[j, i] * x[j] for j in range(i + 1, self.n)), 0)) / self.L[i, i]
+        return ca.vertcat(*x)
+
+    def hadamard(self):
+        """|det A| / prod of row norms (hadamard_ratio)."""
+        if self.L is None:
+            return hadamard_ratio(self.A)
+        ratio = 1
+        for i in range(self.n):
+            ratio = ratio * self.L[i, i] / ca.fmax(ca.norm_2(self.A[i, :].T), 1e-300)
+        return ratio
 
 
 def hadamard_ratio(A):

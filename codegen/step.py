@@ -21,7 +21,7 @@ from .functions import function
 
 from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
-from .feedback_law import feedback_law, hadamard_ratio
+from .feedback_law import feedback_law
 from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
                      NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts, status_bit)
 from .model import Model
@@ -178,7 +178,7 @@ def law_function(model: Model, frenet: bool = False):
     y_hat = ca.vertcat(eta1, law["xi1"], law["xi3"])
     dy_hat = law["Jhat_dq"][:3]  # eta2 (16), xi2 (19), xi4 (20)
     if rot:  # (34) J_hat^-T tau_ext of the contact wrench: forces along the frame, torques tau_r
-        f_all = ca.solve(law["J_hat"].T, tau_ext_contact)
+        f_all = law["J_hat_factor"].solve_transposed(tau_ext_contact)
         f_proj, tau_r = f_all[:3], f_all[3:]
     else:
         f_proj = ca.vertcat(ca.dot(law["e_par"], f_meas) / law["beta"],  # (34) E^-T tau_y
@@ -224,11 +224,11 @@ def law_function(model: Model, frenet: bool = False):
         # in e_perp-dot, so (30) is corrected by the difference (derivatives by CasADi)
         de_perp_fs = dn_fs * law["theta_dot"]
         corr = ca.jtimes(law["Jhat_dq"], e_perp_sym, de_perp_fs - law["de_perp"])
-        tau_raw = ca.if_else(use_fs, law["tau"] - model.D @ ca.solve(J_hat, corr), law["tau"])
+        tau_raw = ca.if_else(use_fs, law["tau"] - model.D @ law["J_hat_factor"].solve(corr), law["tau"])
         de_perp = ca.if_else(use_fs, de_perp_fs, law["de_perp"])
 
     # guards (status bits, fault -> safe output); comparisons written so that NaN is a fault
-    had = hadamard_ratio(J_hat)
+    had = law["J_hat_factor"].hadamard()
     fk_ok = valid_in >= 0
     fault_in = flags_in > 0.5  # the sanitizer only raises fault bits
     pos_bad = ca.logic_or(fault_in, ca.logic_not(fk_ok))  # no usable measured position
