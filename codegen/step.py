@@ -22,8 +22,9 @@ from .functions import function
 from . import frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law
-from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS, INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE,
-                     NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts, status_bit)
+from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS,
+                     INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE, NEWTON_ITERS, NSEG_MAX, PATH_INFO, Layouts,
+                     status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
