@@ -42,10 +42,12 @@ metrics add the orientation's (max_rot_error_after_settle, peak_contact_torque, 
 
 Runs are keyed by the hash of their experiment, robot (other than the DELTA) and full merged config
 (stable JSON). Each run is one Dask task `run_one(experiment, cfg, metrics, robot) -> row`; results are journalled in Parquet parts
-(DIR/runs/part-*.parquet, each written to a temporary name and renamed) as they arrive, and the
-study's table is rewritten the same way (DIR/results.parquet, DIR/results.csv). A restarted sweep
-skips every run whose hash is in the journal (with `--redo-failed`, every ok run). Tasks of
-a worker that dies are rescheduled by Dask's scheduler on the other workers; a task that kills
+(DIR/runs/part-*.parquet, each written to a temporary name and renamed) as they arrive (the
+first at once, then every 2 s or 200 rows), and the study's table is rewritten the same way
+(DIR/results.parquet, DIR/results.csv). A restarted sweep skips every run whose hash is in the
+journal (with `--redo-failed`, every ok run). Tasks of a worker that dies are rescheduled by
+Dask's scheduler on the other workers, and so is a finished run whose result died with its
+worker before the client fetched it; a task that kills
 its worker `distributed.scheduler.allowed-failures` times, a run that raises and a run that stops
 on a controller fault are rows with status "failed" and the reason. The hash does not cover the
 code: after changing the controller or the plant, use a new DIR.
@@ -518,6 +520,7 @@ class Table:
                 self.rows[rec["hash"]] = rec  # later parts win (a redone run)
         self.pending: list[dict] = []
         self.last_flush = time.monotonic()
+        self.flushed = False  # the first result goes to the journal at once, then every every_s or every_rows
 
     def done(self, h: str, redo_failed: bool = False) -> bool:
         row = self.rows.get(h)
@@ -527,7 +530,7 @@ class Table:
 
     def add(self, row: dict, every_s: float = 2.0, every_rows: int = 200) -> None:
         self.pending.append(row)
-        if time.monotonic() - self.last_flush >= every_s or len(self.pending) >= every_rows:
+        if not self.flushed or time.monotonic() - self.last_flush >= every_s or len(self.pending) >= every_rows:
             self.flush()
 
     def flush(self) -> None:
@@ -539,6 +542,7 @@ class Table:
                 self.rows[row["hash"]] = row
             self.pending = []
             self.write_table()
+            self.flushed = True
         self.last_flush = time.monotonic()
 
     def compact(self) -> None:
@@ -662,9 +666,15 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
                 by_key[f.key] = r
                 futures.append(f)
             written = set()
-            for f in as_completed(futures):
+            completed = as_completed(futures)
+            for f in completed:
                 r = by_key[f.key]
                 if r.hash in written:
+                    continue
+                if f.status in ("lost", "pending"):
+                    # finished on a worker that died before its result was fetched: the scheduler
+                    # computes it again (the client still holds the future); wait for that
+                    completed.add(f)
                     continue
                 if f.status == "finished":
                     row = f.result()

@@ -237,7 +237,8 @@ def test_a_worker_killed_mid_sweep_has_its_runs_redone_elsewhere(tmp_path):
         assert victim.wait(timeout=10) == -signal.SIGKILL
         table = pd.read_parquet(result["table"])
         assert len(table) == 20 and table["hash"].is_unique
-        assert set(table["hash"]) == {r.hash for r in study.runs} and (table["status"] == "ok").all()
+        assert set(table["hash"]) == {r.hash for r in study.runs}
+        assert (table["status"] == "ok").all(), table.loc[table["status"] != "ok", ["hash", "reason"]].to_dict("records")
         # the run the worker died in was started again on the other worker
         pids = collections.defaultdict(set)
         for h, pid in c.runs():
