@@ -134,7 +134,8 @@ class JhatFactor:
         return ca.vertcat(*x)
 
     def hadamard(self):
-        """|det A| / prod of row norms (hadamard_ratio)."""
+        """|det A| / prod of row norms (hadamard_ratio): prod L_ii / ||a_i||, each factor in
+        [0, 1] and scale-free per row (rows may carry other units, m/s and rad/s)."""
         if self.L is None:
             return hadamard_ratio(self.A)
         ratio = 1
@@ -144,27 +145,11 @@ class JhatFactor:
 
 
 def hadamard_ratio(A):
-    """|det A| / prod of row norms: 1 for orthogonal rows, 0 for a singular matrix."""
+    """|det A| / prod of row norms: 1 for orthogonal rows, 0 for a singular matrix. Up to 3 x 3
+    by the cofactor determinant; larger (n! terms) by JhatFactor's Gram-Schmidt."""
     if A.shape[0] > 3:
-        return hadamard_ratio_gram_schmidt(A)
+        return JhatFactor(A).hadamard()
     prod = 1
     for i in range(A.shape[0]):
         prod = prod * ca.norm_2(A[i, :].T)
     return ca.fabs(ca.det(A)) / ca.fmax(prod, 1e-300)
-
-
-def hadamard_ratio_gram_schmidt(A):
-    """The same ratio for larger matrices without a cofactor determinant (n! terms): |det A| is
-    the product of the norms of the rows after Gram-Schmidt, so the ratio is the product of
-    ||r_i^perp|| / ||r_i|| over the rows, each factor in [0, 1]. O(n^3) operations."""
-    basis, ratio = [], 1
-    for i in range(A.shape[0]):
-        r = A[i, :].T
-        nrm = ca.norm_2(r)
-        u = r / ca.fmax(nrm, 1e-300)  # scale-free: rows may carry other units (m/s, rad/s)
-        for b in basis:
-            u = u - ca.dot(b, u) * b
-        k = ca.norm_2(u)
-        ratio = ratio * k
-        basis.append(u / ca.fmax(k, 1e-300))
-    return ratio

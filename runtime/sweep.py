@@ -678,7 +678,7 @@ def sweep(study: Study, out, scheduler: str | None = None, workers: int | None =
                     continue
                 if f.status == "finished":
                     row = f.result()
-                else:  # lost on workers that died (KilledWorker) or cancelled: recorded, not retried here
+                else:  # erred (a run that raised, KilledWorker) or cancelled: recorded, not retried here
                     try:
                         exc = f.exception()
                     except BaseException as err:  # a cancelled future raises its CancelledError
