@@ -11,7 +11,7 @@ import json
 import math
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from pfcgen.runtime.sim.config import SCHEMA
@@ -165,15 +165,33 @@ def _toml_study(doc: dict) -> str:
     return "".join(out)
 
 
+def _sweep_cli(path, out) -> tuple[int, str]:
+    """`pfcgen sweep` on `path` against an address where no scheduler listens: (exit code, stderr)."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = cli.main(["sweep", str(path), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
+                       "--timeout", "0.1", "--quiet"])
+    return rc, err.getvalue()
+
+
+@pytest.mark.parametrize("name", STUDIES)
+def test_shipped_study_loads_and_stops_at_the_scheduler(tmp_path, name):
+    """The unmodified study gets past its check: the one line is the scheduler's, nothing written."""
+    path = tmp_path / "study.toml"
+    path.write_text(_toml_study(_study_doc(name)))
+    rc, err = _sweep_cli(path, tmp_path / "sweep-out")
+    one_line_error(rc, err, "cannot reach the Dask scheduler")
+    assert not (tmp_path / "sweep-out").exists()
+
+
 @SETTINGS
 @given(st.sampled_from(STUDIES), st.data())
 def test_study_with_a_hostile_entry_is_refused_in_one_line_or_loads(tmp_path, name, data):
     """One entry of a shipped study (in [study], an [[axis]] or [base.<section>]) replaced by a
-    hostile value, or an unknown key added there or at the top: load_study raises a one-line
-    PfcgenError (an unknown key named) or loads; never another exception."""
-    from pfcgen.runtime.errors import PfcgenError
-    from pfcgen.runtime.tools.sweep import load_study
-
+    hostile value, or an unknown key added there or at the top, run by `pfcgen sweep`: exit code 1
+    with one line, an unknown key named, and no output folder. A study that loads gets as far as
+    the scheduler (an address where none listens), which is refused in one line before anything
+    is written; any other exception escapes cli.main and fails the test."""
     doc = _study_doc(name)
     tables = [("study", doc["study"])] + [(f"axis {i + 1}", a) for i, a in enumerate(doc["axis"])] + \
              [(f"base.{k}", v) for k, v in doc.get("base", {}).items()] + [("top", doc)]
@@ -184,12 +202,10 @@ def test_study_with_a_hostile_entry_is_refused_in_one_line_or_loads(tmp_path, na
     else:
         key = data.draw(st.sampled_from(sorted(table)))
     table[key] = data.draw(VALUES)
-    path = tmp_path / "study.toml"
+    path, out = tmp_path / "study.toml", tmp_path / "sweep-out"
     path.write_text(_toml_study(doc))
-    try:
-        load_study(path)
-    except PfcgenError as exc:
-        msg = str(exc)
-        assert msg and "\n" not in msg, msg
-        if unknown or where == "top":
-            assert key in msg, (key, msg)
+    rc, err = _sweep_cli(path, out)
+    loaded = "cannot reach the Dask scheduler" in err
+    event("loaded, refused at the scheduler" if loaded else "refused by the study check")
+    one_line_error(rc, err, *([] if loaded else [key] if unknown or where == "top" else []))
+    assert not out.exists()
