@@ -118,14 +118,22 @@ check-c: build
 FUZZ_CALLS ?= 1000000
 FUZZ_ROBOTS ?=
 SOAK_STEPS ?= 10000000
-.PHONY: fuzz soak
+.PHONY: fuzz soak fuzz-fmu-valgrind
 FMU_FUZZ_CALLS ?= 20000
-fuzz: $(VENV)/.installed
+FMU_VALGRIND_CALLS ?= 200
+fuzz: $(VENV)/.installed fuzz-fmu-valgrind
 	$(PY) -m pfcgen.runtime.tools.harness fuzz --calls $(FUZZ_CALLS) $(foreach r,$(FUZZ_ROBOTS),--robot $(r))
 	HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q tests/test_hostile_config.py tests/test_hostile_api.py
 	for r in $(ROBOTS); do for v in 2 3; do for k in controller plant; do \
 	  $(PFCGEN) fmu --robot $$r --fmi $$v $$([ $$k = plant ] && echo --plant) $(OUT)/fuzz/$${r}_$${k}_fmi$$v.fmu >/dev/null && \
 	  $(PY) -m pfcgen.runtime.tools.fmu_fuzz $(OUT)/fuzz/$${r}_$${k}_fmi$$v.fmu --calls $(FMU_FUZZ_CALLS) --seed $$v \
+	  || exit 1; done; done; done
+
+# the FMU fuzz series again under valgrind's memcheck, shorter (the driver is 20-50x slower there)
+fuzz-fmu-valgrind: $(VENV)/.installed
+	for r in $(ROBOTS); do for v in 2 3; do for k in controller plant; do \
+	  $(PFCGEN) fmu --robot $$r --fmi $$v $$([ $$k = plant ] && echo --plant) $(OUT)/fuzz/$${r}_$${k}_fmi$$v.fmu >/dev/null && \
+	  $(PY) -m pfcgen.runtime.tools.fmu_fuzz $(OUT)/fuzz/$${r}_$${k}_fmi$$v.fmu --calls $(FMU_VALGRIND_CALLS) --seed $$v --valgrind \
 	  || exit 1; done; done; done
 
 SOAK_ROBOTS ?= $(ROBOTS)

@@ -906,6 +906,31 @@ def test_fuzzed_fmi_calls_get_statuses_refusals_and_finite_outputs(request, robo
     assert res["instances"] >= 10 and res["statuses"]["exit_init"].get("0", 0) >= 20
 
 
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_memcheck_counts_the_errors_of_the_fmus_binary_only(tmp_path):
+    """The --valgrind series' counter, end to end: a library at an FMU's binary path
+    (binaries/linux64/<model>.so) that branches on uninitialised heap memory gives errors counted
+    for the FMU; the same library's clean function gives none there (Python's own are apart)."""
+    from pfcgen.runtime.tools.fmu_fuzz import VALGRIND, memcheck_errors
+
+    lib = tmp_path / "binaries" / "linux64" / "pfc_bad.so"
+    lib.parent.mkdir(parents=True)
+    src = tmp_path / "bad.c"
+    src.write_text("#include <stdlib.h>\n"
+                   "int clean(void) { int *p = calloc(4, sizeof *p); int r = p[2] > 0; free(p); return r; }\n"
+                   "int bad(void) { int *p = malloc(4 * sizeof *p); int r = p[2] > 0 ? 1 : 2; free(p); return r; }\n")
+    subprocess.run(["gcc", "-O0", "-g", "-shared", "-fPIC", str(src), "-o", str(lib)], check=True)
+    counts = {}
+    for fn in ("clean", "bad"):
+        xml = tmp_path / f"{fn}.xml"
+        subprocess.run([*VALGRIND, "--xml=yes", f"--xml-file={xml}", sys.executable, "-S", "-c",
+                        f"import ctypes; ctypes.CDLL({str(lib)!r}).{fn}()"],
+                       check=True, capture_output=True, env={"PYTHONMALLOC": "malloc", "PATH": "/usr/bin:/bin"})
+        counts[fn] = memcheck_errors(xml, "pfc_bad")
+    assert counts["clean"]["errors_in_fmu"] == 0, counts
+    assert counts["bad"]["errors_in_fmu_by_kind"].get("UninitCondition", 0) >= 1, counts
+
+
 def test_a_communication_step_of_more_than_the_bound_is_refused_at_once(fmus):
     """doStep(h = 1e6 s), a whole multiple of Ts: refused (bounded work per call), the instance
     steps on normally after it."""

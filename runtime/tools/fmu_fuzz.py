@@ -12,13 +12,22 @@ refused with error or fatal; every output variable read after any call is finite
 the process: run it as a child process and look at its exit code (the tests do). The state the
 driver tracks follows the standard's machine from the statuses it gets (error -> the error state,
 left by reset or freeInstance; fatal -> the instance is freed).
+
+With --valgrind the same series runs under memcheck (a shorter one: about 5 calls per second)
+and every error whose stacks (where it happened, or where an uninitialised value or a lost block
+came from) pass through the FMU's binary is counted as a violation; errors inside Python and its
+loader alone are counted apart and do not fail the run.
+
+    python -m pfcgen.runtime.tools.fmu_fuzz out/fmu/plant_fmi3.fmu --calls 300 --valgrind
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from collections import Counter, defaultdict
@@ -292,6 +301,53 @@ class Fuzzer:
                 "statuses": {op: {str(k): v for k, v in sorted(c.items())} for op, c in sorted(self.statuses.items())}}
 
 
+# -- under valgrind ------------------------------------------------------------------------------
+
+VALGRIND = ("valgrind", "--tool=memcheck", "--track-origins=yes", "--leak-check=full",
+            "--show-leak-kinds=definite,indirect", "--error-limit=no", "--child-silent-after-fork=yes")
+
+
+def memcheck_errors(xml_file, model: str) -> dict:
+    """Valgrind's XML report: the errors (by kind) with a frame in the FMU's binary
+    (`binaries/<platform>/<model>.so`) in any of their stacks, and how many others there were."""
+    import xml.etree.ElementTree as ET
+
+    mine, others = Counter(), 0
+    for err in ET.parse(xml_file).getroot().iter("error"):
+        objs = [f.findtext("obj") or "" for f in err.iter("frame")]
+        if any("/binaries/" in o and os.path.basename(o) == f"{model}.so" for o in objs):
+            mine[err.findtext("kind")] += 1
+        else:
+            others += 1
+    return {"errors_in_fmu": sum(mine.values()), "errors_in_fmu_by_kind": dict(sorted(mine.items())),
+            "errors_elsewhere": others}
+
+
+def under_valgrind(path: str, calls: int, seed: int) -> dict:
+    """The fuzz series in a child process under memcheck: the child's counts plus memcheck's."""
+    from fmpy import read_model_description
+
+    if shutil.which("valgrind") is None:
+        raise FuzzError("valgrind is not installed (apt install valgrind)")
+    model = read_model_description(path).coSimulation.modelIdentifier
+    with tempfile.TemporaryDirectory(prefix="pfcgen-fmu-vg-") as tmp:
+        xml = os.path.join(tmp, "memcheck.xml")
+        env = dict(os.environ, PYTHONMALLOC="malloc")  # Python's own allocator hides blocks from memcheck
+        r = subprocess.run([*VALGRIND, "--xml=yes", f"--xml-file={xml}", sys.executable, "-m", __spec__.name,
+                            path, "--calls", str(calls), "--seed", str(seed), "--json"],
+                           capture_output=True, text=True, env=env)
+        if r.returncode not in (0, 1) or not r.stdout.strip():
+            raise FuzzError(f"{path}: the run under valgrind ended with exit code {r.returncode}: "
+                            + " ".join(r.stderr.split()[-30:]))
+        result = json.loads(r.stdout)
+        result["valgrind"] = memcheck_errors(xml, model)
+    n = result["valgrind"]["errors_in_fmu"]
+    if n:
+        result["violations"].append(f"memcheck: {n} errors in {model}.so: {result['valgrind']['errors_in_fmu_by_kind']}")
+        result["violation_count"] += 1
+    return result
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pfcgen.runtime.tools.fmu_fuzz", description=__doc__.splitlines()[0],
                                  epilog="Exit code 0: no violation; 1: violations (or a bad argument).")
@@ -299,6 +355,8 @@ def main(argv=None) -> int:
     ap.add_argument("--calls", type=int, default=10000, help="FMI calls in all (default 10000)")
     ap.add_argument("--seed", type=int, default=0, help="the random sequence (default 0)")
     ap.add_argument("--json", action="store_true", help="print the counts as JSON")
+    ap.add_argument("--valgrind", action="store_true", help="run the series under valgrind's memcheck: an error "
+                    "in the FMU's binary is a violation (slow: keep --calls to a few hundred)")
     args = ap.parse_args(argv)
     if args.calls < 1:
         ap.error("--calls must be at least 1")
@@ -308,7 +366,8 @@ def main(argv=None) -> int:
         print("fmu_fuzz: error: FMPy is not installed (pip install fmpy)", file=sys.stderr)
         return 1
     try:
-        result = Fuzzer(args.fmu, args.seed).run(args.calls)
+        result = under_valgrind(args.fmu, args.calls, args.seed) if args.valgrind else \
+            Fuzzer(args.fmu, args.seed).run(args.calls)
     except FuzzError as exc:
         print(f"fmu_fuzz: error: {exc}", file=sys.stderr)
         return 1
@@ -318,6 +377,10 @@ def main(argv=None) -> int:
         print(f"{args.fmu}: {result['calls']} calls on {result['instances']} instances, {result['illegal_calls']} "
               f"illegal ({result['illegal_refused']} refused), {result['output_reads']} output reads, "
               f"{result['nonfinite_outputs']} non-finite, {result['violation_count']} violations")
+        if "valgrind" in result:
+            vg = result["valgrind"]
+            print(f"  memcheck: {vg['errors_in_fmu']} errors in the FMU's binary, {vg['errors_elsewhere']} in "
+                  "Python and the loader alone (not counted)")
         for v in result["violations"]:
             print(f"  {v}")
     return 0 if result["violation_count"] == 0 else 1
