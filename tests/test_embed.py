@@ -132,7 +132,8 @@ def test_cli_writes_folder_of_given_duration(tmp_path, robot):
                         "--robot", robot], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "#define PFC_RUN_STEPS 250\n" in (tmp_path / "e" / "run_data.h").read_text()
-    assert (tmp_path / "e" / "robot.mk").read_text() == f"ROBOT = {robot}\n"
+    assert (tmp_path / "e" / "robot.mk").read_text() == f"ROBOT = {robot}\nLOOP_DEFS = \nDRIVE = \n"
+    assert not (tmp_path / "e" / "pfc_drive.c").exists()
 
 
 def test_loop_core_is_the_same_for_every_robot_and_free_of_robot_literals():
@@ -220,3 +221,64 @@ def test_step_stack_use_is_static_and_bounded(folder, robot, target, tools):
         assert v["stack_static"] or (robot, target, fname) == ("ur5", "host", "plant_step"), v
         assert 0 < v["stack_bytes"] < 8192, v  # fits a Cortex-M main stack with room to spare
         assert 0 < v["text_bytes"] < v["object_text_bytes"], v
+
+
+# -- what the folder carries of a run's config -------------------------------------------------
+
+REAL = "runtime/configs/delta_real_free_space"  # 1 um encoders, filtered velocity, one period of delay
+
+
+@pytest.mark.parametrize("dc", ("", "_dc"))
+def test_encoders_drives_and_delay_compensation_run_as_in_simulate(tmp_path, dc):
+    """The paper's experiment as measured (encoders, velocity filter, one period of delay,
+    stiction, mass error), without and with the delay compensation: the folder steps
+    pfc_drive.c and pfc_step (pfc_step_dc) as the Python loop does, the same log to 1e-9."""
+    import tomllib
+
+    from pfcgen.runtime import CONFIGS
+
+    need("gcc", "make")
+    cfg = tomllib.loads((CONFIGS / f"delta_real_free_space{dc}.toml").read_text())
+    out = tmp_path / "e"
+    inp = embed.embed(out, EXPERIMENT, cfg, verbose=False, robot="delta")
+    mk = (out / "robot.mk").read_text()
+    assert ("pfc_step_dc" in mk) == bool(dc) and "DRIVE = pfc_drive.c pfc_drive.h" in mk
+    make(out, "pfc_loop", CC="gcc")
+    subprocess.run([str(out / "pfc_loop"), "--fast", "-q", "-o", "log.csv"], cwd=out, check=True, timeout=300)
+    log = embed.read_log(out / "log.csv")
+    py = embed.python_log_columns(inp["sim"].run())
+    assert len(log["t"]) == len(py["t"]) == 4500 and np.all(log["status"] == py["status"])
+    assert close(log, py, 1e-9), embed.max_errors(log, py, columns=embed.robot_log_columns("delta"))
+    exact = embed.python_log_columns(Simulation({}, EXPERIMENT, progress=False, robot="delta").run())
+    assert np.max(np.abs(log["tau0"] - exact["tau0"])) > 1e-3  # the drive is in the loop
+
+
+@pytest.mark.parametrize("robot_, cfg, named", [
+    ("delta", {"plant": {"integrator": "fast"}}, "[plant] integrator"),
+    ("delta", {"control": {"frame": "frenet"}}, "[control] frame"),
+    ("ur5", {"robot": {"torque_interface": "without_gravity"}}, "[robot] torque_interface"),
+    ("ur5", {"sensor": {"external": "joint_torques"}}, "[sensor] external"),
+    ("ur5", {"plant": {"engine": "mujoco"}}, "[plant] engine"),
+])
+def test_a_config_the_folder_cannot_carry_is_refused_in_one_line(tmp_path, robot_, cfg, named):
+    """Refused before anything is written, naming the key, instead of a folder that runs another loop."""
+    from pfcgen.runtime.errors import PfcgenError
+
+    if robot_ not in generated_robots():
+        pytest.skip(f"robot {robot_} not generated")
+    if cfg.get("plant", {}).get("engine") == "mujoco":
+        pytest.importorskip("mujoco")
+    with pytest.raises(PfcgenError) as e:
+        embed.embed(tmp_path / "e", EXPERIMENT, cfg, verbose=False, robot=robot_)
+    assert named in str(e.value) and "\n" not in str(e.value) and not (tmp_path / "e").exists()
+
+
+def test_path_changes_are_refused_in_one_line(tmp_path):
+    import tomllib
+
+    from pfcgen.runtime import CONFIGS
+    from pfcgen.runtime.errors import PfcgenError
+
+    cfg = tomllib.loads((CONFIGS / "delta_path_swap.toml").read_text())
+    with pytest.raises(PfcgenError, match=r"\[\[path.changes\]\]"):
+        embed.embed(tmp_path / "e", EXPERIMENT, cfg, verbose=False, robot="delta")

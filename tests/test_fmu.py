@@ -624,6 +624,61 @@ def test_config_file_export_reproduces_simulate_with_the_config(tmp_path, fmi):
     assert agreement(log, Q, T, E) <= TOL
 
 
+def delayed_loop(ctrl: Instance, plant: Instance, n: int, h: float = 1e-3):
+    """A master that hands the plant the controller's torque one communication step late (as a
+    Jacobi master, or a bus, does; the first step gets the first torque): q, tau, eta1 of every step."""
+    measured = start(ctrl, plant)
+    m = len(measured[0])
+    Q, T, E = np.zeros((n, m)), np.zeros((n, m)), np.zeros(n)
+    sent = None
+    for k in range(n):
+        Q[k] = measured[0]
+        for name, v in zip(MEASURED, measured):
+            ctrl.set(name, v)
+        ctrl.step(k * h, h)
+        T[k] = ctrl.get("tau")
+        E[k] = ctrl.get("eta1")[0]
+        plant.set("tau", T[k] if sent is None else sent)
+        sent = T[k].copy()
+        plant.step(k * h, h)
+        measured = tuple(plant.get(name) for name in MEASURED)
+    return Q, T, E
+
+
+def test_delay_compensation_in_the_controller_fmu_behind_a_delaying_master(tmp_path):
+    """[loop] delay_compensation exports pfc_step_dc (its state: x, then the torque sent): behind
+    a master that delays the torque one step it reproduces `pfcgen simulate` with [loop] delay = 1
+    and the compensation, and in a master without delay the simulation without it."""
+    paths = {}
+    for kind in ("controller", "plant"):
+        paths[kind] = tmp_path / f"{kind}.fmu"
+        fmumod.export_fmu(paths[kind], 2, kind == "plant", "free-space", {"loop": {"delay_compensation": True}})
+    assert "#define PFC_FMU_STEP pfc_step_dc" in zipfile.ZipFile(paths["controller"]).read(
+        "sources/fmu_config.h").decode()
+    for loop, cfg in ((delayed_loop, {"loop": {"delay": 1, "delay_compensation": True}}),
+                      (closed_loop, {"loop": {"delay_compensation": True}})):
+        log = Simulation(cfg, "free-space", progress=False).run()
+        assert not log["stopped"]
+        ctrl, plant = Instance(paths["controller"]), Instance(paths["plant"])
+        Q, T, E = loop(ctrl, plant, len(log["t"]))
+        ctrl.close()
+        plant.close()
+        assert agreement(log, Q, T, E) <= TOL, loop.__name__
+
+
+@pytest.mark.parametrize("cfg, named", [
+    ({"sensor": {"encoder_resolution": 1e-6}, "loop": {"delay": 1}}, "[sensor] encoder_resolution, [loop] delay"),
+    ({"actuator": {"tau_rate_max": 100.0}}, "[actuator] tau_rate_max"),
+    ({"plant": {"integrator": "fast"}}, "[plant] integrator"),
+])
+def test_what_lies_between_the_fmus_is_refused_in_one_line(tmp_path, cfg, named):
+    from pfcgen.runtime.errors import PfcgenError
+
+    with pytest.raises(PfcgenError) as e:
+        fmumod.export_fmu(tmp_path / "x.fmu", 2, True, "free-space", cfg)
+    assert named in str(e.value) and "\n" not in str(e.value) and not (tmp_path / "x.fmu").exists()
+
+
 TOOLCHAIN_OBJECTS = {"completed.0", "__dso_handle", "__TMC_END__"}  # crtstuff's, not pfcgen's
 
 

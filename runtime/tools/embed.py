@@ -35,6 +35,7 @@ def generated_files(robot: str = DEFAULT_ROBOT) -> tuple[str, ...]:
 
 TEMPLATE_FILES = ("main.c", "main_m7.c", "count_m7.c", "startup_m7.c", "mps2_an500.ld", "Makefile", "README.md")
 LOOP_CORE_FILES = ("pfc_loop.c", "pfc_loop.h")  # from the engine's C (engine/c/)
+DRIVE_FILES = ("pfc_drive.c", "pfc_drive.h")  # the encoders and drives, with [sensor]/[loop]/[actuator] keys
 ANALYSIS_TARGETS = ("host", "aarch64", "m7")
 
 
@@ -92,7 +93,58 @@ def run_inputs(experiment: str = "free-space", cfg: dict | None = None, robot: s
         "sim": sim, "robot": robot, "experiment": experiment, "steps": sim.steps, "Ts": sim.Ts, "q0": q0, "dq0": dq0,
         "p_ctrl": sim.ctrl.p_ctrl, "p_robot": sim.robot.p, "p_plant": sim.p_plant, "p_contact": sim.p_contact,
         "p_ref": sim.reference.input("p_ref").copy(), "path": sim.path.table(), "noise": sim.noise(),
+        "drive": sim.drive if sim.drive.active else None,
     }
+
+
+def check_carried(sim) -> None:
+    """The folder runs the generated plant, pfc_step (or pfc_step_dc with [loop] delay_compensation)
+    and the drive model of pfc_drive.c: a config that needs more is refused in one line."""
+    ctrl = sim.ctrl
+    why = ("[[path.changes]]: the embedded loop follows one path" if sim.changes else
+           "[plant] engine = \"mujoco\": the embedded loop steps the generated plant" if sim.plant is None else
+           f"[plant] integrator = \"fast\": the embedded loop steps {sim.plant.name.replace('_fast', '')}"
+           if sim.plant.name != "plant_step" else
+           f"[control] frame = {ctrl.frame!r}: the embedded loop calls pfc_step (parallel transport)"
+           if ctrl.frame != "parallel-transport" else
+           f"[robot] torque_interface = {ctrl.torque_interface!r}: the embedded loop's plant takes the full torque"
+           if ctrl.torque_interface != "full" else
+           f"[sensor] external = {ctrl.external!r}: the embedded loop reads the wrench sensor"
+           if ctrl.external != "wrench" else None)
+    if why:
+        raise PfcgenError(f"pfcgen embed cannot carry {why} (`pfcgen simulate` runs it)")
+
+
+def loop_defines(sim) -> str:
+    """The loop core's macros for the run's controller step (pfc_loop.h)."""
+    return "-DPFC_LOOP_STEP_FN=pfc_step_dc -DPFC_LOOP_X_EXTRA=PFC_M" if sim.ctrl.delay_compensation else ""
+
+
+def drive_sources(drive) -> tuple[list[str], list[str]]:
+    """run_data.h/.c lines of struct pfc_drive pfc_run_drive (pfc_drive.h) for an active Drive
+    (sim/drive.py): its parameters, the torque noise table, a static work array; no log."""
+    from ..sim.drive import VELOCITY
+
+    h = ["", '#include "pfc_drive.h"', "#define PFC_RUN_DRIVE 1  /* encoders and drives between plant and step */",
+         "extern struct pfc_drive pfc_run_drive;"]
+    c = [""]
+
+    def arr(name, values):
+        if values is None:
+            return "0"
+        c.append(_array(f"pfc_run_drive_{name}", "PFC_M", values, [f"{name}[{i}]" for i in range(len(values))]))
+        return f"pfc_run_drive_{name}"
+    res, rate = arr("resolution", drive.resolution), arr("dtau_max", drive.dtau_max)
+    noise = "0"
+    if drive.tau_noise is not None:
+        rows = ",\n".join("  {" + ", ".join(c_double(v) for v in row) + "}" for row in drive.tau_noise)
+        c.append(f"static const double pfc_run_drive_tau_noise[PFC_RUN_STEPS][PFC_M] = {{\n{rows}\n}};")
+        noise = "&pfc_run_drive_tau_noise[0][0]"
+    c += ["static double pfc_run_drive_work[PFC_DRIVE_WORK_SIZE];",
+          f"struct pfc_drive pfc_run_drive = {{{res}, {VELOCITY.index(drive.velocity)}, {c_double(drive.alpha)}, "
+          f"{int(drive.delay)}, {rate}, {noise}, {drive.steps if drive.tau_noise is not None else 0}, "
+          "pfc_run_drive_work, 0, 0, 0};"]
+    return h, c
 
 
 def run_data_sources(inp: dict) -> tuple[str, str]:
@@ -131,7 +183,9 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
         h.append(f"extern const double {cname}[{macro}];" + (f"  /* {docs[key]} */" if key in docs else ""))
     if has_noise:
         h.append("extern const double pfc_run_f_noise[PFC_RUN_STEPS][PFC_F_SIZE];  /* sensor noise of each step */")
-    h += ["", "#endif /* PFC_RUN_DATA_H */", ""]
+    drive = inp.get("drive")
+    drive_h, drive_c = drive_sources(drive) if drive is not None else ([], [])
+    h += [*drive_h, "", "#endif /* PFC_RUN_DATA_H */", ""]
     c = [
         f"/* run_data.c - inputs of the {inp['experiment']} run of robot {robot} ({inp['steps']} steps of "
         f"{inp['Ts']!r} s), written by `pfcgen embed`",
@@ -159,6 +213,7 @@ def run_data_sources(inp: dict) -> tuple[str, str]:
         c.append(f"const double pfc_run_f_noise[PFC_RUN_STEPS][PFC_F_SIZE] = {{\n{rows}\n}};")
     c.append("const struct pfc_run pfc_run = {pfc_run_inputs, pfc_run_state_from_x0, pfc_run_q0, pfc_run_dq0, PFC_RUN_TS, "
              + ("&pfc_run_f_noise[0][0]" if has_noise else "0") + ", PFC_RUN_STEPS};")
+    c += drive_c
     return "\n".join(h), "\n".join(c) + "\n"
 
 
@@ -171,6 +226,7 @@ def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, 
         raise PfcgenError(f"{', '.join(missing)} not found in {gen}: run `make generate` (or "
                           f"`pfcgen generate --robot {robot}`) first")
     inp = run_inputs(experiment, cfg, robot)
+    check_carried(inp["sim"])
     h, c = run_data_sources(inp)
     out.mkdir(parents=True, exist_ok=True)
     for old in out.glob("*_functions.[ch]"):  # a folder written before for another robot
@@ -178,11 +234,15 @@ def embed(out: FsPath, experiment: str = "free-space", cfg: dict | None = None, 
             old.unlink()
     for f in generated_files(robot):
         shutil.copyfile(gen / f, out / f)
-    (out / "robot.mk").write_text(f"ROBOT = {robot}\n")
+    drive = inp["drive"] is not None
+    (out / "robot.mk").write_text(f"ROBOT = {robot}\nLOOP_DEFS = {loop_defines(inp['sim'])}\n"
+                                  f"DRIVE = {' '.join(DRIVE_FILES) if drive else ''}\n")
     for f in TEMPLATE_FILES:
         shutil.copyfile(TEMPLATE / f, out / f)
-    for f in LOOP_CORE_FILES:
+    for f in LOOP_CORE_FILES + (DRIVE_FILES if drive else ()):
         shutil.copyfile(C_DIR / f, out / f)
+    for f in () if drive else DRIVE_FILES:  # a folder written before with a drive
+        (out / f).unlink(missing_ok=True)
     (out / "run_data.h").write_text(h)
     (out / "pfc_loop_sizes.h").write_text(loop_sizes_source(robot))
     (out / "run_data.c").write_text(c)

@@ -449,7 +449,8 @@ def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str
     robot = inp.get("robot")
     s = sizes(robot)
     frame = inp["sim"].ctrl.frame
-    step = "pfc_step" if frame == "parallel-transport" else "pfc_step_frenet"
+    dc = kind == "controller" and inp["sim"].ctrl.delay_compensation  # x is x, then the torque sent
+    step = "pfc_step_dc" if dc else "pfc_step" if frame == "parallel-transport" else "pfc_step_frenet"
     lay = _layout("p_ctrl", robot)
     ident = _ids(kind, fmi, robot)
     lines = [
@@ -466,7 +467,8 @@ def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str
         *[f"#define PFC_FMU_{k} {v}  /* from the generated signatures */" for k, v in s.items() if k != "NSEG_MAX"],
         *[f"#define PFC_FMU_P_{e['name'].upper()}_N {e['size']}  /* entries of p_ctrl.{e['name']} */"
           for e in lay["entries"]],
-        f"#define PFC_FMU_STEP {step}  /* control.frame = {frame} */",
+        f"#define PFC_FMU_STEP {step}  /* control.frame = {frame}" + (", [loop] delay_compensation" if dc else "") + " */",
+        f"#define PFC_FMU_X_EXTRA {'PFC_M' if dc else 0}  /* the step's state beyond x: the torque sent (pfc_step_dc) */",
         f"#define PFC_FMU_STEP_WORK {step}_work",
         f"#define PFC_FMU_START_REF_SOURCE 0.0",
         "#if PFC_NSEG_MAX != " + str(s["NSEG_MAX"]),
@@ -573,6 +575,22 @@ def export_inputs(experiment: str = "free-space", cfg: dict | None = None, robot
     return inp
 
 
+def check_carried(sim, plant: bool) -> None:
+    """The FMUs hold the generated step (pfc_step, pfc_step_frenet, pfc_step_dc with [loop]
+    delay_compensation) and the generated plant: what sits between them in a simulation (encoders,
+    delays, drives) is the co-simulation's, and one path is exported; the rest is refused in one line."""
+    from ..sim.drive import KEYS
+
+    given = [f"[{sec}] {k}" for sec, keys in KEYS.items() for k in keys if k in sim.cfg.get(sec, {})]
+    if given:
+        raise PfcgenError(f"pfcgen fmu: {', '.join(given)} model the robot's encoders and drives between controller "
+                          "and plant, which the co-simulation connects: export without them")
+    if sim.changes:
+        raise PfcgenError("pfcgen fmu: [[path.changes]]: an FMU follows the one path it is exported with")
+    if plant and sim.plant is not None and sim.plant.name != "plant_step":
+        raise PfcgenError(f"pfcgen fmu --plant: [plant] integrator = \"fast\": the plant FMU steps plant_step")
+
+
 def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-space", cfg: dict | None = None,
                source_only: bool = False, robot: str | None = None, cc: str = "gcc", inputs: dict | None = None) -> dict:
     """Write the FMU `out`; returns a summary (identifier, GUID, variables, size)."""
@@ -594,6 +612,7 @@ def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-s
     if plant and inp["sim"].plant_engine != "generated":
         raise PfcgenError(f"[plant] engine = {inp['sim'].plant_engine!r}: the plant FMU holds the generated plant only; "
                           "export it with the generated plant (the default)")
+    check_carried(inp["sim"], plant)
     var_list = variables(kind, fmi, inp)
     guid = _guid(kind, fmi, inp, var_list)
     ident = _ids(kind, fmi, robot)

@@ -9,6 +9,7 @@
  * torque; the ring of the last RING commands */
 enum { W_Q, W_DQ = W_Q + PFC_M, W_Q_PREV = W_DQ + PFC_M, W_V = W_Q_PREV + PFC_M, W_TAU = W_V + PFC_M,
        W_RING = W_TAU + PFC_M, W_SIZE = W_RING + RING * PFC_M };
+typedef char pfc_drive_work_size_is_w_size[W_SIZE == PFC_DRIVE_WORK_SIZE ? 1 : -1];
 
 long pfc_drive_work_size(void) { return W_SIZE; }
 

@@ -6,12 +6,15 @@
  *     is the initial velocity dq0;
  *   actuation: the command of sample k - delay (the first command before), limited in rate to
  *     |tau_k - tau_k-1| <= dtau_max, plus the period's torque noise.
- * Everything it keeps is in the caller's `work` (pfc_drive_work_size() doubles): no allocation. */
+ * Everything it keeps is in the caller's `work` (PFC_DRIVE_WORK_SIZE doubles): no allocation. */
 #ifndef PFC_DRIVE_H
 #define PFC_DRIVE_H
 #include "pfc_loop.h"
 
 #define PFC_DRIVE_DELAY_MAX 3  /* periods */
+/* doubles of the work array: q, dq, the last measured q, the velocity estimate, the last applied
+ * torque and the ring of the last PFC_DRIVE_DELAY_MAX + 1 commands, PFC_M each */
+#define PFC_DRIVE_WORK_SIZE ((5 + PFC_DRIVE_DELAY_MAX + 1) * PFC_M)
 
 enum { PFC_DRIVE_V_EXACT, PFC_DRIVE_V_DIFFERENCE, PFC_DRIVE_V_FILTERED };
 
@@ -23,7 +26,7 @@ struct pfc_drive {
   const double *dtau_max;    /* PFC_M: the largest change of tau in one period, 0 = no rate limit */
   const double *tau_noise;   /* steps rows of PFC_M added to the applied torque, 0 = none */
   long steps;                /* rows of tau_noise */
-  double *work;              /* pfc_drive_work_size() doubles */
+  double *work;              /* PFC_DRIVE_WORK_SIZE doubles */
   double *q_meas, *dq_meas, *tau_applied;  /* the log: n x PFC_M each, or 0 */
 };
 

@@ -7,14 +7,17 @@
 #                      M7_STEPS=n runs n periods (default 100)
 #   make count-m7      instructions of one pfc_step on the M7 (QEMU -icount shift=0, SysTick)
 #   make analysis      objects with -fstack-usage/-fcallgraph-info for host, aarch64, m7 in build/
-include robot.mk  # ROBOT = the robot whose generated C this folder holds (written by pfcgen embed)
+# robot.mk (written by pfcgen embed): ROBOT = the robot whose generated C this folder holds;
+# LOOP_DEFS = the loop core's controller step (pfc_step_dc with delay compensation); DRIVE = the
+# encoder and drive model's files where the run has one (pfc_drive.c/.h)
+include robot.mk
 CC       = cc
 OPT      = -O2
-CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off
+CSTD     = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off $(LOOP_DEFS)
 FN       = $(ROBOT)_functions
-LOOP_SRC = run_data.c pfc_loop.c
+LOOP_SRC = run_data.c pfc_loop.c $(filter %.c,$(DRIVE))
 LIB_SRC  = $(FN).c $(LOOP_SRC)
-HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h pfc_loop_sizes.h
+HDR      = pfcgen.h $(ROBOT).h $(ROBOT)_functions.h run_data.h pfc_loop.h pfc_loop_sizes.h $(filter %.h,$(DRIVE))
 STEPS    =
 
 AARCH64_CC = aarch64-linux-gnu-gcc

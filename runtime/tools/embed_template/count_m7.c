@@ -38,7 +38,7 @@ static void spin(unsigned long n) {
 static unsigned long timed_steps(int repeat) {
   unsigned long t0 = now();
   int r;
-  for (r = 0; r < repeat; ++r) (void)pfc_step(L.step_arg, L.step_res, L.step_iw, L.step_w, 0);
+  for (r = 0; r < repeat; ++r) (void)PFC_LOOP_STEP_FN(L.step_arg, L.step_res, L.step_iw, L.step_w, 0);
   return ticks(t0, now());
 }
 

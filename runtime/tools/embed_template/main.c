@@ -6,6 +6,8 @@
  *
  * --fast  no sleeping: run the periods back to back (tests, comparisons)
  * --rt    SCHED_FIFO priority 80 and mlockall (needs CAP_SYS_NICE / root; a warning otherwise)
+ * Where the run has encoders and drives (run_data.h defines PFC_RUN_DRIVE), pfc_drive.c stands
+ * between the plant and the step as in `pfcgen simulate`; on a robot its own encoders do.
  * Every buffer is static; nothing is allocated.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -143,13 +145,25 @@ int main(int argc, char **argv) {
         return 1;
       }
     }
+#ifdef PFC_RUN_DRIVE
+    pfc_drive_measure(&pfc_run_drive, &L, k);  /* the encoders' q and the velocity estimate into L */
+#endif
     clock_gettime(CLOCK_MONOTONIC, &t0);
     if (pfc_loop_control(&L, k)) {
       fprintf(stderr, "control step %ld failed\n", k);
       return 1;
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);
+#ifdef PFC_RUN_DRIVE
+    pfc_drive_restore(&pfc_run_drive, &L);  /* the plant's q, dq back: they are logged */
+#endif
     pfc_loop_record(&L, log_rows[k]);
+#ifdef PFC_RUN_DRIVE
+    if (pfc_drive_actuate(&pfc_run_drive, &L, k)) {  /* the delayed, rate-limited torque the plant gets */
+      fprintf(stderr, "drive %ld failed\n", k);
+      return 1;
+    }
+#endif
     if (pfc_loop_plant(&L, k)) {
       fprintf(stderr, "plant step %ld failed\n", k);
       return 1;

@@ -30,7 +30,13 @@ int main(void) {
   }
   printf(",step_ns,plant_ns,wake_late_ns\n");
   for (k = 0; k < n; ++k) {
+#ifdef PFC_RUN_DRIVE
+    pfc_drive_measure(&pfc_run_drive, &L, k);
+#endif
     if (pfc_loop_control(&L, k)) return 1;
+#ifdef PFC_RUN_DRIVE
+    pfc_drive_restore(&pfc_run_drive, &L);
+#endif
     pfc_loop_record(&L, row);
     printf("%ld", k);
     for (j = 0; j < PFC_LOG_SIZE; ++j) {
@@ -40,6 +46,9 @@ int main(void) {
         printf(",%.17g", row[j]);
     }
     printf(",0,0,0\n");
+#ifdef PFC_RUN_DRIVE
+    if (pfc_drive_actuate(&pfc_run_drive, &L, k)) return 1;
+#endif
     if (pfc_loop_plant(&L, k)) return 1;
   }
   return 0;

@@ -538,7 +538,8 @@ int pfc_fmu_exit_init(struct pfc_fmu *F) {
                   PFC_FMU_NQ > 1 ? F->q[1 % PFC_FMU_NQ] : 0.0, PFC_FMU_NQ > 2 ? F->q[2 % PFC_FMU_NQ] : 0.0,
                   F->init_status);
   if (!PFC_FMU_PLANT || F->plant_theta_c) {
-    memcpy(F->x, F->x0, sizeof F->x);
+    memset(F->x, 0, sizeof F->x);  /* pfc_step_dc's torque sent starts at 0 */
+    memcpy(F->x, F->x0, sizeof F->x0);
     F->theta_c = F->x0[PFC_X_THETA_STAR];
   }
   memset(F->tau, 0, sizeof F->tau);

@@ -94,7 +94,8 @@ struct pfc_fmu {
   double path_quat[PFC_FMU_BUF(PFC_FMU_NQUAT * PFC_NSEG_MAX)]; /* orientation spline (m_r = 3), else unused */
 
   /* controller internals */
-  double x[PFC_X_SIZE], x_next[PFC_X_SIZE], x0[PFC_X_SIZE], init_status, ref[PFC_REF_SIZE];
+  double x[PFC_X_SIZE + PFC_FMU_X_EXTRA], x_next[PFC_X_SIZE + PFC_FMU_X_EXTRA], x0[PFC_X_SIZE], init_status,
+      ref[PFC_REF_SIZE];
   double t_ref, eta1_ref[PFC_FMU_NREF_IN], t_end;
   /* plant internals */
   double tau_used[PFC_FMU_NQ], f_ext_used[PFC_FMU_NFEXT], f_noise_used[PFC_FMU_NF], theta_c, dt;
