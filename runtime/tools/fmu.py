@@ -583,12 +583,12 @@ def check_carried(sim, plant: bool) -> None:
 
     given = [f"[{sec}] {k}" for sec, keys in KEYS.items() for k in keys if k in sim.cfg.get(sec, {})]
     if given:
-        raise PfcgenError(f"pfcgen fmu: {', '.join(given)} model the robot's encoders and drives between controller "
+        raise PfcgenError(f"{', '.join(given)} model the robot's encoders and drives between controller "
                           "and plant, which the co-simulation connects: export without them")
     if sim.changes:
-        raise PfcgenError("pfcgen fmu: [[path.changes]]: an FMU follows the one path it is exported with")
+        raise PfcgenError("[[path.changes]]: an FMU follows the one path it is exported with")
     if plant and sim.plant is not None and sim.plant.name != "plant_step":
-        raise PfcgenError(f"pfcgen fmu --plant: [plant] integrator = \"fast\": the plant FMU steps plant_step")
+        raise PfcgenError("[plant] integrator = \"fast\": the plant FMU steps plant_step")
 
 
 def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-space", cfg: dict | None = None,
