@@ -145,8 +145,8 @@ int main(int argc, char** argv) {
   double s0 = arclen(theta_prev, knots, table, nseg), eta_rect = eta0;
   double max_drift = 0, max_drift_rect = 0, drift = 0, drift_rect = 0, max_orth = 0, orth = 0;
   double max_xi = 0, max_eeta = 0, max_tau = 0, max_rot = 0;
-  unsigned status_any = 0;
-  long first_fault = -1;
+  unsigned status_any = 0, status_after_settle = 0;
+  long first_fault = -1, last_status = -1; /* the last step with any status bit */
   for (long k = 0; k < steps; ++k) {
     ref_t[0] = k * Ts;
     call(&ref);
@@ -161,6 +161,7 @@ int main(int argc, char** argv) {
     memcpy(x, x_next, PFC_X_SIZE * sizeof(double));
     unsigned st = (unsigned)diag[PFC_DIAG_STATUS];
     status_any |= st;
+    if (st) last_status = k;
     int finite = 1;
     for (int j = 0; j < PFC_DIAG_SIZE; ++j) finite &= isfinite(diag[j]) != 0;
     if (((st & PFC_STATUS_FAULT_MASK) || !finite) && first_fault < 0) first_fault = k;
@@ -185,6 +186,7 @@ int main(int argc, char** argv) {
     orth = fmax(fmax(fabs(sqrt(nn) - 1), fabs(sqrt(n2) - 1)), fmax(fmax(fabs(pn), fabs(p2)), fabs(q2)));
     if (orth > max_orth) max_orth = orth;
     if (k * Ts >= t_settle) {
+      status_after_settle |= st;
       max_xi = fmax(max_xi, fmax(fabs(diag[PFC_DIAG_XI1]), fabs(diag[PFC_DIAG_XI3])));
       max_eeta = fmax(max_eeta, fabs(diag[PFC_DIAG_ETA1] - r[PFC_REF_ETA1]));
 #if PFC_M_R == 3
@@ -202,8 +204,9 @@ int main(int argc, char** argv) {
   printf("steps=%ld robot_time_s=%.1f laps=%.0f eta1=%.6f orth_err_end=%.3g orth_err_max=%.3g "
          "eta1_drift_end=%.3g eta1_drift_max=%.3g rect38_drift_end=%.3g rect38_drift_max=%.3g "
          "max_abs_xi_after_settle=%.3g max_abs_e_eta_after_settle=%.3g max_rot_error_after_settle=%.3g "
-         "max_abs_tau=%.4g status_any=%u first_fault=%ld robot=%s\n",
+         "max_abs_tau=%.4g status_any=%u status_after_settle=%u last_status_step=%ld first_fault=%ld robot=%s\n",
          steps, steps * Ts, laps, diag[PFC_DIAG_ETA1], orth, max_orth, drift, max_drift, drift_rect, max_drift_rect,
-         max_xi, max_eeta, max_rot, max_tau, status_any, first_fault, PFC_ROBOT_NAME);
+         max_xi, max_eeta, max_rot, max_tau, status_any, status_after_settle, last_status, first_fault,
+         PFC_ROBOT_NAME);
   return first_fault >= 0 ? 1 : 0;
 }
