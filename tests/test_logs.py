@@ -25,7 +25,10 @@ from pfcgen.runtime.tools import cli, log_keys, log_mcap
 
 # (robot, experiment, config): the DELTA in contact with the workpiece, its drive forces limited so
 # that status bits are set (TAU_SATURATED); the UR5 with its tool rotation
-RUNS = [("delta", "compliance", "[control]\ntau_max = 60.0\n"), ("ur5", "free-space", "")]
+RUNS = [("delta", "compliance", "[control]\ntau_max = 60.0\n"), ("ur5", "free-space", ""),
+        # encoders, a filtered velocity and one period of delay: the measured joints and the true errors
+        ("delta", "free-space", "[sensor]\nencoder_resolution = 1e-5\nvelocity = \"filtered\"\n"
+                                "velocity_cutoff = 200.0\n[loop]\ndelay = 1\n")]
 DURATION = 0.3  # s: 300 periods
 
 
@@ -40,7 +43,7 @@ def run(request, tmp_path_factory):
     assert cli.main([*args, *[a for f in files.values() for a in ("--out", str(f))]]) == 0
     log = dict(np.load(files["npz"]))
     path = Simulation(cfgmod.load(cfg), experiment, progress=False, robot=robot).path
-    return {"robot": robot, "experiment": experiment, "files": files, "log": log, "path": path}
+    return {"robot": robot, "experiment": experiment, "files": files, "log": log, "path": path, "config": extra}
 
 
 def read_mcap(path: Path) -> dict:
@@ -73,7 +76,8 @@ def test_every_channel_has_one_message_per_period_at_the_simulated_time(run, mca
     log, n = run["log"], len(run["log"]["t"])
     expected = {"/joint_states", "/wrench/measured", "/wrench/contact", "/tool/pose", "/path/projection", "/tf",
                 "/diagnostics", "/pfc/tangential", "/pfc/transversal", "/pfc/input", "/pfc/projected_force",
-                "/pfc/frame", "/pfc/force", *(["/pfc/rotational"] if "zeta" in log else [])}
+                "/pfc/frame", "/pfc/force", *(["/pfc/rotational"] if "zeta" in log else []),
+                *(["/joint_states/measured", "/pfc/true_error"] if "q_meas" in log else [])}
     assert set(mcap) == expected | {"/path/taught"}
     ns = np.round(log["t"] * 1e9).astype(np.int64)
     for topic in expected:
@@ -88,7 +92,8 @@ def test_every_per_period_log_key_is_in_a_channel(run):
     """No key of the .npz with one row per period is left out (eta1_d is eta1_ref under its other name)."""
     log = run["log"]
     in_arrays = {k for keys in log_mcap.ARRAYS.values() for k in keys}
-    covered = {"t", "q", "dq", "tau", "f_meas", "f_contact", "y", "status", "e_par", "e_perp", "e_perp2"} | in_arrays
+    covered = {"t", "q", "dq", "tau", "f_meas", "f_contact", "y", "status", "e_par", "e_perp", "e_perp2",
+               *log_keys.DRIVE_KEYS} | in_arrays
     assert set(log_keys.per_step_keys(log)) - covered == {"eta1_d"}
     assert np.array_equal(log["eta1_d"], log["eta1_ref"])
 
@@ -106,6 +111,11 @@ def test_joint_states_and_wrenches_equal_the_npz(run, mcap):
         assert all(m.header.frame_id == frame for m in ws)
     if run["experiment"] == "compliance":  # the comparison saw forces, not only zeros
         assert np.abs(log["f_contact"]).max() > 1.0
+    if "q_meas" in log:  # what the step read and what the plant got, beside the plant's q, dq
+        js = [m for _, m in mcap["/joint_states/measured"][1]]
+        for field, key in (("position", "q_meas"), ("velocity", "dq_meas"), ("effort", "tau_applied")):
+            assert np.array_equal(np.array([getattr(m, field) for m in js]), log[key]), key
+        assert not np.array_equal(log["q_meas"], log["q"]) and not np.array_equal(log["tau_applied"], log["tau"])
 
 
 def test_tool_pose_and_tf_equal_the_npz_and_the_kinematics(run, mcap):
@@ -158,7 +168,7 @@ def test_diagnostics_name_every_status_bit(run, mcap):
         assert int(values.pop("status")) == word
         assert values == {n: str(int(word) >> b & 1) for n, b in bits.items()}
         assert st.level == (2 if word & lib.fault_mask else 1 if word else 0)
-    if run["robot"] == "delta":  # tau_max: bits were set, so the values were compared with ones too
+    if "tau_max" in run["config"]:  # bits were set, so the values were compared with ones too
         assert log["status"].any()
 
 
@@ -257,7 +267,7 @@ def test_plotjuggler_layout_plots_channels_that_exist(run, mcap):
 
 def test_docs_list_every_channel_frame_and_array_entry():
     text = (DOCS / "logs.md").read_text()
-    topics = ["/joint_states", "/wrench/measured", "/wrench/contact", "/tool/pose", "/path/projection",
+    topics = ["/joint_states", "/joint_states/measured", "/wrench/measured", "/wrench/contact", "/tool/pose", "/path/projection",
               "/path/taught", "/tf", "/diagnostics", *log_mcap.ARRAYS]
     for word in [*topics, *log_mcap.TYPES, "world", "tool_origin", *[k for ks in log_mcap.ARRAYS.values() for k in ks]]:
         assert f"`{word}`" in text, word

@@ -11,9 +11,13 @@ import numpy as np
 from ..library import Layout, load
 from ..sim.simulation import LOG_KEYS, LOG_SCALARS, LOG_VECTORS
 
+# with encoders and drives (sim/drive.py) or the delay compensation: what the step read, what the
+# plant got, and the errors of the plant's own q (sim/true_error.py)
+DRIVE_KEYS = ("q_meas", "dq_meas", "tau_applied")
+TRUE_ERROR_KEYS = ("xi1_true", "xi3_true", "deviation")
 # the per-period keys of every log, in the order of the exports' columns ("diag" is split by the run)
 PER_STEP = tuple(k for k in LOG_KEYS if k != "diag") + tuple(k for _, k in LOG_SCALARS) + ("status",) \
-    + LOG_VECTORS + ("eta1_d",)
+    + LOG_VECTORS + ("eta1_d",) + DRIVE_KEYS + TRUE_ERROR_KEYS
 # diagnostics entry of a log key where the two names differ (sim/simulation.py's LOG_SCALARS)
 DIAG_NAME = {key: name for name, key in LOG_SCALARS}
 FORMAT_VERSION = "1"
@@ -47,7 +51,8 @@ def units(log: dict, robot: str) -> dict[str, str]:
     diag = Layout("diag", robot).entries
     out = {"t": "s", "q": u["q"], "dq": u["dq"], "tau": u["tau"], "eta1_ref": "m", "eta1_d": "m",
            "f_meas": u["f_meas"], "f_contact": "N, N m (world axes, at the tool origin)" if lib.m_r else "N",
-           "status": "-"}
+           "status": "-", "q_meas": u["q"], "dq_meas": u["dq"], "tau_applied": u["tau"],
+           **{k: "m" for k in TRUE_ERROR_KEYS}}
     for key in per_step_keys(log):
         if key not in out:
             out[key] = diag[DIAG_NAME.get(key, key)].get("unit", "-") or "-"

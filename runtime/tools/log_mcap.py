@@ -2,6 +2,9 @@
 PlotJuggler and `ros2 bag`. The channels (docs/logs.md lists their fields, units and frames):
 
     /joint_states           sensor_msgs/msg/JointState            q, dq, tau
+    /joint_states/measured  sensor_msgs/msg/JointState            q_meas, dq_meas, tau_applied (with encoders
+                                                                  and drives: what the step read, what the
+                                                                  plant got)
     /wrench/measured        geometry_msgs/msg/WrenchStamped       f_meas (frame "tool")
     /wrench/contact         geometry_msgs/msg/WrenchStamped       f_contact (frame "tool_origin")
     /tool/pose              geometry_msgs/msg/PoseStamped         y and the tool's rotation R_e(q)
@@ -40,6 +43,7 @@ ARRAYS = {
     "/pfc/projected_force": ("f_proj", "f_proj_r"),
     "/pfc/frame": ("e_par", "e_perp", "e_perp2", "de_perp"),
     "/pfc/force": ("f_n", "f_n_ref", "xi_f", "xi_o"),
+    "/pfc/true_error": log_keys.TRUE_ERROR_KEYS,  # with encoders, drives or the delay compensation
 }
 TYPES = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped",
          "nav_msgs/msg/Path", "tf2_msgs/msg/TFMessage", "diagnostic_msgs/msg/DiagnosticArray",
@@ -198,6 +202,11 @@ def _write_messages(writer, S: dict, log: dict, d: dict) -> None:
         put("/joint_states", "sensor_msgs/msg/JointState", {
             "header": _header(ns, ""), "name": d["names"], "position": [float(x) for x in log["q"][k]],
             "velocity": [float(x) for x in log["dq"][k]], "effort": [float(x) for x in log["tau"][k]]})
+        if "q_meas" in log:
+            put("/joint_states/measured", "sensor_msgs/msg/JointState", {
+                "header": _header(ns, ""), "name": d["names"], "position": [float(x) for x in log["q_meas"][k]],
+                "velocity": [float(x) for x in log["dq_meas"][k]],
+                "effort": [float(x) for x in log["tau_applied"][k]]})
         put("/wrench/measured", "geometry_msgs/msg/WrenchStamped", _wrench(ns, TOOL, log["f_meas"][k]))
         put("/wrench/contact", "geometry_msgs/msg/WrenchStamped", _wrench(ns, TOOL_ORIGIN, log["f_contact"][k]))
         put("/tool/pose", "geometry_msgs/msg/PoseStamped", {"header": _header(ns, WORLD), "pose": _pose(y[k], R_tool[k])})
