@@ -140,9 +140,9 @@ SOAK_ROBOTS ?= $(ROBOTS)
 soak: $(VENV)/.installed
 	for r in $(SOAK_ROBOTS); do $(PY) -m pfcgen.runtime.tools.harness soak --robot $$r --steps $(SOAK_STEPS) || exit 1; done
 
-# Studies at scale (runtime/tools/sweep.py): the two shipped studies on a local Dask cluster, tables and
+# Studies at scale (runtime/tools/sweep.py): the shipped studies on a local Dask cluster, tables and
 # figures in $(OUT)/sweeps/<study>/; `make sweep-figures` copies their figures to the README's.
-STUDIES := notch_displacement free_space_monte_carlo
+STUDIES := notch_displacement free_space_monte_carlo polishing_delta
 .PHONY: sweep sweep-figures
 sweep: build
 	for s in $(STUDIES); do $(PFCGEN) sweep runtime/configs/study_$$s.toml --out $(OUT)/sweeps/$$s || exit 1; done

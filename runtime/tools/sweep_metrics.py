@@ -31,6 +31,14 @@ STANDARD_METRICS = tuple(METRICS)
 METRICS["max_abs_xi_true_after_settle"] = (
     "max |xi1|, |xi3| of the plant's q after settling (NaN with the exact loop)", "mm", 1e3,
     lambda log, s: max(s.get("max_abs_xi1_true_after_settle", math.nan), s.get("max_abs_xi3_true_after_settle", math.nan)))
+# force mode (pfcgen simulate polishing, sim/force_metrics.py): NaN in the other modes
+for _name, _key, _what, _unit in (("force_rms_error", "rms_force_error", "RMS |f_n - f_n_ref| after settling", "N"),
+                                  ("force_first_touch_peak", "first_touch_peak", "peak force at the first touch", "N"),
+                                  ("force_max_error", "max_force_error", "max |f_n - f_n_ref| after settling", "N"),
+                                  ("force_max_abs_xi_o", "max_abs_xi_o", "max |xi_o| (the position-controlled "
+                                   "normal direction) after settling", "mm")):
+    METRICS[_name] = (_what + " (NaN outside force mode)", _unit, 1e3 if _unit == "mm" else 1.0,
+                      lambda log, s, k=_key: float(s.get("force", {}).get(k, math.nan)))
 # recorded in every study of a robot with an orientation output, beside the standard ones
 ORIENTATION_METRICS = ("max_rot_error_after_settle_deg", "initial_rot_error_deg", "peak_contact_torque",
                        "final_face_misalignment_deg")
