@@ -23,6 +23,7 @@ A different path, gains or experiment is a new export (seconds), never a regener
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -32,7 +33,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path as FsPath
 from xml.sax.saxutils import quoteattr
 
@@ -195,8 +196,12 @@ def controller_vars(inp: dict) -> list[Var]:
                  "status bitmask of the last control step: " + ", ".join(
                      f"{1 << b['bit']} {n}{' (fault)' if b['fault'] else ''}"
                      for n, b in meta(robot)["status_bits"].items())))
-    v += _layout_vars("p_ctrl", "P_CTRL", inp["p_ctrl"], skip=HIDDEN,
-                      variability=lambda n: "tunable" if n in TUNABLE else "fixed", robot=robot)
+    outputs = {x.name for x in v}
+    # a parameter named as a diagnostic (a 7-joint arm's redundancy_ref: its constant reference and the
+    # reference the step used) is control.<name>
+    v += [replace(x, name=f"control.{x.name}") if x.name in outputs else x
+          for x in _layout_vars("p_ctrl", "P_CTRL", inp["p_ctrl"], skip=HIDDEN,
+                                variability=lambda n: "tunable" if n in TUNABLE else "fixed", robot=robot)]
     v.append(Var("reference_source", "REF_SOURCE", 0, 1, "Integer", "parameter", "fixed", [0.0], [""],
                  "0: the tangential reference is generated inside (pfc_reference with reference.*, t since the "
                  "start), 1: it is read from the inputs eta1_ref, eta1_ref_dot, eta1_ref_ddot"))
