@@ -21,7 +21,7 @@ import casadi as ca
 
 from .layout import Entry, Layout
 from .spline_path import N_COEF, segment_sigma
-from .workpiece import EXTENT_ENTRIES, PLANE_ENTRIES, ball_plane_force
+from .workpiece import CURVED_ENTRIES, EXTENT_ENTRIES, PLANE_ENTRIES, ball_plane_force
 
 CONTACT = Layout("p_contact", [
     Entry("enabled", 1, 0.0, "-", "1: the workpiece is there; 0: free space"),
@@ -33,7 +33,7 @@ CONTACT = Layout("p_contact", [
     Entry("mu", 1, 0.2, "-", "Coulomb friction coefficient ball / notch"),
     Entry("v_eps", 1, 0.002, "m/s", "smoothing velocity of the Coulomb friction"),
     Entry("cutoff", 1, 200.0, "Hz", "cut-off frequency of the force sensor's first-order low-pass"),
-] + PLANE_ENTRIES + EXTENT_ENTRIES)  # shape = 1: a plane instead of the notch (codegen/workpiece.py)
+] + PLANE_ENTRIES + EXTENT_ENTRIES + CURVED_ENTRIES)  # shape >= 1: a plane, cylinder or sphere (codegen/workpiece.py)
 
 CONTACT_NEWTON_ITERS = 2  # Newton iterations per RK4 stage, warm-started from the last closest point
 WALL_TOP = 0.3  # the groove wall reaches up to n_z = WALL_TOP (0.3 r_groove above the profile axis)
@@ -75,7 +75,8 @@ def contact_force(y, dy, c, theta_s, theta0, p):
     v_t = dy - delta_dot * n
     friction = -P("mu") * f_n * v_t / ca.sqrt(ca.sumsqr(v_t) + P("v_eps") ** 2)
     f_plane = P("enabled") * ball_plane_force(y, dy, P("r_ball"), P("plane_point"), P("plane_normal"), P("extent_dir"),
-                                              P("extent"), P("k_shell"), P("d_shell"), P("mu"), P("v_eps"))
+                                              P("extent"), P("k_shell"), P("d_shell"), P("mu"), P("v_eps"),
+                                              P("shape"), P("radius"), P("axis"))
     return ca.if_else(P("shape") > 0.5, f_plane, -f_n * n + friction), theta
 
 

@@ -4,7 +4,9 @@ RK4 sub-steps, the force/torque sensor with the tool's weight (for models with a
 The tool is a disc of radius r_disc in the tool frame's x-y plane, centred on its origin (the
 controlled point; the sensor frame coincides with it). The workpiece is a plate: its top surface
 passes through `plate_point` with outward normal `plate_normal` (any length), i.e. the plate may
-be displaced and tilted against the taught poses. The disc's face is sampled at DISC_POINTS
+be displaced and tilted against the taught poses; with `shape` 2 or 3 the workpiece is a cylinder
+or a sphere touching there instead (codegen/workpiece.py: each sample point's penetration and
+normal from its signed distance to that surface). The disc's face is sampled at DISC_POINTS
 points (the centre, a ring at half radius, the rim); each penetrating point carries an equal share
 of the shell's stiffness and damping and a smoothed Coulomb friction, so that a tilted face
 touches on its edge (a force and a torque) until it aligns. The contact wrench acts on the arm at
@@ -21,7 +23,7 @@ import casadi as ca
 from .functions import function
 from .layout import PLANT_SUBSTEPS, Entry, Layout
 from .model import Model
-from .workpiece import EXTENT_ENTRIES, in_extent
+from .workpiece import ARM_SHAPE_ENTRY, CURVED_ENTRIES, EXTENT_ENTRIES, curved_surface, in_extent, select_surface
 
 PLATE = Layout("p_contact", [
     Entry("enabled", 1, 0.0, "-", "1: the plate is there; 0: free space"),
@@ -35,7 +37,8 @@ PLATE = Layout("p_contact", [
     Entry("cutoff", 1, 200.0, "Hz", "cut-off frequency of the force/torque sensor's first-order low-pass"),
     Entry("payload_mass", 1, 0.0, "kg", "mass of the tool behind the sensor (its weight acts on the arm)"),
     Entry("payload_com", 3, 0.0, "m", "centre of mass of the tool in the tool (sensor) frame"),
-] + EXTENT_ENTRIES)  # the plate ends (codegen/workpiece.py)
+] + EXTENT_ENTRIES + [ARM_SHAPE_ENTRY] + CURVED_ENTRIES)  # the plate ends, or a cylinder / sphere
+# (codegen/workpiece.py)
 
 RING = 6  # points on the half-radius ring; the rim has 2 RING
 DISC_POINTS = [(0.0, 0.0)] + [(0.5 * math.cos(2 * math.pi * k / RING), 0.5 * math.sin(2 * math.pi * k / RING))
@@ -57,10 +60,12 @@ def plate_wrench(pos, R, v, omega, p):
         r = R @ ca.vertcat(a * _p(p, "r_disc"), b * _p(p, "r_disc"), 0)  # tool origin -> sample point
         v_i = v + ca.cross(omega, r)
         delta = ca.dot(n, _p(p, "plate_point") - pos - r)  # penetration below the top surface
+        curved = curved_surface(pos + r, _p(p, "shape"), _p(p, "plate_point"), n, _p(p, "radius"), _p(p, "axis"))
+        delta, n_i = select_surface(_p(p, "shape"), (delta, n), curved)
         inside = in_extent(pos + r, _p(p, "plate_point"), _p(p, "extent_dir"), _p(p, "extent"))
-        f_n = ca.if_else(ca.logic_and(delta > 0, inside), ca.fmax(0.0, k_i * delta - d_i * ca.dot(n, v_i)), 0.0)
-        v_t = v_i - ca.dot(n, v_i) * n
-        f_i = f_n * n - _p(p, "mu") * f_n * v_t / ca.sqrt(ca.sumsqr(v_t) + _p(p, "v_eps") ** 2)
+        f_n = ca.if_else(ca.logic_and(delta > 0, inside), ca.fmax(0.0, k_i * delta - d_i * ca.dot(n_i, v_i)), 0.0)
+        v_t = v_i - ca.dot(n_i, v_i) * n_i
+        f_i = f_n * n_i - _p(p, "mu") * f_n * v_t / ca.sqrt(ca.sumsqr(v_t) + _p(p, "v_eps") ** 2)
         f, mu = f + f_i, mu + ca.cross(r, f_i)
     return _p(p, "enabled") * ca.vertcat(f, mu)
 

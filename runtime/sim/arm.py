@@ -161,22 +161,13 @@ def contact_parameters(cfg: dict, robot: ArmRobot, path: Path) -> np.ndarray:
         p[lay.index("cutoff")] = cfg["sensor"]["cutoff"]
     if wp is None:
         return p
-    unknown = set(wp) - {"shape", "displacement", "tilt", "extent", "r_disc", "k_shell", "d_shell", "mu"}
-    if unknown:
-        raise PfcgenError(f"[workpiece] {', '.join(sorted(unknown))}: not a parameter of the arm's plate "
-                          "(shape, displacement, tilt, extent, r_disc, k_shell, d_shell, mu)")
-    if wp.get("shape", "plane") != "plane":
-        raise PfcgenError(f"[workpiece] shape = {wp['shape']!r}: an arm's workpiece is a plate, shape = \"plane\"")
-    # the taught plate: through the path's first point plus 2 mm (the path is taught 2 mm inside),
-    # normal opposite to the taught tool axis; then displaced and tilted
-    R_tilt = Rotation.from_rotvec(wp.get("tilt", [0.0, 0.0, 0.0])).as_matrix()
-    R_first = path.orientation(path.theta_0)
-    normal = -R_first[:, 2]
+    workpiece.shape_keys(wp, ("displacement", "tilt", "extent", "r_disc", "k_shell", "d_shell", "mu"), "the arm's")
+    # the taught workpiece: touching the path's middle 2 mm outside it (the path is taught 2 mm
+    # inside), normal opposite to the taught tool axis at the path's start; then tilted and displaced
+    normal = -path.orientation(path.theta_0)[:, 2]
     centre = path.evaluate(0.5 * (path.theta_0 + path.theta_end)) + 0.002 * normal
     p[lay.index("enabled")] = 1.0
-    p[lay.slice("plate_point")] = centre + np.asarray(wp.get("displacement", [0.0, 0.0, 0.0]))
-    p[lay.slice("plate_normal")] = R_tilt @ normal
-    workpiece.set_extent(p, lay, wp, path, R_tilt @ normal)
+    workpiece.set_surface(p, lay, wp, path, centre, normal, robot.name)
     for key in ("r_disc", "k_shell", "d_shell", "mu"):
         if key in wp:
             p[lay.index(key)] = wp[key]

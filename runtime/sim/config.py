@@ -57,7 +57,14 @@ _bool.__doc__ = "true or false"
 
 
 _mode = _one_of('position', 'compliance', 'force')
-_shape = _one_of('notch', 'plane')
+_shape = _one_of('notch', 'plane', 'cylinder', 'sphere')
+
+
+def _nonzero(v):
+    return _vec(3)(v) and any(x != 0 for x in v)
+
+
+_nonzero.__doc__ = "a non-zero list of 3 finite numbers"
 
 
 def _direction(v):
@@ -233,12 +240,18 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "contact_threshold": Key(_positive, "N", "1", "in contact while the force is at least this"),
         "lost_time": Key(_positive, "s", "0.01", "CONTACT_LOST after this long below the threshold while in contact"),
     }),
-    "workpiece": ("The simulated workpiece: the DELTA's ball notch or a plane, an arm's plate. Without this "
-                  "section: free space.", {
-        "shape": Key(_shape, "-", '"notch" (DELTA), "plane" (arms)', "the DELTA's ball notch, or a plane "
-                     "(taught through the path's middle, touching the ball or the tool's face)"),
-        "extent": Key(_positive, "m", "none (no end)", "the plane ends this far beyond the path's middle along the "
-                      "path's direction there"),
+    "workpiece": ("The simulated workpiece: the DELTA's ball notch, or a plane, a cylinder (a pipe) or a sphere "
+                  "(the DELTA's ball or an arm's disc on it). Without this section: free space.", {
+        "shape": Key(_shape, "-", '"notch" (DELTA), "plane" (arms)', "the DELTA's ball notch, or a plane, a cylinder "
+                     "or a sphere (taught touching the ball or the tool's face at the path's middle, normal "
+                     "+z (DELTA) or against the taught tool axis (arms); the contact from the signed distance "
+                     "to its surface)"),
+        "radius": Key(_positive, "m", "0.05", "radius of the cylinder or the sphere (its axis or centre that far "
+                      "behind the touching point)"),
+        "axis": Key(_nonzero, "-", "the path's direction at its middle", "direction of the cylinder's axis (its "
+                    "component along the surface normal there is removed; not along the normal)"),
+        "extent": Key(_positive, "m", "none (no end)", "the plane (cylinder, sphere) ends this far beyond the path's "
+                      "middle along the path's direction there"),
         "displacement": Key(_vec(3), "m", EXP, "displacement of the workpiece from the taught path"),
         "r_ball": Key(_positive, "m", "0.01", "radius of the ball on the end-effector (DELTA)"),
         "r_groove": Key(_positive, "m", "0.0105", "radius of the notch's circular profile, > r_ball (DELTA)"),
@@ -246,7 +259,8 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "d_shell": Key(_nonneg, "N s/m", "30", "damping of the soft shell"),
         "mu": Key(_nonneg, "-", "0.2", "Coulomb friction coefficient of the contact"),
         "tilt": Key(_vec(3), "rad", EXP + " (arms); 0 (DELTA's plane)",
-                    "tilt of the plate (plane) about its point on the path's middle, as a rotation vector"),
+                    "tilt of the plate (plane, cylinder, sphere) about its touching point at the path's middle, "
+                    "as a rotation vector"),
         "r_disc": Key(_positive, "m", "0.03", "radius of the tool's flat face, a disc (arms)"),
     }),
     "payload": ("The tool behind an arm's force/torque sensor.", {

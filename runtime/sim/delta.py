@@ -61,7 +61,8 @@ EXPERIMENTS = {"free-space": FREE_SPACE, "compliance": COMPLIANCE, "polishing": 
 
 
 NOTCH_KEYS = ("displacement", "r_ball", "r_groove", "k_shell", "d_shell", "mu")  # [workpiece] of the DELTA
-PLANE_KEYS = ("shape", "displacement", "tilt", "extent", "r_ball", "k_shell", "d_shell", "mu")  # ... its plane
+SURFACE_KEYS = ("displacement", "tilt", "extent", "r_ball", "k_shell", "d_shell", "mu")  # ... its plane, cylinder,
+# sphere (with their own keys: sim/workpiece.py)
 
 
 def make_robot(name: str) -> DeltaRobot:
@@ -99,14 +100,14 @@ def contact_parameters(cfg: dict, robot: DeltaRobot, path) -> np.ndarray:
     p = lay.nominal()
     wp = cfg.get("workpiece")
     p[lay.index("enabled")] = 1.0 if wp is not None else 0.0
-    plane = (wp or {}).get("shape", "notch") == "plane"
-    keys, what = (PLANE_KEYS, "plane") if plane else (NOTCH_KEYS, "notch")
-    unknown = set(wp or {}) - set(keys) - {"shape"}
-    if unknown:
-        raise PfcgenError(f"[workpiece] {', '.join(sorted(unknown))}: not a parameter of the DELTA's {what} "
-                          f"({', '.join(keys)})")
+    plane = (wp or {}).get("shape", "notch") != "notch"  # a plane, cylinder or sphere
     if plane:
-        _plane_parameters(p, lay, wp, path)
+        workpiece.shape_keys(wp, SURFACE_KEYS, "the DELTA's")
+        _plane_parameters(p, lay, wp, path, robot.name)
+    unknown = set(wp or {}) - set(NOTCH_KEYS) - {"shape"}
+    if not plane and unknown:
+        raise PfcgenError(f"[workpiece] {', '.join(sorted(unknown))}: not a parameter of the DELTA's notch "
+                          f"({', '.join(NOTCH_KEYS)})")
     for k, v in (wp or {}).items():
         if k in NOTCH_KEYS and k != "displacement":
             p[lay.slice(k)] = v
@@ -121,18 +122,16 @@ def contact_parameters(cfg: dict, robot: DeltaRobot, path) -> np.ndarray:
     return p
 
 
-def _plane_parameters(p, lay, wp: dict, path) -> None:
-    """The plane: taught through the path's middle r_ball below it (normal +z, the ball on top),
-    then tilted about that point and displaced; it may end ([workpiece] extent)."""
+def _plane_parameters(p, lay, wp: dict, path, robot: str) -> None:
+    """The plane, cylinder or sphere: taught touching the ball at the path's middle r_ball below it
+    (normal +z, the ball on top), then tilted about that point and displaced; it may end
+    ([workpiece] extent)."""
     if "shape" not in lay.entries:
-        raise PfcgenError("[workpiece] shape = \"plane\": the DELTA's library was generated without it: run "
+        raise PfcgenError(f"[workpiece] shape = \"{wp['shape']}\": the DELTA's library was generated without it: run "
                           "`pfcgen generate` and `pfcgen build` again")
     r_ball = float(wp.get("r_ball", p[lay.index("r_ball")]))
     mid = path.evaluate(0.5 * (path.theta_0 + path.theta_end))
-    point, normal = workpiece.tilted_plane(mid - np.array([0.0, 0.0, r_ball]), np.array([0.0, 0.0, 1.0]), wp)
-    p[lay.index("shape")] = 1.0
-    p[lay.slice("plane_point")], p[lay.slice("plane_normal")] = point, normal
-    workpiece.set_extent(p, lay, wp, path, normal)
+    workpiece.set_surface(p, lay, wp, path, mid - np.array([0.0, 0.0, r_ball]), np.array([0.0, 0.0, 1.0]), robot)
 
 
 def check_mujoco(exp) -> None:
@@ -146,8 +145,8 @@ def initial_state(exp):
     c, path, robot = exp.cfg, exp.path, exp.robot
     theta0 = path.theta_at_arc_length(c["reference"]["start"])  # on a table of 4001 samples
     offset = c["initial"].get("offset")
-    if offset is None and c.get("workpiece", {}).get("shape", "notch") == "plane":
-        offset = [0.0, 0.0, 0.0]  # the ball on the taught path, above or on the plane
+    if offset is None and c.get("workpiece", {}).get("shape", "notch") != "notch":
+        offset = [0.0, 0.0, 0.0]  # the ball on the taught path, above or on the plane (cylinder, sphere)
     if offset is None:  # with a workpiece: the ball starts seated in the (displaced) notch
         offset = c.get("workpiece", {}).get("displacement", [0.0, 0.0, 0.0])
     y0 = path.evaluate(theta0) + np.asarray(offset, dtype=float)

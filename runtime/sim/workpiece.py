@@ -1,6 +1,8 @@
-"""The polishing experiment's workpieces and set-up, shared by the robot families: a plane taught
-through the path's middle (touching the DELTA's ball, or an arm's face), displaced and tilted
-against it (unknown to the controller), which may end ([workpiece] extent).
+"""The polishing experiment's workpieces and set-up, shared by the robot families: a plane, a
+cylinder (a pipe) or a sphere, taught touching the path's middle (the DELTA's ball, or an arm's
+face), displaced and tilted against it (unknown to the controller), which may end ([workpiece]
+extent). The generated plants take the contact from the signed distance to that surface
+(codegen/workpiece.py).
 
 `pfcgen simulate polishing` presses with a set force along a straight path on such a plane, in
 force mode; the same run in compliance mode (the impedance alone) shows the force spread."""
@@ -9,13 +11,61 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..errors import ConfigError
+
 NO_END = 1e3  # m: the generated plants' default extent (codegen/workpiece.py)
+SHAPES = {"plane": 1.0, "cylinder": 2.0, "sphere": 3.0}  # the p_contact entry `shape` (codegen/workpiece.py)
+SHAPE_KEYS = {"plane": (), "cylinder": ("radius", "axis"), "sphere": ("radius",)}  # beyond the common keys
 
 
-def tilted_plane(point, normal, wp: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(point, normal) of the taught plane after [workpiece] tilt (about its point) and displacement."""
+def shape_keys(wp: dict, common: tuple, what: str) -> str:
+    """The shape of [workpiece] (default: a plane); a key its shape does not take is a one-line error
+    naming the keys it does (`common` + the shape's own; `what`: e.g. "the arm's")."""
+    shape = wp.get("shape", "plane")
+    if shape not in SHAPES:
+        raise ConfigError(f"[workpiece] shape = {shape!r}: {what} workpiece is one of "
+                          f"{', '.join(repr(s) for s in SHAPES)}")
+    keys = tuple(common) + SHAPE_KEYS[shape]
+    unknown = set(wp) - set(keys) - {"shape"}
+    if unknown:
+        raise ConfigError(f"[workpiece] {', '.join(sorted(unknown))}: not a parameter of {what} {shape} "
+                          f"({', '.join(('shape',) + keys)})")
+    return shape
+
+
+def set_surface(p: np.ndarray, lay, wp: dict, path, point, normal, robot: str) -> None:
+    """shape, plane_point / plate_point, *_normal, radius, axis of p_contact: the workpiece taught
+    touching `point` with outward `normal` (a cylinder's axis default: the path's direction at its
+    middle), tilted about that point and displaced; it may end ([workpiece] extent)."""
+    shape = wp.get("shape", "plane")
+    names = [n for n in ("plane_point", "plate_point") if n in lay.entries]
+    if shape != "plane" and "radius" not in lay.entries:
+        raise ConfigError(f"[workpiece] shape = \"{shape}\": robot {robot}'s library was generated without it: run "
+                          "`pfcgen generate` and `pfcgen build` again")
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
     R = Rotation.from_rotvec(wp.get("tilt", [0.0, 0.0, 0.0])).as_matrix()
-    return np.asarray(point, float) + np.asarray(wp.get("displacement", [0.0, 0.0, 0.0]), float), R @ normal
+    p[lay.slice(names[0])] = np.asarray(point, float) + np.asarray(wp.get("displacement", [0.0, 0.0, 0.0]), float)
+    p[lay.slice(names[0].replace("point", "normal"))] = R @ normal
+    if "shape" in lay.entries:
+        p[lay.index("shape")] = SHAPES[shape]
+    if shape != "plane":
+        p[lay.index("radius")] = wp.get("radius", p[lay.index("radius")])
+    if shape == "cylinder":
+        p[lay.slice("axis")] = R @ cylinder_axis(wp, path, n)
+    set_extent(p, lay, wp, path, R @ normal)
+
+
+def cylinder_axis(wp: dict, path, n: np.ndarray) -> np.ndarray:
+    """[workpiece] axis (default: the path's direction at its middle) made normal to the surface's
+    normal n; one along n is a one-line error."""
+    given = "axis" in wp
+    a = np.asarray(wp["axis"], float) if given else path.evaluate(0.5 * (path.theta_0 + path.theta_end), 1)
+    a_t = a - (a @ n) * n
+    if not np.linalg.norm(a_t) > 1e-3 * np.linalg.norm(a):
+        what = f"[workpiece] axis = {list(wp['axis'])}" if given else "the path's direction at its middle (the default axis)"
+        raise ConfigError(f"{what} lies along the surface normal {np.round(n, 6).tolist()} where the cylinder "
+                          "touches the path: give an axis across it")
+    return a_t / np.linalg.norm(a_t)
 
 
 def set_extent(p: np.ndarray, lay, wp: dict, path, normal) -> None:
