@@ -1,8 +1,11 @@
 """Force mode: a set contact force along one normal direction while following the path, on a
-workpiece the controller does not know (a plane displaced 3 mm and tilted 5 degrees), for the
-DELTA's ball and the UR5's disc: the targets, the integral term, the status bits FORCE_LIMIT
-and CONTACT_LOST, bad input, and the C engine against the Python loop."""
+workpiece the controller does not know (displaced 3 mm and tilted 5 degrees: the DELTA's ball on
+a plane, the UR5's disc on a pipe, and on a plate with runtime/configs/polishing_plate.toml): the
+targets, the integral term, the status bits FORCE_LIMIT and CONTACT_LOST, bad input, and the C
+engine against the Python loop."""
 from __future__ import annotations
+
+from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from pfcgen.runtime.sim.force_metrics import force_summary
 from pfcgen.runtime.sim.simulation import Simulation
 
 C = {"simulation": {"engine": "c"}}
+CONFIGS = FsPath(__file__).resolve().parents[1] / "runtime" / "configs"
 TARGETS = {"delta": (5.0, 0.15), "ur5": (10.0, 0.3)}  # set force (N), RMS |f_n - f_n_ref| after settling (N)
 
 
@@ -35,21 +39,24 @@ def run(robot, cfg=None, engine="c"):
 _RUNS: dict = {}
 
 
-def polishing(robot, mode="force"):
-    """The polishing run of `robot` (C engine), once per mode."""
-    if (robot, mode) not in _RUNS:
-        _RUNS[robot, mode] = run(robot, {"control": {"mode": mode}})[1]
-    return _RUNS[robot, mode]
+def polishing(robot, mode="force", shape=None):
+    """The polishing run of `robot` (C engine), once per mode and [workpiece] shape (None: the
+    experiment's own)."""
+    if (robot, mode, shape) not in _RUNS:
+        cfg = {"control": {"mode": mode}, **({"workpiece": {"shape": shape}} if shape else {})}
+        _RUNS[robot, mode, shape] = run(robot, cfg)[1]
+    return _RUNS[robot, mode, shape]
 
 
-@pytest.mark.parametrize("robot", ["delta", "ur5"])
-def test_force_tracks_its_set_point_on_an_unknown_tilted_plane(robot):
-    """Plane 3 mm beyond the taught path, tilted 5 degrees (rising along it): after the first touch
-    has settled the force error's RMS is within the target, the first touch below 1.5 x the set
-    force, the other normal direction within 0.1 mm, the progress as commanded."""
+@pytest.mark.parametrize("robot, shape", [("delta", None), ("ur5", None), ("ur5", "plane")])
+def test_force_tracks_its_set_point_on_an_unknown_tilted_workpiece(robot, shape):
+    """The DELTA's plane, the UR5's pipe (its plate: shape = "plane", polishing_plate.toml), 3 mm
+    beyond the taught path, tilted 5 degrees (rising along it): after the first touch has settled
+    the force error's RMS is within the target, the first touch below 1.5 x the set force, the
+    other normal direction within 0.1 mm, the progress as commanded."""
     need(robot)
     f_d, rms_max = TARGETS[robot]
-    log = polishing(robot)
+    log = polishing(robot, shape=shape)
     assert not log["stopped"] and np.all(log["f_n_ref"] == f_d)
     s = force_summary(log)
     assert s["rms_force_error"] <= rms_max, s
@@ -64,8 +71,21 @@ def test_force_tracks_its_set_point_on_an_unknown_tilted_plane(robot):
     assert np.all(speed < 0.021) and np.all(speed > 0.019), (speed.min(), speed.max())  # 5 %: the arm settles
 
 
+def test_the_arms_polishing_run_is_on_a_pipe_along_the_seam():
+    """A cylinder (shape 2) whose axis is the seam's direction, radius 50 mm; the shipped plate
+    config makes it a plane (shape 1)."""
+    need("ur5")
+    sim = Simulation({}, "polishing", progress=False, robot="ur5")
+    P = Layout("p_contact", sim.robot.lib)
+    assert sim.p_contact[P.index("shape")] == 2.0 and sim.p_contact[P.index("radius")] == 0.05
+    a = sim.p_contact[P.slice("axis")]
+    assert abs(abs(a[1]) - np.cos(np.radians(5.0))) < 1e-9  # the seam's direction (y), tilted 5 degrees
+    plate = Simulation(cfgmod.load(CONFIGS / "polishing_plate.toml"), "polishing", progress=False, robot="ur5")
+    assert plate.p_contact[P.index("shape")] == 1.0
+
+
 @pytest.mark.parametrize("robot", ["delta", "ur5"])
-def test_compliance_mode_on_the_same_plane_spreads_its_force(robot):
+def test_compliance_mode_on_the_same_workpiece_spreads_its_force(robot):
     """The impedance alone: its force follows the plane's distance from the taught path (from no
     contact to several newtons), far from any set point."""
     need(robot)

@@ -9,6 +9,8 @@ Experiment 2 (compliance): a tool with a flat face (a disc) runs along a plate t
 2 mm inside the nominal surface, so that there is a contact force at all); the face first touches
 on its edge. The translational impedance takes up the offset, the rotational one lets the face
 align. Both paths are placed relative to the robot's nominal tool pose, so any URDF arm runs them.
+Polishing (force mode): the disc pressed at 10 N along a line on a pipe (a cylinder) displaced and
+tilted against the taught path (runtime/configs/polishing_plate.toml: on a plate).
 
 The plant: the generated plant_step (RK4 sub-steps, the plate's contact, the payload's weight,
 the sensor's low-pass) or MuJoCo (free space only) with the payload's weight as a wrench.
@@ -93,17 +95,23 @@ def experiments(robot: ArmRobot) -> dict:
 
 
 def polishing(robot: ArmRobot) -> dict:
-    """The disc pressed at 10 N along a straight seam (world y, 0.16 m, the nominal tool pose held) on
-    a plate 3 mm beyond the taught path, tilted 5 degrees about the axis across the seam so that it
-    rises along it, unknown to the controller; the force along the taught tool axis."""
+    """The disc pressed at 10 N along a line on a pipe: a cylinder of radius 50 mm (the [workpiece]
+    radius default) whose axis runs along the straight seam (world y, 0.16 m, the nominal tool pose
+    held: the surface's normal is the same all along the line, the taught tool axis), 3 mm beyond
+    the taught path and tilted 5 degrees about the axis across the seam so that it rises along it,
+    unknown to the controller; the force along the taught tool axis. The tilt keeps the contact's
+    normal in the plane of the seam and the force direction: none along the other normal
+    direction. runtime/configs/polishing_plate.toml: the same run on a plate."""
     y0, R0 = robot.pose(robot.nominal_q)
-    t, axis = np.array([0.0, 1.0, 0.0]), R0[:, 2]  # the seam's direction, the tool axis (into the plate)
+    t, axis = np.array([0.0, 1.0, 0.0]), R0[:, 2]  # the seam's direction, the tool axis (into the pipe)
     pts = workpiece.straight_line(y0 - 0.08 * t, y0 + 0.08 * t)
     quats = [Rotation.from_matrix(R0).as_quat().tolist()] * len(pts)
     normal = -axis
     cfg = workpiece.polishing_config(pts, quats, force=10.0, direction=axis.tolist(), workpiece={
-        # taught 2 mm inside the nominal plate (contact_parameters): 5 mm back is 3 mm beyond the path
-        "displacement": (-0.005 * normal).tolist(), "tilt": (np.radians(5.0) * np.cross(t, normal)).tolist()})
+        # the pipe's axis along the seam (the default axis: the path's direction at its middle);
+        # taught 2 mm inside the nominal surface (contact_parameters): 5 mm back is 3 mm beyond the path
+        "shape": "cylinder", "displacement": (-0.005 * normal).tolist(),
+        "tilt": (np.radians(5.0) * np.cross(t, normal)).tolist()})
     cfg["plant"] = {"mass_error": 0.0, "engine": "generated"}
     cfg["impedance"] = {"zeta": 5.0, "m_r": [5e-4, 5e-4, 5e-4], "k_r": [0.2, 0.2, 0.2], "zeta_r": 5.0}
     cfg["payload"] = dict(PAYLOAD)

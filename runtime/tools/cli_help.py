@@ -38,7 +38,7 @@ EXAMPLES = {
          "--plot out/figures"),
         ("the compliance experiment of the UR5 as ROS 2 messages (Foxglove, PlotJuggler, ros2 bag)",
          "pfcgen simulate compliance --robot ur5 --out out/ur5.mcap --quiet"),
-        ("press the UR5's disc at 10 N on an unknown tilted plate (force mode), beside compliance mode",
+        ("press the UR5's disc at 10 N along an unknown tilted pipe (force mode), beside compliance mode",
          "pfcgen simulate polishing --robot ur5 --plot out/polishing"),
         ("a config file of your own, the summary as JSON, the log for pandas",
          "pfcgen simulate compliance --config runtime/configs/compliance_position_mode.toml "
