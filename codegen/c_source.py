@@ -103,7 +103,9 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
         # q, dq, f_meas, x, ref, p_ctrl, p_robot and path_info: their sizes are known here, so the
         # sums are written out (about 3.5 instructions per entry on x86-64 against 7 for a loop).
         # The other path tables are checked where the step reads them (step.segment_ok)
-        ins = [(f"arg[{i}]", f.nnz_in(i)) for i in [*range(7), f.index_in("path_info")]]
+        # p_ctrl (5) without the force profile's table, which the step checks where it reads it
+        ins = [(f"arg[{i}]", step.checked_ctrl_size(spec.model) if i == 5 else f.nnz_in(i))
+               for i in [*range(7), f.index_in("path_info")]]
         guard = "\n".join([
             f"/* {sym}: the common branch without the outer MX level where every input is finite (pfcgen) */",
             f"static int {sym}_inputs_finite(const casadi_real** arg) {{",

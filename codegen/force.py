@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from . import impedance
-from .force_layout import state_entries
+from .force_layout import PROFILE_COEF, PROFILE_FLAG, PROFILE_TABLE, state_entries
 from .layout import MODE_FORCE, Entry
 from .orientation_path import sigma_R
 
@@ -92,7 +92,7 @@ def force_channel(s, e_par, e_perp, e_perp2, f_world, f_proj, w, dw, tool_axis=N
     contact = ca.logic_and(on, ca.logic_or(contact_prev, began))
     t_low = ca.if_else(ca.logic_and(contact_prev, ca.logic_not(touching)), t_low_prev + s.Ts, 0.0)
     lost = ca.logic_and(contact, t_low >= P("t_lost") - 0.5 * s.Ts)
-    err = P("f_d") - f_n
+    err = s.f_set - f_n  # f_d, or the profile at theta* (step.force_profile_at)
     # at the approach speed or the largest deviation the reference does not accelerate further
     # (next_deviation's limits): nor does the inner loop's feed-forward (36), and the integral
     # does not wind up towards the surface meanwhile (anti-windup)

@@ -10,10 +10,14 @@ from __future__ import annotations
 MODE_FORCE = 2.0
 F_CONTACT, T_LOST, F_MAX = 1.0, 0.01, 50.0  # defaults: contact threshold (N), time below it (s), limit (N)
 FORCE_KI = 30.0  # 1/s: the integral gain of the force error (tests/test_force.py measures with and without)
+PROFILE_COEF = 5  # coefficients per path segment of the force profile: (theta - theta_s)^0..4, as path_coeffs
+PROFILE_FLAG = "force_profile"  # p_ctrl's switch to the profile
+PROFILE_TABLE = "f_profile"  # p_ctrl from this entry on (its end): not in the input guard's sum, checked where read
 
 
-def control_entries(Entry) -> list:
-    """p_ctrl's force-mode parameters (Entry: layout.Entry)."""
+def control_entries(Entry, nseg_max: int) -> list:
+    """p_ctrl's force-mode parameters (Entry: layout.Entry); the profile table last (the step reads
+    one segment of it, codegen/step.py)."""
     return [
         Entry("f_d", 1, 5.0, "N", "force mode: the set contact force along the force direction, > 0"),
         Entry("force_dir", 3, (0.0, 0.0, -1.0), "-",
@@ -27,6 +31,10 @@ def control_entries(Entry) -> list:
         Entry("f_contact", 1, F_CONTACT, "N", "force mode: in contact after the force has been at least this for t_lost"),
         Entry("t_lost", 1, T_LOST, "s", "force mode: contact after this long at least f_contact; CONTACT_LOST after "
                                         "this long below it"),
+        Entry(PROFILE_FLAG, 1, 0.0, "-", "force mode: 1 takes the set force from f_profile at theta* instead of f_d"),
+        Entry(PROFILE_TABLE, PROFILE_COEF * nseg_max, 0.0, "N",
+              "force mode: the set force's spline along theta, per path segment s the coefficients of "
+              "(theta - theta_s)^j at [5 s + j] (from the Controller's f_profile, one value per path point)"),
     ]
 
 

@@ -186,7 +186,7 @@ def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0
         Entry("zoh_for", 3 * n_ch + 1, 0.0, "-",
               "the (m_d, d_d, k_d[, m_r_d, d_r_d, k_r_d], Ts) zoh is for; where they differ the step computes it"),
     ]
-    return Layout("p_ctrl", entries + force_layout.control_entries(Entry))
+    return Layout("p_ctrl", entries + force_layout.control_entries(Entry, NSEG_MAX))
 
 
 MODE_POSITION = 0.0

@@ -74,6 +74,13 @@ def step_inputs(kind, model: Model):
             kind.sym("p_robot", model.params.numel()))
 
 
+def checked_ctrl_size(model: Model) -> int:
+    """p_ctrl's entries in the input guard: all but the force profile's table at its end, which
+    the step checks where it reads it (force_profile_at), as the path tables."""
+    CONTROL = layouts_of(model).ctrl
+    return CONTROL.index(force.PROFILE_TABLE) if force.PROFILE_TABLE in CONTROL.offsets else CONTROL.size
+
+
 def sanitize_function(model: Model):
     """Replace non-finite inputs by safe values and report which ones were bad: the measured,
     carried and parameter inputs and path_info (the path's size and range, which every lookup
@@ -84,8 +91,9 @@ def sanitize_function(model: Model):
     q, dq, f, x, ref, p_ctrl, p_robot = step_inputs(ca.SX, model)
     p_info = table_symbols(ca.SX)[3]
     q_nom, p_ctrl_nom, p_robot_nom = ca.SX.sym("q_nom", model.m), ca.DM(CONTROL.nominal()), ca.SX.sym("p_robot_nom", model.params.numel())
+    n_c = checked_ctrl_size(model)
     ok_meas = ca.logic_and(ca.logic_and(is_finite(q), is_finite(dq)), is_finite(f))
-    ok_in = ca.logic_and(ca.logic_and(ok_meas, is_finite(ref)), ca.logic_and(is_finite(p_ctrl), is_finite(p_robot)))
+    ok_in = ca.logic_and(ca.logic_and(ok_meas, is_finite(ref)), ca.logic_and(is_finite(p_ctrl[:n_c]), is_finite(p_robot)))
     ok_in = ca.logic_and(ok_in, is_finite(p_info))
     ok_x = is_finite(x)
     clean = lambda v, nominal: ca.vertcat(*[ca.if_else(ca.fabs(v[i]) <= BIG, v[i], nominal[i]) for i in range(v.numel())])
@@ -93,7 +101,7 @@ def sanitize_function(model: Model):
     flags = _bit(1 - ok_in, "NONFINITE_INPUT") + _bit(1 - ok_x, "STATE_RESET")
     outs = [clean(q, q_nom), clean(dq, ca.DM.zeros(model.m)), clean(f, ca.DM.zeros(f_size(model))),
             clean(x, x_nom), clean(ref, ca.DM.zeros(REFERENCE.size)),
-            clean(p_ctrl, p_ctrl_nom), clean(p_robot, p_robot_nom), clean(p_info, ca.DM(PATH_INFO.nominal())), flags]
+            ca.vertcat(clean(p_ctrl[:n_c], p_ctrl_nom[:n_c]), p_ctrl[n_c:]), clean(p_robot, p_robot_nom), clean(p_info, ca.DM(PATH_INFO.nominal())), flags]
     return function(f"{model.name}_sanitize", [q, dq, f, x, ref, p_ctrl, p_robot, p_info, q_nom, p_robot_nom], outs,
                        ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_info", "q_nom", "p_robot_nom"],
                        ["q_s", "dq_s", "f_meas_s", "x_s", "ref_s", "p_ctrl_s", "p_robot_s", "path_info_s", "flags"])
@@ -166,6 +174,7 @@ class LawSymbols:
     valid: ca.SX  # model.valid at q: output_function
     aux: ca.SX  # model.aux_value at q: output_function
     path_ok: ca.SX  # 1 where every path table entry the step read before pfc_law was finite (segment_ok)
+    f_set: ca.SX  # force mode's set force at theta* (f_d, or the profile's value: force_profile_at)
     with_force: bool = False  # force mode's law (codegen/force.py); else position and compliance mode's
     Ts: ca.SX = field(init=False)
     compliant: ca.SX = field(init=False)  # 1 in compliance mode, 0 in position mode
@@ -203,9 +212,9 @@ class LawSymbols:
         m = self.model
         ins = [m.q, m.dq, self.f_meas, self.x, self.ref, self.p_ctrl, m.params, self.theta_star, self.c,
                self.theta_s, self.d_s, self.path_info, self.newton_step, self.flags_in, self.zoh, self.valid,
-               self.aux, self.path_ok]
+               self.aux, self.path_ok, self.f_set]
         names = ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "theta_star", "c", "theta_s",
-                 "d_s", "path_info", "newton_step", "flags_in", "zoh", "valid", "aux", "path_ok"]
+                 "d_s", "path_info", "newton_step", "flags_in", "zoh", "valid", "aux", "path_ok", "f_set"]
         if self.rot:
             ins, names = ins + [self.c_r], names + ["c_r"]
         return ins, names
@@ -221,7 +230,7 @@ def law_symbols(model: Model, with_force: bool = False) -> LawSymbols:
         theta_s=ca.SX.sym("theta_s"), d_s=ca.SX.sym("d_s"), path_info=table_symbols(ca.SX)[3],
         newton_step=ca.SX.sym("newton_step"), flags_in=ca.SX.sym("flags_in"), zoh=ca.SX.sym("zoh", zoh_size(model)),
         valid=ca.SX.sym("valid"), aux=ca.SX.sym("aux", model.aux.numel()), path_ok=ca.SX.sym("path_ok"),
-        with_force=with_force)
+        f_set=ca.SX.sym("f_set"), with_force=with_force)
 
 
 @dataclass
@@ -535,7 +544,7 @@ def diagnostics(s: LawSymbols, law: SymbolicLaw, fr: Frame, eta1, ch: Channels, 
         "f_proj": ch.f_proj, "eta1_p": y_p[0], "xi1_p": y_p[1], "xi3_p": y_p[2], "y": s.model.h[:mt],
         "e_par": fr.e_par, "e_perp2": t["e_perp2"], "hadamard": g.hadamard, "newton_step": s.newton_step,
         "status": status, "e_perp": law.e_perp, "de_perp": de_perp,
-        "f_n": ch.force.f_n, "f_n_ref": ca.if_else(ch.force.force, s.P("f_d"), 0.0) if s.with_force else 0.0,
+        "f_n": ch.force.f_n, "f_n_ref": ca.if_else(ch.force.force, s.f_set, 0.0) if s.with_force else 0.0,
         "xi_f": force.to_force_frame(ch.force, y_hat[1:])[0], "xi_o": force.to_force_frame(ch.force, y_hat[1:])[1],
     }
     if s.rot:
@@ -602,8 +611,8 @@ def inputs_ok_function(model: Model):
     replacement."""
     ins = list(step_inputs(ca.SX, model)) + [table_symbols(ca.SX)[3]]
     total = 0
-    for v in ins:
-        total = total + ca.sum1(ca.fabs(v))
+    for i, v in enumerate(ins):
+        total = total + ca.sum1(ca.fabs(v[:checked_ctrl_size(model)] if i == 5 else v))  # 5: p_ctrl
     return function(f"{model.name}_inputs_ok", ins, [total <= BIG],
                     ["q", "dq", "f_meas", "x", "ref", "p_ctrl", "p_robot", "path_info"], ["ok"])
 
@@ -794,6 +803,24 @@ class StepParts:
         self.clean = output_clean_function(model)
 
 
+def force_profile_at(p_ctrl, CONTROL, idx, theta, theta_s):
+    """Force mode's set force at theta* (MX): f_d, or where force_profile = 1 the profile's
+    polynomial of segment idx (the position's, as the orientation's lookup_quat) at theta -
+    theta_s; and 1 where the coefficients read are finite (else f_d, and NONFINITE_INPUT)."""
+    if force.PROFILE_TABLE not in CONTROL.offsets:  # a layout without force mode (never generated)
+        return p_ctrl[CONTROL.index("f_d")], 1
+    n = force.PROFILE_COEF
+    c = p_ctrl[CONTROL.index(force.PROFILE_TABLE) + idx * n + ca.DM(list(range(n)))]
+    u = theta - theta_s
+    value = c[n - 1]
+    for j in range(n - 2, -1, -1):  # Horner
+        value = value * u + c[j]
+    on = p_ctrl[CONTROL.index(force.PROFILE_FLAG)] > 0.5
+    finite = ca.sum1(ca.fabs(c)) <= BIG
+    f_set = ca.if_else(ca.logic_and(on, finite), value, p_ctrl[CONTROL.index("f_d")])
+    return f_set, ca.logic_or(ca.logic_not(on), finite)
+
+
 def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
     """Everything after the inputs are known to be finite (MX expressions): y = h(q), Newton
     (37), the arc length (38), the impedance's ZOH and pfc_law. flags: the sanitizer's bits."""
@@ -814,8 +841,9 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
                                                                    d_s_f)
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
     zoh = parts.zoh(compliant, p_ctrl)
+    f_set, profile_ok = force_profile_at(p_ctrl, CONTROL, idx, theta, ths)
     law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh, valid, aux,
-                ca.logic_and(seg_ok, path_ok)]
+                ca.logic_and(ca.logic_and(seg_ok, path_ok), profile_ok), f_set]
     if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
     return parts.law(p_ctrl[CONTROL.index("mode")] > MODE_FORCE - 0.5, *law_args)

@@ -157,10 +157,13 @@ class Controller:
         # state written over the state: step_packed() is the ctypes call and the status check
         self._step = CFunction(role, lib, packed=MEASURED)
         self._step.alias("x_next", "x")
+        profile = params.pop("f_profile", None)  # force mode: one set force per path point
         try:
             p = self.layout.vector(params, "controller parameter")
         except PfcgenError as exc:
             raise ControllerError(str(exc)) from None
+        if profile is not None:
+            force.set_profile(p, self.layout, path, profile, "f_d" in params)
         check_gains(p, self.layout)
         check_redundancy_reference(p, self.layout, lib.meta)
         if p[self.layout.index("mode")] == MODES["force"]:
@@ -403,6 +406,7 @@ class Controller:
         _choice(policy, POLICIES, "set_path policy")
         _flag(check_workspace, "check_workspace")
         self._no_path_change_with_dc()
+        self._no_path_change_with_profile()
         self.check_path_kind(path)
         if check_workspace:
             self.robot.check_path(path)
@@ -441,6 +445,11 @@ class Controller:
         i_th, i_eta = sl.index("theta_star"), sl.index("eta1")
         return {"theta_star": float(x0[i_th]), "eta1": float(x0[i_eta]), "eta1_old": float(x_old[i_eta]),
                 "distance": distance, "alpha": float(diag["alpha"]), "frame": "continued" if keep_frame else "reinit"}
+
+    def _no_path_change_with_profile(self) -> None:
+        if "force_profile" in self.layout.entries and self.p_ctrl[self.layout.index("force_profile")] > 0.5:
+            raise ControllerError("a path change with a force profile (f_profile) is not supported: the profile "
+                                  "is one value per point of the path it was given for")
 
     def _no_path_change_with_dc(self) -> None:
         if self.delay_compensation:
@@ -523,6 +532,7 @@ class Controller:
         against the workspace (robot.check_path_part, 8 samples per segment; an arm walks its IK by
         continuation from the latest q at theta* to the new end): a ControllerError names the first
         unreachable sample and the old path stays. Returns the new path."""
+        self._no_path_change_with_profile()
         theta = float(self._x[self.state_layout.index("theta_star")])
         base = self.path.drop_before(theta, keep=keep_behind) if drop_passed else self.path
         new = base.extend(points, quaternions, theta_star=theta)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ControllerError
+from .errors import ControllerError, PathError
 
 TANGENT_SIN_MIN = np.sin(np.radians(10.0))  # the direction must be at least 10 degrees off the tangent
 POSITIVE = ("f_d", "approach_speed", "max_deviation", "f_max", "t_lost")
@@ -53,3 +53,34 @@ def check_force(p: np.ndarray, layout, path) -> None:
         raise ControllerError(f"force_dir = {np.round(d, 4).tolist()} lies along the path's tangent at theta = "
                               f"{theta[i]:.4g} ({np.degrees(np.arcsin(min(sin[i], 1.0))):.1f} deg off it, "
                               f"need >= 10): it has no component in the normal plane to press along")
+
+
+PROFILE_SAMPLES = 401  # theta samples along the path where the profile's spline is checked
+
+
+def set_profile(p: np.ndarray, layout, path, values, f_d_given: bool) -> None:
+    """f_profile (one value per path point, splined along theta: Path.profile) into p_ctrl's
+    force_profile and f_profile; f_d becomes the spline's largest value (check_force: below f_max),
+    its smallest must stay above f_contact. One-line errors for a library without it, f_d given
+    too, a wrong count and a spline that leaves (f_contact, f_max)."""
+    if "f_profile" not in layout.entries:
+        raise ControllerError("f_profile: this library was generated without the force profile: run "
+                              "`pfcgen generate` and `pfcgen build` again")
+    if f_d_given:
+        raise ControllerError("f_d and f_profile are mutually exclusive: give the set force as one value or "
+                              "one per path point")
+    try:
+        coeffs = path.profile(values)
+    except (PathError, TypeError, ValueError) as exc:
+        raise ControllerError(f"f_profile: {exc}") from None
+    table = np.zeros(layout.entries["f_profile"]["size"])
+    table[: coeffs.size] = coeffs.reshape(-1)  # [5 s + j]
+    p[layout.slice("f_profile")] = table
+    p[layout.index("force_profile")] = 1.0
+    theta = np.linspace(path.theta_0, path.theta_end, PROFILE_SAMPLES)
+    f = path.profile_value(coeffs, path.knots, theta)
+    p[layout.index("f_d")] = float(np.max(f))
+    i = int(np.argmin(f))
+    if not f[i] > p[layout.index("f_contact")]:
+        raise ControllerError(f"f_profile falls to {f[i]:.4g} N at theta = {theta[i]:.4g} (its spline between the "
+                              f"points), not above f_contact = {p[layout.index('f_contact')]:g} N")

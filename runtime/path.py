@@ -378,6 +378,32 @@ class Path:
             quat_coeffs = _unscale(_solve_quartic_open(Q, chords), chords)
         return cls(base.knots, base.coeffs, closed, base.points, base.point_theta, quat_coeffs, Q)
 
+    def profile(self, values) -> np.ndarray:
+        """One value per taught point splined along theta as the points and the orientation are (the
+        same quartic C^3 spline at the same knots): the coefficients (n_seg, 5) of (theta - theta_s)^j
+        per segment (force mode's f_profile). A PathError where the count differs from the points'
+        or the path is no longer its points' spline (after extend or drop_before)."""
+        v = np.asarray(values, dtype=float).reshape(-1, 1)
+        if len(v) != len(self.points):
+            raise PathError(f"{len(v)} values for a path of {len(self.points)} points: one value per path point")
+        if not np.all(np.isfinite(v)):
+            raise PathError("the values must be finite numbers")
+        _, chords = _check_points(self.points, self.closed)
+        if len(chords) != self.n_seg:
+            raise PathError(f"the path has {self.n_seg} segments, not its {len(self.points)} points' "
+                            f"{len(chords)} (extended or windowed): a profile is for a taught path")
+        if self.closed:
+            return _solve_quartic_periodic(v, chords)[1][:, 0, :]
+        return _unscale(_solve_quartic_open(v, chords), chords)[:, 0, :]
+
+    @staticmethod
+    def profile_value(coeffs, knots, theta) -> np.ndarray:
+        """A profile's value (coefficients from profile()) at theta, on the segments of `knots`."""
+        th = np.asarray(theta, dtype=float)
+        s = np.clip(np.searchsorted(knots, th, side="right") - 1, 0, len(coeffs) - 1)
+        t = th - knots[s]
+        return sum(coeffs[s, j] * t ** j for j in range(coeffs.shape[1]))
+
     # -- evaluation (numpy, for plots, checks and the Python side) -------------------------
     @property
     def has_orientation(self) -> bool:

@@ -234,3 +234,96 @@ def test_c_engine_equals_the_python_loop_in_force_mode(robot, duration):
     assert py["f_n"].max() > 1.0  # the contact happened within the short run
     for key in ("q", "dq", "tau", "f_meas", "f_n", "xi_f", "status"):
         np.testing.assert_allclose(c[key], py[key], rtol=0, atol=1e-12, err_msg=key)
+
+
+PROFILE = [2.0, 3.5, 5.0, 5.0, 5.0, 3.5, 2.0]  # N at the DELTA's 7 polishing path points: up, hold, down
+
+
+def test_force_follows_its_profile_along_the_path():
+    """[force] profile: the set force splined along theta* (the path's own spline of one value per
+    point), ramping up at the start and down at the end. f_n_ref is the profile's spline at the
+    step's theta* (numpy: Path.profile), and the measured force tracks it within the DELTA's
+    target after the first touch has settled."""
+    need("delta")
+    sim, log = run("delta", {"force": {"profile": PROFILE}})
+    assert not log["stopped"] and not np.any(log["status"] & sim.robot.lib.fault_mask)
+    path = sim.path
+    expected = path.profile_value(path.profile(PROFILE), path.knots, log["theta"])
+    np.testing.assert_allclose(log["f_n_ref"], expected, rtol=0, atol=1e-9)
+    assert np.ptp(log["f_n_ref"]) > 2.0  # it ramps: the spline at the reference's start and end ~ 2.6 N
+    s = force_summary(log)
+    assert s["rms_force_error"] <= TARGETS["delta"][1] and s["first_touch_peak"] <= 1.5 * np.max(PROFILE), s
+    moving = np.abs(np.gradient(log["eta1_ref"])) > 0
+    assert np.max(np.abs(log["f_n"] - log["f_n_ref"])[moving]) < 0.3  # along the ramps too
+
+
+def test_bad_profile_is_a_one_line_error():
+    need("delta")
+    for cfg, match in (({"force": {"profile": [5.0, 5.0]}}, r"\[force\] profile has 2 values, the path has 7 points"),
+                       ({"force": {"profile": PROFILE, "magnitude": 5.0}}, r"magnitude and profile are mutually exclusive"),
+                       ({"force": {"profile": [5.0, -1.0]}}, r"\[force\] profile .* must be a list of at least 2 positive"),
+                       ({"force": {"profile": [0.5] + PROFILE[1:]}}, r"f_profile falls to .* not above f_contact = 1 N")):
+        with pytest.raises((ConfigError, ControllerError), match=match) as exc:
+            Simulation(cfg, "polishing", progress=False)
+        assert "\n" not in str(exc.value)
+    robot, path = load_robot("delta"), Path.from_points(POLISHING_PATH)
+    with pytest.raises(ControllerError, match="f_d and f_profile are mutually exclusive"):
+        Controller(robot, path, mode="force", f_d=5.0, f_profile=PROFILE)
+    with pytest.raises(ControllerError, match=r"f_profile: 3 values for a path of 7 points"):
+        Controller(robot, path, mode="force", f_profile=PROFILE[:3])
+    ctrl = Controller(robot, path, mode="force", f_profile=PROFILE)
+    with pytest.raises(ControllerError, match="a path change with a force profile"):
+        ctrl.set_path(path)
+
+
+FORCES = [0.0, 0.4, 3.0, 5.0, 20.0, 49.0, 51.0, 1e3]  # N along n_f: none, below f_contact, ..., beyond f_max
+
+
+@pytest.mark.parametrize("robot", ["delta", "ur5"])
+def test_contact_bits_follow_any_force_sequence(robot):
+    """Random force sequences (hypothesis, derandomized) into the generated step in force mode:
+    every step's CONTACT_LOST and FORCE_LIMIT and the contact state are those of the contact
+    logic (codegen/force.py) from the state before the step and the step's own f_n: a contact
+    after t_lost at least f_contact, CONTACT_LOST after t_lost below it while in contact,
+    FORCE_LIMIT (a fault, the safe output, the contact state held) above f_max; outputs finite."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    need(robot)
+    s = ForceStep(robot)
+    X, D, p = s.X, s.D, s.ctrl.p_ctrl
+    Ts, t_lost = s.ctrl.Ts, p[s.P.index("t_lost")]
+    f_c, f_max = p[s.P.index("f_contact")], p[s.P.index("f_max")]
+    seen = {"lost": 0, "limit": 0, "contact": 0}
+
+    @settings(max_examples=25, deadline=None, derandomize=True)
+    @given(st.lists(st.tuples(st.sampled_from(FORCES), st.integers(1, 25)), min_size=1, max_size=8))
+    def check(runs):
+        s.ctrl.reset(s.q)
+        for f_n, n in runs:
+            for _ in range(n):
+                x = s.ctrl.state.copy()
+                import warnings
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    tau, status = s.step(f_n)
+                assert np.all(np.isfinite(tau)) and np.all(np.isfinite(s.ctrl.state))
+                f = s.ctrl.diag[D.index("f_n")]
+                touching, was = f >= f_c, x[X.index("contact")] > 0.5
+                t_high = x[X.index("t_high")] + Ts if (not was and touching) else 0.0
+                contact = was or t_high >= t_lost - 0.5 * Ts
+                t_low = x[X.index("t_low")] + Ts if (was and not touching) else 0.0
+                lost, limit = contact and t_low >= t_lost - 0.5 * Ts, not f <= f_max
+                assert bool(status & s.bits["FORCE_LIMIT"]) == limit, (f, s.lib.meta and status)
+                assert bool(status & s.bits["CONTACT_LOST"]) == lost, (f, x[X.index("t_low")], status)
+                if limit:  # a fault: the safe output, the state held
+                    assert status & s.lib.fault_mask
+                    assert s.ctrl.state[X.index("contact")] == x[X.index("contact")]
+                else:
+                    assert s.ctrl.state[X.index("contact")] == float(contact)
+                seen["lost"] += lost
+                seen["limit"] += limit
+                seen["contact"] += contact
+
+    check()
+    assert min(seen.values()) > 10, seen  # every branch was taken

@@ -134,7 +134,9 @@ def test_nonfinite_input_gives_the_safe_output(at_path, name, bad):
     s = at_path
     nominal = {"q": s.q, "dq": s.dq, "f": s.f_meas, "ref": s.ref, "p": s.p, "p_robot": s.p_robot}[name]
     m = s.lib.m
-    for i in range(nominal.size):
+    # p_ctrl's force profile table is checked where the step reads it (test_profile_entry_read_...)
+    n = s.P.index("f_profile") if name == "p" and "f_profile" in s.P.entries else nominal.size
+    for i in range(n):
         v = nominal.copy()
         v[i] = bad
         tau, x_next, _, status = s(**{name: v})
@@ -721,3 +723,33 @@ def test_simulation_stops_at_a_fault_and_says_why():
     with pytest.warns(ControllerFaultWarning, match="OUTSIDE_NEIGHBOURHOOD"):
         held = Simulation({"control": {"alpha_max": 0.05}}, progress=False, on_fault="hold").run()
     assert len(held["t"]) == 4500 and held["stopped"] == "" and np.all(np.isfinite(held["tau"]))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 1e200])
+def test_nonfinite_profile_entry_read_gives_the_safe_output(at_path, bad):
+    """Force mode with a force profile (force_profile = 1): a non-finite coefficient of the
+    segment the step reads raises NONFINITE_INPUT with the safe output and f_n_ref = f_d; one
+    of another segment, or any with the profile off, changes nothing."""
+    s = at_path
+    P = s.P
+    p = s.p.copy()
+    p[P.index("mode")], p[P.index("force_profile")] = 2.0, 1.0
+    k0 = P.index("f_profile")
+    theta = s.x[s.X.index("theta_star")]
+    seg = int(np.clip(np.searchsorted(s.path.knots, theta, side="right") - 1, 0, s.path.n_seg - 1))
+    p[k0 + 5 * seg] = 4.0  # a constant 4 N on this segment
+    _, _, diag, status = s(p=p)
+    assert not status & s.bits["NONFINITE_INPUT"] and diag[s.D.index("f_n_ref")] == 4.0
+    for j in (5 * seg + 2, 5 * ((seg + 3) % s.path.n_seg)):
+        q = p.copy()
+        q[k0 + j] = bad
+        tau, _, diag, status = s(p=q)
+        here = j // 5 == seg
+        assert bool(status & s.bits["NONFINITE_INPUT"]) == here, (j, s.names(status))
+        if here:
+            np.testing.assert_allclose(tau, s.safe(s.q, s.dq, p=q), rtol=1e-9, atol=1e-9)
+            assert diag[s.D.index("f_n_ref")] == q[P.index("f_d")]
+    off = p.copy()
+    off[P.index("force_profile")], off[k0 + 5 * seg + 2] = 0.0, bad
+    _, _, diag, status = s(p=off)
+    assert not status & s.bits["NONFINITE_INPUT"] and diag[s.D.index("f_n_ref")] == off[P.index("f_d")]

@@ -72,6 +72,13 @@ def _direction(v):
 
 
 _direction.__doc__ = 'a non-zero list of 3 finite numbers or "tool_z"'
+
+
+def _profile(v):
+    return isinstance(v, list) and len(v) >= 2 and all(_num(x) and x > 0 for x in v)
+
+
+_profile.__doc__ = "a list of at least 2 positive numbers (one per [path] point)"
 _frame = _one_of('parallel-transport', 'frenet')
 def _nonneg(v):
     return _num(v) and v >= 0
@@ -229,7 +236,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
     "force": ("Force mode ([control] mode = \"force\"): the set contact force along one direction of the "
               "path's normal plane; the other normal direction, the progress and the orientation keep "
               "their impedance.", {
-        "magnitude": Key(_positive, "N", "5", "the set contact force f_d"),
+        "magnitude": Key(_positive, "N", "5", "the set contact force f_d (not with profile)"),
+        "profile": Key(_profile, "N", "none", "the set contact force per [path] point instead of magnitude, splined "
+                       "along theta as the points (a ramp at the start and the end); above contact_threshold and "
+                       "below limit all along"),
         "direction": Key(_direction, "-", "[0, 0, -1]", "the world direction to press along (projected onto the "
                          "normal plane at theta*; not along the path's tangent), or \"tool_z\": the taught tool "
                          "axis (arms)"),

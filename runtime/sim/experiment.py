@@ -71,7 +71,7 @@ def impedance_parameters(imp: dict, lay: Layout) -> dict:
     return out
 
 
-FORCE_KEYS = {"magnitude": "f_d", "direction": "force_dir", "approach_speed": "approach_speed",  # [force] -> p_ctrl
+FORCE_KEYS = {"magnitude": "f_d", "profile": "f_profile", "direction": "force_dir", "approach_speed": "approach_speed",  # [force] -> p_ctrl
               "max_deviation": "max_deviation", "integral": "force_ki", "limit": "f_max",
               "contact_threshold": "f_contact", "lost_time": "t_lost"}
 
@@ -101,6 +101,27 @@ def controller_parameters(c: dict, lib) -> dict:
         params["payload_mass"] = payload.get("mass", 0.0)
         params["payload_com"] = tuple(payload.get("com", (0.0, 0.0, 0.0)))
     return params
+
+
+def merge_force(defaults: dict, cfg: dict) -> dict:
+    """The experiment's defaults merged with cfg; a [force] profile given replaces the defaults'
+    magnitude (the two are mutually exclusive: both given in cfg is a one-line error)."""
+    given = cfg.get("force", {}) if isinstance(cfg.get("force"), dict) else {}
+    if "profile" in given and "magnitude" in given:
+        raise ConfigError("[force] magnitude and profile are mutually exclusive: the set force is one value or "
+                          "one per path point")
+    c = cfgmod.merge(defaults, cfg)
+    if "profile" in given:
+        c["force"].pop("magnitude", None)
+    return c
+
+
+def check_profile_length(c: dict, path: Path) -> None:
+    """[force] profile: one value per [path] point."""
+    profile = c.get("force", {}).get("profile")
+    if profile is not None and len(profile) != len(path.points):
+        raise ConfigError(f"[force] profile has {len(profile)} values, the path has {len(path.points)} points "
+                          "([path] points): one value per path point")
 
 
 def check_reference_on_path(reference: dict, path: Path, changes: list) -> None:
@@ -136,7 +157,7 @@ class Experiment:
             raise PfcgenError(f"unknown experiment {experiment!r}; known: {', '.join(defaults)}")
         cfg = cfg or {}
         self.family.check_config(cfg, robot)
-        self.cfg = c = cfgmod.merge(defaults[experiment], cfg)
+        self.cfg = c = merge_force(defaults[experiment], cfg)
         cfgmod.validate(c)
         self.experiment, self.on_fault = experiment, on_fault
         self.loop_engine = c_engine.check_engine(engine or c["simulation"].get("engine", c_engine.DEFAULT_ENGINE))
@@ -145,6 +166,7 @@ class Experiment:
         self.path = Path.from_poses(p["points"], orientations, p.get("closed", False)) if orientations is not None \
             else Path.from_points(p["points"], p.get("closed", False))
         self.robot.check_path(self.path)
+        check_profile_length(c, self.path)
         self.changes = check_changes(p.get("changes", []), has_orientation=bool(self.robot.lib.m_r))
         check_reference_on_path(c["reference"], self.path, self.changes)
         self.ctrl = Controller(self.robot, self.path, on_fault="raise" if on_fault == "stop" else "hold",

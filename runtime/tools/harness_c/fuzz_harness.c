@@ -9,7 +9,8 @@
  * replaces entries of q, dq, f_meas, x, ref, p_ctrl and p_robot by random values (NaN, +-Inf,
  * huge, tiny, denormal, zero, wide uniform, small perturbations); one call in four continues
  * from the previous x_next instead (a carried state). The path tables (path_knots, path_arclen,
- * path_coeffs, path_info) are disturbed in one call in eight, like the measurements, and an
+ * path_coeffs, path_info, and p_ctrl's force profile table f_profile) are disturbed in one call in
+ * eight, like the measurements, and an
  * orientation table path_quat (m_r = 3) in another one in eight. Every output must be finite,
  * the status word an integer in [0, 2^16), |tau_i| <= tau_max_i where tau_max_i is a finite
  * positive value (one limit for every drive, or one per drive), and a non-finite or huge entry
@@ -23,6 +24,12 @@
 #include <string.h>
 
 #include "pfcgen.h"
+
+#ifdef PFC_P_F_PROFILE
+#define P_FUZZED(size) PFC_P_F_PROFILE /* p_ctrl before the force profile's table */
+#else
+#define P_FUZZED(size) (size)
+#endif
 
 /* tau_max holds one limit or one per drive; alpha_max follows it in the p_ctrl layout */
 #define N_TAU_MAX (PFC_P_ALPHA_MAX - PFC_P_TAU_MAX)
@@ -132,7 +139,9 @@ int main(int argc, char** argv) {
     int mode = (int)(rnd() % 4);
     for (casadi_int i = 0; i < n_in; ++i) {
       if (!fuzzed[i] && !(quat && i == i_quat) && !(tables && table[i])) continue;
-      for (casadi_int j = 0; j < sz[i]; ++j) {
+      /* p_ctrl's force profile table (its end, read one segment at a time) goes with the path tables */
+      casadi_int n = (i == i_p && !tables) ? P_FUZZED(sz[i]) : sz[i];
+      for (casadi_int j = 0; j < n; ++j) {
         int hit = mode == 0 ? (rnd() % 64 == 0) : mode == 1 ? (rnd() % 8 == 0) : mode == 2 ? (rnd() % 2 == 0) : 1;
         if (hit) in[i][j] = special(in[i][j]);
       }
