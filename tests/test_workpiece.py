@@ -159,3 +159,27 @@ def test_bad_workpiece_keys_are_one_line_errors(robot, wp, match):
     with pytest.raises(PfcgenError, match=match) as exc:
         sim_with(robot, wp)
     assert "\n" not in str(exc.value)
+
+
+def test_delta_presses_its_ball_over_a_sphere():
+    """Force mode over a dome: a sphere of radius 0.2 m touching 3 mm below the taught straight
+    path at its middle (the surface falls 9 mm towards the path's ends). The ball rides on the
+    sphere (its centre radius + r_ball - f_n / k_shell from the sphere's centre, within 0.1 mm),
+    the force within the DELTA's target (RMS 0.15 N) after the first touch, no status bit."""
+    from pfcgen.runtime.sim.force_metrics import force_summary
+
+    need("delta")
+    sim = Simulation({"workpiece": {"shape": "sphere", "radius": 0.2, "tilt": [0.0, 0.0, 0.0]},
+                      "simulation": {"engine": "c"}}, "polishing", progress=False)
+    log = sim.run()
+    assert not log["stopped"] and int(np.bitwise_or.reduce(log["status"])) == 0
+    lay = Layout("p_contact", sim.robot.lib)
+    p = sim.p_contact
+    r_ball, k = p[lay.index("r_ball")], p[lay.index("k_shell")]
+    centre = p[lay.slice("plane_point")] - p[lay.index("radius")] * np.array([0.0, 0.0, 1.0])
+    s = force_summary(log)
+    late = log["t"] > s["first_touch_time"] + 0.3
+    dist = np.linalg.norm(log["y"][late] - centre, axis=1)
+    np.testing.assert_allclose(dist, 0.2 + r_ball - log["f_n"][late] / k, rtol=0, atol=1e-4)
+    assert np.ptp(log["xi_f"][late]) > 5e-3  # it followed the dome, not a plane
+    assert s["rms_force_error"] <= 0.15 and s["first_touch_peak"] <= 1.5 * 5.0, s
