@@ -21,7 +21,8 @@ SWITCHES: dict = {}  # name of a generated branch (CasADi Switch) -> (if 1, if 0
 def switch(name, if_true, if_false, kind="rare"):
     """A C if/else between two functions of the same signature, if_true where the condition is
     1. kind "rare": if_false is the rare branch; "mode": if_true is compliance mode; "force":
-    if_true is force mode (the counts follow if_false, the other modes). Recorded so that the
+    if_true is force mode (the counts follow if_false, the other modes); "shape": if_true is an
+    arm plant's curved workpiece (the counts follow if_false, the plate). Recorded so that the
     operation count can follow each branch."""
     SWITCHES[name] = (if_true, if_false, kind)
     return ca.Function.if_else(name, if_true, if_false)

@@ -107,7 +107,8 @@ def _op_count(f, rare=False, compliance=False):
     if f.name() in SWITCHES:
         if_true, if_false, kind = SWITCHES[f.name()]
         taken = if_true if (compliance if kind == "mode" else not rare) else if_false
-        taken = if_false if kind == "force" else taken  # force mode has a law of its own
+        taken = if_false if kind in ("force", "shape") else taken  # force mode has a law of its own; shape:
+        # the plate's branch of an arm's plant (a cylinder's or sphere's is the other)
         return 1 + _op_count(taken, rare, compliance)
     total = 0
     for k in range(f.n_instructions()):

@@ -20,10 +20,10 @@ import math
 
 import casadi as ca
 
-from .functions import function
+from .functions import function, switch
 from .layout import PLANT_SUBSTEPS, Entry, Layout
 from .model import Model
-from .workpiece import ARM_SHAPE_ENTRY, CURVED_ENTRIES, EXTENT_ENTRIES, curved_surface, in_extent, select_surface
+from .workpiece import ARM_SHAPE_ENTRY, CURVED_ENTRIES, EXTENT_ENTRIES, SHAPES, curved_surface, in_extent, select_surface
 
 PLATE = Layout("p_contact", [
     Entry("enabled", 1, 0.0, "-", "1: the plate is there; 0: free space"),
@@ -50,8 +50,10 @@ def _p(p, name):
     return p[PLATE.slice(name)] if PLATE.entry(name).size > 1 else p[PLATE.index(name)]
 
 
-def plate_wrench(pos, R, v, omega, p):
-    """Contact wrench [f; mu] of the plate on the disc, at the tool origin, world axes."""
+def plate_wrench(pos, R, v, omega, p, surface="any"):
+    """Contact wrench [f; mu] of the workpiece on the disc, at the tool origin, world axes.
+    surface: "plane" (the plate's expressions alone), "curved" (the cylinder's or sphere's alone)
+    or "any" (the one p_contact's shape selects)."""
     n = _p(p, "plate_normal") / ca.norm_2(_p(p, "plate_normal"))
     N = len(DISC_POINTS)
     k_i, d_i = _p(p, "k_shell") / N, _p(p, "d_shell") / N
@@ -60,8 +62,10 @@ def plate_wrench(pos, R, v, omega, p):
         r = R @ ca.vertcat(a * _p(p, "r_disc"), b * _p(p, "r_disc"), 0)  # tool origin -> sample point
         v_i = v + ca.cross(omega, r)
         delta = ca.dot(n, _p(p, "plate_point") - pos - r)  # penetration below the top surface
-        curved = curved_surface(pos + r, _p(p, "shape"), _p(p, "plate_point"), n, _p(p, "radius"), _p(p, "axis"))
-        delta, n_i = select_surface(_p(p, "shape"), (delta, n), curved)
+        n_i = n
+        if surface != "plane":
+            curved = curved_surface(pos + r, _p(p, "shape"), _p(p, "plate_point"), n, _p(p, "radius"), _p(p, "axis"))
+            delta, n_i = curved if surface == "curved" else select_surface(_p(p, "shape"), (delta, n), curved)
         inside = in_extent(pos + r, _p(p, "plate_point"), _p(p, "extent_dir"), _p(p, "extent"))
         f_n = ca.if_else(ca.logic_and(delta > 0, inside), ca.fmax(0.0, k_i * delta - d_i * ca.dot(n_i, v_i)), 0.0)
         v_t = v_i - ca.dot(n_i, v_i) * n_i
@@ -92,34 +96,44 @@ def plant_step_function(model: Model, prefix: str = ""):
     p, p_c = ca.SX.sym("p_robot", model.params.numel()), ca.SX.sym("p_contact", PLATE.size)
     pos, R, v, omega, J = kin(q, dq)
     g = ca.substitute(model.g, model.params, p)
-    w_c = plate_wrench(pos, R, v, omega, p_c)
     w_load = payload_wrench(R, p_c, g)
     sub = dict(zip(["q", "dq", "p"], [model.q, model.dq, model.params]))
     D = ca.substitute(model.D, ca.vertcat(sub["q"], sub["p"]), ca.vertcat(q, p))
     n = ca.substitute(model.n, ca.vertcat(sub["q"], sub["dq"], sub["p"]), ca.vertcat(q, dq, p))
-    ddq = ca.solve(D, tau + J.T @ (w_ext + w_c + w_load) - n)  # (1a)
-    rhs = function(f"{model.name}_plate_rhs", [q, dq, tau, w_ext, p, p_c], [ddq, w_c, w_load, R])
-
-    h = ca.SX.sym("h")
-    s = ca.SX.sym("s", 2 * m)
-    stage = lambda st: ca.vertcat(st[m:], rhs(st[:m], st[m:], tau, w_ext, p, p_c)[0])
-    k1 = stage(s)
-    k2 = stage(s + h / 2 * k1)
-    k3 = stage(s + h / 2 * k2)
-    k4 = stage(s + h * k3)
-    rk4 = function(f"{model.name}_plate_rk4", [s, tau, w_ext, p, p_c, h], [s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    rhs = {}
+    for surface, tag in (("plane", ""), ("curved", "_curved"), ("any", "_any")):
+        w_c = plate_wrench(pos, R, v, omega, p_c, surface)
+        ddq = ca.solve(D, tau + J.T @ (w_ext + w_c + w_load) - n)  # (1a)
+        rhs[surface] = function(f"{model.name}_plate_rhs{tag}", [q, dq, tau, w_ext, p, p_c], [ddq, w_c, w_load, R])
+    rk4 = switch(f"{model.name}_plate_rk4_shape", _rk4_function(model, rhs["curved"], "_curved"),
+                 _rk4_function(model, rhs["plane"], ""), kind="shape")  # a C if: the plate's alone
 
     qm, dqm = ca.MX.sym("q", m), ca.MX.sym("dq", m)
     taum, wm = ca.MX.sym("tau", m), ca.MX.sym("f_ext", 6)
     pm, pcm = ca.MX.sym("p_robot", model.params.numel()), ca.MX.sym("p_contact", PLATE.size)
     f_sensor, f_noise, dt = ca.MX.sym("f_sensor", 6), ca.MX.sym("f_noise", 6), ca.MX.sym("dt")
     st = ca.vertcat(qm, dqm)
+    curved = pcm[PLATE.index("shape")] > SHAPES["plane"] + 0.5  # a cylinder or a sphere
     for _ in range(PLANT_SUBSTEPS):
-        st = rk4(st, taum, wm, pm, pcm, dt / PLANT_SUBSTEPS)
+        st = rk4(curved, st, taum, wm, pm, pcm, dt / PLANT_SUBSTEPS)
     q_n, dq_n = st[:m], st[m:]
-    _, w_c_n, w_load_n, R_n = rhs(q_n, dq_n, taum, wm, pm, pcm)
+    _, w_c_n, w_load_n, R_n = rhs["any"](q_n, dq_n, taum, wm, pm, pcm)
     return sensed_plant_function(f"{prefix}plant_step", [qm, dqm, taum, wm, pm, pcm, f_sensor, f_noise, dt],
                                  q_n, dq_n, w_c_n, w_load_n, R_n)
+
+
+def _rk4_function(model: Model, rhs, tag: str):
+    """One RK4 sub-step of length h of (q, dq) with tau and f_ext held (rhs: plate_rhs)."""
+    m = model.m
+    h, s = ca.SX.sym("h"), ca.SX.sym("s", 2 * m)
+    tau, w_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6)
+    p, p_c = ca.SX.sym("p_robot", model.params.numel()), ca.SX.sym("p_contact", PLATE.size)
+    stage = lambda st: ca.vertcat(st[m:], rhs(st[:m], st[m:], tau, w_ext, p, p_c)[0])
+    k1 = stage(s)
+    k2 = stage(s + h / 2 * k1)
+    k3 = stage(s + h / 2 * k2)
+    k4 = stage(s + h * k3)
+    return function(f"{model.name}_plate_rk4{tag}", [s, tau, w_ext, p, p_c, h], [s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
 
 def sensed_plant_function(name, inputs, q_n, dq_n, w_c_n, w_load_n, R_n):

@@ -3,8 +3,8 @@ fraction of its cost, on the UR5.
 
 The same signature and meta role as plant_step; whole runs with [plant] integrator = "fast"
 against the default "rk4" (plant_step, 10 RK4 sub-steps of 0.1 ms): the tool position within
-1 um on the nominal plant in free space and within 10 um with stronger joint friction and with the
-plate's contact; the C engine on the fast plant gives the Python loop's log bit for bit (and not
+1 um on the nominal plant in free space and within 10 um with stronger joint friction, with the
+plate's contact and pressing on the pipe (polishing); the C engine on the fast plant gives the Python loop's log bit for bit (and not
 plant_step's trajectory); one period from random states close to plant_step's, finite.
 """
 from __future__ import annotations
@@ -20,7 +20,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif("ur5" not in generated_robots
 
 FRICTION = {"d_visc": 2.0, "f_coulomb": 2.0}  # N m s/rad, N m: 4x and 10x the nominal joints' friction
 CASES = {"free_space": ("free-space", {}, 1e-6), "free_space_friction": ("free-space", FRICTION, 10e-6),
-         "compliance": ("compliance", {}, 10e-6), "compliance_friction": ("compliance", FRICTION, 10e-6)}
+         "compliance": ("compliance", {}, 10e-6), "compliance_friction": ("compliance", FRICTION, 10e-6),
+         "polishing_pipe": ("polishing", {}, 10e-6)}  # force mode on the pipe (a cylinder): 0.55 um measured
 
 
 def _run(experiment, plant, integrator, engine="c"):
@@ -47,7 +48,7 @@ def test_tool_within_bound_of_rk4(case):
     y = {k: np.array([sim.robot.fk(q) for q in log["q"]]) for k, log in (("rk4", rk4), ("fast", fast))}
     dev = np.max(np.linalg.norm(y["fast"] - y["rk4"], axis=1))
     assert 0 < dev <= bound, (case, dev)
-    if experiment == "compliance":  # the plate is touched in both runs
+    if experiment in ("compliance", "polishing"):  # the workpiece is touched in both runs
         assert np.max(np.abs(rk4["f_contact"])) > 1.0 and np.max(np.abs(fast["f_contact"])) > 1.0
 
 

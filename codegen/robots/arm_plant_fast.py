@@ -23,6 +23,9 @@ import casadi as ca
 from ..functions import function, switch
 from ..model import Model
 from ..plate_plant import PLATE, payload_wrench, plate_wrench, sensed_plant_function
+from ..workpiece import SHAPES
+
+SURFACE_TAG = {"plane": "", "curved": "_curved", "any": "_any"}  # function names: the plate's as before
 from .chain_dynamics import ltdl, ltdl_solve
 
 FAST_SUBSTEPS = 1  # RK4 sub-steps of plant_step_fast per control period (h = dt)
@@ -39,15 +42,16 @@ def stiffness(force, dq, L, d):
     return ca.mmax(ca.sum2(ca.fabs(ca.horzcat(*cols))))
 
 
-def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True):
+def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True, surface: str = "any"):
     """d/dt (q, dq) with the plate's and the payload's wrenches, the kinematics shared; also the
-    plate's wrench, the payload's and R (for the sensor); with_stiffness: lambda of stiffness()."""
+    plate's wrench, the payload's and R (for the sensor); with_stiffness: lambda of stiffness();
+    surface: plate_plant.plate_wrench's ("plane", "curved" or "any")."""
     m = model.m
     q, dq, p = model.q, model.dq, model.params
     tau, w_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6)
     p_c = ca.SX.sym("p_contact", PLATE.size)
     twist = model.J @ dq  # [v; omega], world axes
-    w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c) if with_contact else ca.SX.zeros(6)
+    w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface) if with_contact else ca.SX.zeros(6)
     w_load = payload_wrench(model.R, p_c, model.g)
     L, d = ltdl(model.D)
     ddq = ltdl_solve(L, d, tau + model.J.T @ (w_ext + w_c + w_load) - model.n)  # (1a)
@@ -55,15 +59,15 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     if with_stiffness:
         out.append(stiffness(model.n - model.J.T @ w_c, dq, L, d))
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
-        ("" if with_contact else "_free_space")
+        ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
 
 
-def rk4_fast_function(model: Model, checked: bool, with_contact: bool):
+def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: str = "plane"):
     """One RK4 sub-step of length h (tau, f_ext held); checked: also h max(lambda) over its first
     and last stage (the sub-step's start and, to first order, its end)."""
-    rhs = fast_rhs_function(model, False, with_contact)
-    rhs_lam = fast_rhs_function(model, True, with_contact) if checked else rhs
+    rhs = fast_rhs_function(model, False, with_contact, surface)
+    rhs_lam = fast_rhs_function(model, True, with_contact, surface) if checked else rhs
     m = model.m
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
     rest = (ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6), ca.SX.sym("p_robot", model.params.numel()),
@@ -75,21 +79,22 @@ def rk4_fast_function(model: Model, checked: bool, with_contact: bool):
     out = [s + h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])]
     if checked:
         out.append(h * ca.fmax(o1[4], o4[4]))
-    name = f"{model.name}_plate_rk4_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free_space")
+    name = f"{model.name}_plate_rk4_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free_space") + \
+        SURFACE_TAG[surface]
     return function(name, [s, *rest, h], out)
 
 
 def period_function(model: Model, with_contact: bool, prefix: str, substeps: int, stiff_limit: float,
-                    fine_substeps: int):
+                    fine_substeps: int, surface: str = "plane"):
     """One control period from s: `substeps` checked sub-steps; where h lambda exceeded
     stiff_limit in any, the period again in `fine_substeps` sub-steps from its start (a C if)."""
-    m, tag = model.m, ("" if with_contact else "_free_space")
+    m, tag = model.m, ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     s0, dt = ca.MX.sym("s", 2 * m), ca.MX.sym("dt")
     held = [ca.MX.sym("tau", m), ca.MX.sym("f_ext", 6), ca.MX.sym("p_robot", model.params.numel()),
             ca.MX.sym("p_contact", PLATE.size)]
     names = ["s", "tau", "f_ext", "p_robot", "p_contact", "dt"]
-    checked = rk4_fast_function(model, True, with_contact)
-    plain = rk4_fast_function(model, False, with_contact)
+    checked = rk4_fast_function(model, True, with_contact, surface)
+    plain = rk4_fast_function(model, False, with_contact, surface)
     s, stiff = s0, 0
     for _ in range(substeps):
         s, hl = checked(s, *held, dt / substeps)
@@ -104,6 +109,15 @@ def period_function(model: Model, with_contact: bool, prefix: str, substeps: int
     return function(f"{prefix}plate_fast_period{tag}", ins, [branch(stiff, *ins, s)], names, ["end"])
 
 
+def workpiece_period(prefix: str, period: dict):
+    """The period with the workpiece: the plate's (its expressions alone) or, where p_contact's
+    shape is a cylinder or a sphere, theirs (a C if, as the contact's own branch)."""
+    ins = period["plane"].mx_in()
+    curved = ins[4][PLATE.index("shape")] > SHAPES["plane"] + 0.5  # ins[4]: p_contact
+    surface = switch(f"{prefix}plate_fast_shape", period["curved"], period["plane"], kind="shape")
+    return function(f"{prefix}plate_fast_workpiece", ins, [surface(curved, *ins)], period["plane"].name_in(), ["end"])
+
+
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
                              stiff_limit: float = STIFF_LIMIT, fine_substeps: int = FINE_SUBSTEPS):
     """plant_step_fast: plant_step's inputs and outputs (plate_plant.plant_step_function), the
@@ -113,14 +127,15 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
         if not (isinstance(v, int) and v >= 1):
             raise ValueError(f"plant_step_fast: {name} must be a positive integer, got {v!r}")
     m = model.m
-    period = {wc: period_function(model, wc, prefix, substeps, stiff_limit, fine_substeps) for wc in (True, False)}
+    period = {kind: period_function(model, kind != "free", prefix, substeps, stiff_limit, fine_substeps,
+                                    "curved" if kind == "curved" else "plane") for kind in ("plane", "curved", "free")}
     qm, dqm = ca.MX.sym("q", m), ca.MX.sym("dq", m)
     taum, wm = ca.MX.sym("tau", m), ca.MX.sym("f_ext", 6)
     pm, pcm = ca.MX.sym("p_robot", model.params.numel()), ca.MX.sym("p_contact", PLATE.size)
     f_sensor, f_noise, dt = ca.MX.sym("f_sensor", 6), ca.MX.sym("f_noise", 6), ca.MX.sym("dt")
     enabled = pcm[PLATE.index("enabled")] != 0
     args = [ca.vertcat(qm, dqm), taum, wm, pm, pcm, dt]
-    end = switch(f"{prefix}plate_fast_contact", period[True], period[False])(enabled, *args)
+    end = switch(f"{prefix}plate_fast_contact", workpiece_period(prefix, period), period["free"])(enabled, *args)
     q_n, dq_n = end[:m], end[m:]
     _, w_c_n, w_load_n, R_n = fast_rhs_function(model)(end, taum, wm, pm, pcm)
     return sensed_plant_function(f"{prefix}plant_step_fast", [qm, dqm, taum, wm, pm, pcm, f_sensor, f_noise, dt],
