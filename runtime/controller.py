@@ -254,6 +254,7 @@ class Controller:
             raise ControllerError(f"initialisation failed at q = {q.tolist()}: "
                                   f"{', '.join(status_names(status, self.lib))}")
         x0 = self._init.output("x0")
+        self._q[:] = q  # the configuration of the latest step until there is one (set_path's default q)
         self._x[:x0.size] = x0
         self._x[x0.size:] = 0.0  # pfc_step_dc: no torque sent before the first step
         self._diag[:] = 0.0
