@@ -119,7 +119,7 @@ def arm_pair(urdf, tool, joints=None, pin_model=None):
 
 
 def test_bundled_arms_are_found_and_ordered():
-    assert BUNDLED == ("ur3", "ur5", "ur10", "panda")
+    assert BUNDLED == ("ur3", "ur5", "ur10", "panda", "iiwa14")
     for name in BUNDLED[:3]:
         path, tool, joints = bundled_urdf(name)
         assert path.endswith(f"{name}_robot.urdf") and tool == "tool0"
@@ -128,7 +128,10 @@ def test_bundled_arms_are_found_and_ordered():
     path, tool, joints = bundled_urdf("panda")  # 7 joints, the fingers off the chain (tests/test_redundant.py)
     assert path.endswith("panda.urdf") and tool == "panda_hand_tcp"
     assert joints == [f"panda_joint{i}" for i in range(1, 8)]
-    with pytest.raises(URDFError, match="unknown bundled arm 'ur7'; known: ur3, ur5, ur10, panda"):
+    path, tool, joints = bundled_urdf("iiwa14")  # pfcgen's own URDF (tests/test_iiwa14.py)
+    assert path.endswith("iiwa14.urdf") and tool == "iiwa14_flange"
+    assert joints == [f"iiwa14_joint_{i}" for i in range(1, 8)]
+    with pytest.raises(URDFError, match="unknown bundled arm 'ur7'; known: ur3, ur5, ur10, panda, iiwa14"):
         bundled_urdf("ur7")
 
 

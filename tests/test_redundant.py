@@ -1,6 +1,7 @@
-"""7-joint (redundant) arms: the bundled Panda with its extra output y_n = q_3 (joint:panda_joint3).
+"""7-joint (redundant) arms: the bundled Panda and iiwa14, each with its extra output y_n = q_3
+(joint:panda_joint3, joint:iiwa14_joint_3).
 
-The Panda is generated and built once per session into a folder of its own (not generated/, so
+Each is generated and built once per session into a folder of its own (not generated/, so
 the every-robot fixtures do not see it): a checkout's generated/.redundant/<hash of the code
 generator's and the loop core's sources>/ (reused while those sources are unchanged; older ones
 are removed), else a temporary folder. Checked here: the generated kinematics and dynamics and the controller's own
@@ -31,20 +32,20 @@ from pfcgen.runtime.library import REPO, CFunction, Layout, in_checkout
 TOL = 1e-10  # as the UR5 against Pinocchio (tests/test_arm_dynamics.py)
 LIN_TOL = 1e-6  # as tests/test_linearisation.py
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
 def _sources_hash() -> str:
     h = hashlib.sha256(ca.__version__.encode())
-    for folder, pattern in ((REPO / "codegen", "**/*.py"), (REPO / "runtime" / "engine" / "c", "*")):
+    for folder, pattern in ((REPO / "codegen", "**/*.py"), (REPO / "codegen", "**/*.urdf"),
+                            (REPO / "runtime" / "engine" / "c", "*")):
         for f in sorted(folder.glob(pattern)):
             h.update(f.name.encode() + f.read_bytes())
     return h.hexdigest()[:16]
 
 
-@pytest.fixture(scope="module")
-def panda(tmp_path_factory):
-    """The Panda's generated library (generated and built at most once per source state)."""
+def built_robot(name, tmp_path_factory):
+    """A bundled 7-joint arm's generated library, generated and built at most once per source
+    state (a generator for a module fixture: yields its ArmRobot, PFCGEN_GENERATED set meanwhile)."""
     from pfcgen.codegen.generate import generate
     from pfcgen.runtime.engine.build import build
     from pfcgen.runtime.robot import ArmRobot
@@ -55,21 +56,66 @@ def panda(tmp_path_factory):
     mp.setenv("PFCGEN_GENERATED", str(out))
     with open(out / ".lock", "w") as lock:  # pytest-xdist workers: one builds, the others wait
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (out / "panda" / ".built").exists():
+        if not (out / name / ".built").exists():
             for old in (out.parent.iterdir() if in_checkout() else ()):  # builds of earlier sources
                 if old != out and old.is_dir():
                     shutil.rmtree(old, ignore_errors=True)
-            generate(out, get_robot("panda"), verbose=False)
-            build("panda", verbose=False)
-            (out / "panda" / ".built").touch()
-    yield ArmRobot("panda")
+            generate(out, get_robot(name), verbose=False)
+            build(name, verbose=False)
+            (out / name / ".built").touch()
+    yield ArmRobot(name)
     mp.undo()
 
 
-def pinocchio_panda(robot):
-    """Pinocchio's Panda with the fingers locked at 0, gravity as the robot's."""
+@pytest.fixture(scope="module")
+def redundant_dir(tmp_path_factory):
+    """The folder of this module's builds, PFCGEN_GENERATED while the module runs."""
+    out = (REPO / "generated" / ".redundant" / _sources_hash()) if in_checkout() else tmp_path_factory.mktemp("gen")
+    out.mkdir(parents=True, exist_ok=True)
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PFCGEN_GENERATED", str(out))
+    yield out
+    mp.undo()
+
+
+def built_robot(out, name):
+    """A bundled 7-joint arm's generated library in `out`, generated and built at most once per
+    source state."""
+    from pfcgen.codegen.generate import generate
+    from pfcgen.runtime.engine.build import build
+    from pfcgen.runtime.robot import ArmRobot
+
+    with open(out / ".lock", "w") as lock:  # pytest-xdist workers: one builds, the others wait
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / name / ".built").exists():
+            for old in (out.parent.iterdir() if in_checkout() else ()):  # builds of earlier sources
+                if old != out and old.is_dir():
+                    shutil.rmtree(old, ignore_errors=True)
+            generate(out, get_robot(name), verbose=False)
+            build(name, verbose=False)
+            (out / name / ".built").touch()
+    return ArmRobot(name)
+
+
+@pytest.fixture(scope="module")
+def panda(redundant_dir):
+    """The Panda's generated library."""
+    return built_robot(redundant_dir, "panda")
+
+
+@pytest.fixture(scope="module", params=["panda", "iiwa14"])
+def arm7(request, redundant_dir):
+    """Each bundled 7-joint arm's generated library (the checks every such arm passes)."""
+    return built_robot(redundant_dir, request.param)
+
+
+def pinocchio_arm(robot):
+    """Pinocchio's model of a 7-joint arm, the joints off its chain (the Panda's fingers) locked at 0,
+    gravity as the robot's."""
     full = pin.buildModelFromUrdf(robot.meta["urdf"])
-    model = pin.buildReducedModel(full, [full.getJointId(n) for n in FINGERS], pin.neutral(full))
+    names = {j["name"] for j in robot.joints}
+    locked = [i for i in range(1, full.njoints) if full.names[i] not in names]
+    model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full
     model.gravity.linear = np.array([0.0, 0.0, -robot.p[robot.layout.index("g")]])
     assert [model.names[i] for i in range(1, 8)] == [j["name"] for j in robot.joints]
     return model, model.createData(), model.getFrameId(robot.tool, pin.BODY)
@@ -98,9 +144,16 @@ def test_panda_is_seven_joints_with_the_extra_output_joint_3(panda):
     assert P.nominal()[P.index("redundancy_ref")] == panda.nominal_q[2]  # its value at the nominal pose
 
 
-def test_generated_panda_matches_pinocchio(panda):
+def redundancy_index(robot) -> int:
+    """q's index of the joint a `joint:NAME` extra output holds."""
+    name = robot.redundancy_spec["spec"].split(":", 1)[1]
+    return [j["name"] for j in robot.joints].index(name)
+
+
+def test_generated_functions_match_pinocchio(arm7):
     """The generated plant functions (ADAM's model): M, h, tool pose, J, J-dot dq."""
-    model, data, frame = pinocchio_panda(panda)
+    panda = arm7
+    model, data, frame = pinocchio_arm(panda)
     robot = panda.with_params(d_visc=0.0, f_coulomb=0.0)
     worst = 0.0
     for q, dq in _states(robot, 12, 3):
@@ -112,16 +165,17 @@ def test_generated_panda_matches_pinocchio(panda):
                 y - data.oMf[frame].translation, R - data.oMf[frame].rotation,
                 robot.jacobian(q) - pin.computeFrameJacobian(model, data, q, frame, LWA), robot.jdot_dq(q, dq) - acc]
         worst = max(worst, max(np.max(np.abs(e)) for e in errs))
-    print(f"panda generated functions against Pinocchio: worst |difference| {worst:.2g} over 12 states")
+    print(f"{panda.name} generated functions against Pinocchio: worst |difference| {worst:.2g} over 12 states")
     assert worst < TOL, worst
 
 
-def test_controllers_chain_model_matches_pinocchio(panda):
+def test_controllers_chain_model_matches_pinocchio(arm7):
     """The step's own model (the recursions along the chain), in CasADi: M, n, pose, J, J-dot dq."""
-    urdf, tool, joints = bundled_urdf("panda")
-    m = arm_model(urdf, tool, joints, redundancy="joint:panda_joint3").model
-    f = function("panda_chain", [m.q, m.dq, m.params], [m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()])
-    model, data, frame = pinocchio_panda(panda)
+    panda = arm7
+    urdf, tool, joints = bundled_urdf(panda.name)
+    m = arm_model(urdf, tool, joints, redundancy=panda.redundancy_spec["spec"]).model
+    f = function("arm_chain", [m.q, m.dq, m.params], [m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()])
+    model, data, frame = pinocchio_arm(panda)
     p = panda.with_params(d_visc=0.0, f_coulomb=0.0).p
     worst = 0.0
     for q, dq in _states(panda, 8, 4):
@@ -133,20 +187,21 @@ def test_controllers_chain_model_matches_pinocchio(panda):
                 h[:, 0] - data.oMf[frame].translation, R - data.oMf[frame].rotation,
                 J - pin.computeFrameJacobian(model, data, q, frame, LWA), jd[:, 0] - acc]
         worst = max(worst, max(np.max(np.abs(e)) for e in errs))
-    print(f"panda controller's chain model against Pinocchio: worst |difference| {worst:.2g} over 8 states")
+    print(f"{panda.name} controller's chain model against Pinocchio: worst |difference| {worst:.2g} over 8 states")
     assert worst < TOL, worst
 
 
-class PandaOracle:
-    """The Panda for tests/test_linearisation.py's check: Pinocchio's pose and ABA (friction added
-    in numpy, the sensor's wrench on the tool), y_hat with the extra output y_n = q_3."""
+class ArmOracle:
+    """A 7-joint arm for tests/test_linearisation.py's check: Pinocchio's pose and ABA (friction
+    added in numpy, the sensor's wrench on the tool), y_hat with the extra output y_n = q_k."""
 
     def __init__(self, robot):
         from pfcgen.runtime.sim.arm import arm_free_space_path
 
         self.robot, self.path = robot, arm_free_space_path(robot)
-        self.model, self.data, self.frame = pinocchio_panda(robot)
+        self.model, self.data, self.frame = pinocchio_arm(robot)
         self.th, self.qs = robot.path_joints(self.path, 24)
+        self.k = redundancy_index(robot)
 
     def state(self, rng):
         i = rng.integers(2, len(self.th) - 2)
@@ -169,14 +224,15 @@ class PandaOracle:
         pin.framesForwardKinematics(self.model, self.data, q)
         M = self.data.oMf[self.frame]
         pos, th = y_hat_of_position(self.path, M.translation.copy(), th0, e0)
-        return np.concatenate([pos, zeta_of(self.path.orientation(th).T @ M.rotation), [q[2]]])
+        return np.concatenate([pos, zeta_of(self.path.orientation(th).T @ M.rotation), [q[self.k]]])
 
 
 @pytest.mark.parametrize("mode", [0.0, 1.0])
-def test_law_30_linearises_exactly_on_all_seven_rows(panda, mode):
+def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
     from test_linearisation import _project, second_derivative
 
-    oracle, lib = PandaOracle(panda), panda.lib
+    panda = arm7
+    oracle, lib = ArmOracle(panda), panda.lib
     rng = np.random.default_rng(12345)
     step, table = CFunction("pfc_step", lib), oracle.path.table()
     P, X, D = (Layout(n, lib) for n in ("p_ctrl", "x", "diag"))
@@ -193,7 +249,7 @@ def test_law_30_linearises_exactly_on_all_seven_rows(panda, mode):
         x[X.index("theta_star")], x[X.slice("e_perp")] = th, e
         for z in ("z", "z_r", "z_n"):
             x[X.slice(z)] = rng.uniform(-1e-4, 1e-4, X.slice(z).stop - X.slice(z).start)
-        p[P.index("redundancy_ref")] = q[2] + rng.uniform(-0.1, 0.1)
+        p[P.index("redundancy_ref")] = q[oracle.k] + rng.uniform(-0.1, 0.1)
         ins = {"q": q, "dq": dq, "f_meas": f, "x": x, "ref": rng.uniform(-0.01, 0.01, Layout("ref", lib).size),
                "p_ctrl": p, "p_robot": panda.p, **table}
         tau, _, diag = step.evaluate(*[ins[n] for n in step.input_names])
@@ -205,15 +261,16 @@ def test_law_30_linearises_exactly_on_all_seven_rows(panda, mode):
         err = np.max(np.abs(acc - v)) / max(1.0, np.max(np.abs(v)))
         worst = max(worst, err)
         assert err < LIN_TOL, f"|y_hat-ddot - v| / |v| = {err:.3g} at q = {q}: {acc - v}"
-    print(f"panda mode {mode:g}: worst |y_hat-ddot - v| / max(1, |v|) = {worst:.2g} over 8 states")
+    print(f"{panda.name} mode {mode:g}: worst |y_hat-ddot - v| / max(1, |v|) = {worst:.2g} over 8 states")
 
 
-def test_free_space_run_settles_all_seven_outputs(panda):
+def test_free_space_run_settles_all_seven_outputs(arm7):
     """1 s of the free-space experiment on the generated plant, started 20 mm, 10 degrees and
     0.3 rad of the extra output off."""
     from pfcgen.runtime.sim.simulation import Simulation
 
-    log = Simulation({"simulation": {"duration": 1.0}}, "free-space", progress=False, robot="panda").run()
+    panda = arm7
+    log = Simulation({"simulation": {"duration": 1.0}}, "free-space", progress=False, robot=panda.name).run()
     assert not log["stopped"] and len(log["t"]) == 1000
     late = log["t"] >= 0.5
     e_n = log["redundancy"] - log["redundancy_ref"]
@@ -221,10 +278,10 @@ def test_free_space_run_settles_all_seven_outputs(panda):
     assert abs(np.hypot(log["xi1"][0], log["xi3"][0]) - 0.02) < 2e-3
     xi, rot, red = (np.max(np.abs(log["xi1"][late])), np.max(np.abs(log["xi3"][late]))), \
         np.degrees(np.max(log["rot_error"][late])), np.max(np.abs(e_n[late]))
-    print(f"panda free space after 0.5 s: max|xi1|, max|xi3| = {xi[0]:.3g}, {xi[1]:.3g} m, rotation error "
+    print(f"{panda.name} free space after 0.5 s: max|xi1|, max|xi3| = {xi[0]:.3g}, {xi[1]:.3g} m, rotation error "
           f"{rot:.3g} deg, extra output {red:.3g} rad")
     assert max(xi) <= 1e-6 and rot <= 0.01 and red <= 1e-4
-    assert np.all(log["redundancy_ref"] == panda.nominal_q[2])
+    assert np.all(log["redundancy_ref"] == panda.nominal_q[redundancy_index(panda)])
 
 
 @pytest.mark.parametrize("kind", ["without_gravity", "without_gravity_friction"])
@@ -262,7 +319,7 @@ def test_a_singularity_the_extra_output_adds_gives_the_safe_output(panda):
         a, b = (c, b) if np.sign(det(c)) == np.sign(det(a)) else (a, c)
     det(0.5 * (a + b))
     assert np.linalg.svd(panda.jacobian(q), compute_uv=False)[-1] > 0.05  # the arm itself is regular
-    model, data, _ = pinocchio_panda(panda)
+    model, data, _ = pinocchio_arm(panda)
     pin.framesForwardKinematics(model, data, q)
     assert np.hypot(*data.oMf[model.getFrameId("panda_link7")].translation[:2]) < 1e-9
     from pfcgen.runtime.sim.arm import arm_free_space_path

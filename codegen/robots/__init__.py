@@ -17,7 +17,7 @@ from typing import Callable
 
 from . import delta_spec, urdf_arm_spec
 from .spec import RobotError, RobotSpec
-from .urdf_arm import BUNDLED_REDUNDANCY, bundled_urdf
+from .urdf_arm import BUNDLED_REDUNDANCY, bundled_urdf, is_own
 
 __all__ = ["REGISTRY", "RobotError", "RobotSpec", "get_robot"]
 
@@ -30,7 +30,8 @@ def _bundled_arm(bundled):
     def make(name=None, redundancy=None, **_):
         urdf, tool, joints = bundled_urdf(bundled)
         redundancy = redundancy or BUNDLED_REDUNDANCY.get(bundled)
-        return urdf_arm_spec.export_robot(urdf, tool, joints, name=name or bundled, redundancy=redundancy)
+        return urdf_arm_spec.export_robot(urdf, tool, joints, name=name or bundled, redundancy=redundancy,
+                                          friction_from_urdf=is_own(bundled))
     return make
 
 
@@ -38,6 +39,7 @@ REGISTRY: dict[str, Callable[..., RobotSpec]] = {
     "delta": _delta,
     "ur5": _bundled_arm("ur5"),
     "panda": _bundled_arm("panda"),  # 7 joints, extra output joint:panda_joint3 (urdf_arm.BUNDLED_REDUNDANCY)
+    "iiwa14": _bundled_arm("iiwa14"),  # 7 joints, pfcgen's own URDF (iiwa14.py), extra output joint 3
 }
 
 

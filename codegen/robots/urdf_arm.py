@@ -33,6 +33,7 @@ from ..model import Model
 from .urdf_checks import URDFError, moving_inertias, read as _read, unit_axis
 from .chain_dynamics import inverse_dynamics as chain_inverse_dynamics, kinematics as chain_kinematics, \
     mass_matrix as chain_mass_matrix
+from . import iiwa14
 from .spec import RobotError
 from .urdf_chain import Chain, chain_of
 from .redundancy import OPTIONS as REDUNDANCY_OPTIONS, parse as parse_redundancy, output as redundancy_output
@@ -50,16 +51,20 @@ _BUNDLED = {
     "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0"),
     "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),  # fingers off the chain: locked
 }
-BUNDLED = tuple(_BUNDLED)
+# ... and pfcgen's own: URDF (package data) and tool frame; their joints' friction is the URDF's <dynamics>
+_OWN = {"iiwa14": (iiwa14.URDF_PATH, iiwa14.TOOL)}
+BUNDLED = tuple(_BUNDLED) + tuple(_OWN)
 _ROBOTS_DIR = "share/example-robot-data/robots/"
 
 # Known good configurations by joint names: the UR's elbow-up "home" with the wrist bent.
 _UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 _PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
-# ... and the Panda's "ready" pose (libfranka's examples; the hand pointing down)
+# ... the Panda's "ready" pose (libfranka's examples; the hand pointing down) and the iiwa's
+# (the arm along +y, the elbow bent 75 degrees, the flange pointing down; q_3 = 0; iiwa14.py)
 _KNOWN_NOMINAL = {_UR_JOINTS: (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0),
-                  _PANDA_JOINTS: (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4)}
+                  _PANDA_JOINTS: (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
+                  iiwa14.JOINTS: iiwa14.NOMINAL_Q}
 
 
 @dataclass
@@ -79,16 +84,18 @@ class ArmSpec:
     redundancy: dict | None = None  # a 7-joint arm's extra output (redundancy.parse), else None
 
 
-def robot_layout(joints) -> Layout:
-    """p_robot of an arm: gravity and joint friction, one entry per joint in q order."""
+def robot_layout(joints, friction=None) -> Layout:
+    """p_robot of an arm: gravity and joint friction, one entry per joint in q order; friction:
+    the nominal (d_visc, f_coulomb) per joint (pfcgen's own URDFs' <dynamics>), else the defaults."""
     n = len(joints)
     order = ", ".join(j["name"] for j in joints)
+    # nominal friction mild enough for the plant's 0.1 ms RK4 sub-steps on light wrist links:
+    # h (d_visc + f_coulomb / v_coulomb) / M_ii stays below 0.5 on the UR5 and UR10
+    d_visc, f_coulomb = friction if friction is not None else (0.5, 0.2)
     return Layout("p_robot", [
         Entry("g", 1, 9.81, "m/s^2", "gravity along -z of the base (root link)"),
-        # nominal friction mild enough for the plant's 0.1 ms RK4 sub-steps on light wrist links:
-        # h (d_visc + f_coulomb / v_coulomb) / M_ii stays below 0.5 on the UR5 and UR10
-        Entry("d_visc", n, 0.5, "N m s/rad (N s/m)", f"viscous friction per joint ({order})"),
-        Entry("f_coulomb", n, 0.2, "N m (N)", "Coulomb friction per joint"),
+        Entry("d_visc", n, d_visc, "N m s/rad (N s/m)", f"viscous friction per joint ({order})"),
+        Entry("f_coulomb", n, f_coulomb, "N m (N)", "Coulomb friction per joint"),
         Entry("v_coulomb", 1, 0.1, "rad/s (m/s)", "smoothing velocity of tanh in the Coulomb term"),
         Entry("mass_scale", 1, 1.0, "-", "scale of every link's mass and inertia (a plant's mass error; exact, "
               "since M and the rigid-body bias are linear in the inertial parameters)"),
@@ -307,22 +314,35 @@ def _adam_algorithms(root: ET.Element, names: list[str]):
 
 # -- the model -------------------------------------------------------------------------------
 
-def arm_model(urdf, tool, joints=None, name=None, redundancy=None) -> ArmSpec:
+def urdf_friction(root: ET.Element, names) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(damping, friction) of each named joint's <dynamics> (missing: 0), in the order of names."""
+    dyn = {j.get("name"): j.find("dynamics") for j in root.findall("joint")}
+
+    def value(name, key):
+        el = dyn.get(name)
+        return 0.0 if el is None or el.get(key) is None else float(el.get(key))
+
+    return tuple(value(n, "damping") for n in names), tuple(value(n, "friction") for n in names)
+
+
+def arm_model(urdf, tool, joints=None, name=None, redundancy=None, friction_from_urdf=False) -> ArmSpec:
     """The arm of `urdf` with the output frame `tool` as a Model (1) with m_t = m_r = 3, twice:
     the controller's from the recursions along the chain (chain_model) and the plant's from ADAM
     (adam_model), two derivations of the same quantities (the same numbers to rounding).
 
     `joints`: the 6 actuated joints, or 7 with `redundancy` (the extra output's SPEC, redundancy.py;
     default: the movable joints on the chain from the root link to `tool`); q follows the chain
-    order whatever the order given. Other joints are locked at 0.
+    order whatever the order given. Other joints are locked at 0. friction_from_urdf: p_robot's
+    d_visc and f_coulomb default to the joints' <dynamics damping friction> (pfcgen's own URDFs),
+    else to the generic defaults (robot_layout).
     """
     path, root = _read(urdf)
     base, chain, movable = _chain(path, root, tool)
     arm_joints = _actuated(path, tool, chain, movable, joints, redundant=redundancy is not None)
     moving_inertias(path, root, next(j["child"] for j in chain if j["name"] == arm_joints[0]["name"]))
     name = _c_name(name, root, path)
-    layout = robot_layout(arm_joints)
     names = [j["name"] for j in arm_joints]
+    layout = robot_layout(arm_joints, urdf_friction(root, names) if friction_from_urdf else None)
     n = len(arm_joints)
     q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
     p = ca.SX.sym("p_robot", layout.size)
@@ -399,15 +419,24 @@ def example_robot_data_dir() -> Path:
 
 
 # the default extra output of a bundled redundant arm (libfranka's elbow and the peer use joint 3)
-BUNDLED_REDUNDANCY = {"panda": "joint:panda_joint3"}
+BUNDLED_REDUNDANCY = {"panda": "joint:panda_joint3", "iiwa14": iiwa14.REDUNDANCY}
+
+
+def is_own(name: str) -> bool:
+    """A bundled arm whose URDF pfcgen writes (its friction is the URDF's)."""
+    return name in _OWN
 
 
 def bundled_urdf(name: str) -> tuple[str, str, list[str]]:
     """(URDF path, tool frame, actuated joints in chain order) of a bundled arm."""
-    if name not in _BUNDLED:
+    if name not in BUNDLED:
         raise URDFError(f"unknown bundled arm {name!r}; known: {', '.join(BUNDLED)}")
-    rel, tool = _BUNDLED[name]
-    path, root = _read(example_robot_data_dir() / rel)
+    if name in _OWN:
+        file, tool = _OWN[name]
+    else:
+        rel, tool = _BUNDLED[name]
+        file = example_robot_data_dir() / rel
+    path, root = _read(file)
     _, chain, movable = _chain(path, root, tool)
     return str(path), tool, [j["name"] for j in _actuated(path, tool, chain, movable, None,
                                                           redundant=name in BUNDLED_REDUNDANCY)]

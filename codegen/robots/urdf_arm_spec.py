@@ -32,8 +32,8 @@ def robot_functions(spec: RobotSpec):
     ]
 
 
-def export_robot(urdf, tool, joints=None, name=None, redundancy=None) -> RobotSpec:
-    arm = arm_model(urdf, tool, joints, name, redundancy)
+def export_robot(urdf, tool, joints=None, name=None, redundancy=None, friction_from_urdf=False) -> RobotSpec:
+    arm = arm_model(urdf, tool, joints, name, redundancy, friction_from_urdf)
     units = "rad" if all(j["type"] != "prismatic" for j in arm.joints) else "rad or m"
     return RobotSpec(
         name=arm.name, family="urdf_arm", model=arm.model, plant_model=arm.plant_model, params=arm.params,

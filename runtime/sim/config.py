@@ -188,8 +188,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
                           "inertias) times 1 + mass_error, > -1"),
         "stiction": Key(_bool, "-", "false", "Stribeck friction with static friction in the drives (DELTA)"),
         "engine": Key(_engine, "-", '"generated"', "the generated plant_step, or MuJoCo (arms, free space only)"),
-        "d_visc": Key(_num_or_vec, "N m s/rad", "0.5 per joint", "viscous joint friction of an arm's plant"),
-        "f_coulomb": Key(_num_or_vec, "N m", "0.2 per joint", "Coulomb joint friction of an arm's plant"),
+        "d_visc": Key(_num_or_vec, "N m s/rad", "0.5 per joint (iiwa14: its identified values)",
+                      "viscous joint friction of an arm's plant"),
+        "f_coulomb": Key(_num_or_vec, "N m", "0.2 per joint (iiwa14: its identified values)",
+                         "Coulomb joint friction of an arm's plant"),
         "integrator": Key(_integrator, "-", '"rk4"', "plant_step (RK4, 10 sub-steps) or plant_step_fast "
                           "(DELTA: 2 sub-steps, 8 where stiff)"),
     }),

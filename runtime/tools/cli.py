@@ -199,12 +199,12 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--out", help="output folder (default: $PFCGEN_GENERATED, a checkout's generated/, "
                    "else ~/.cache/pfcgen/generated)")
     g.add_argument("--robot", action="append", metavar="NAME|FILE.urdf",
-                   help="bundled robot (delta, ur5, panda) or a URDF file; repeat for several (default: delta)")
+                   help="bundled robot (delta, ur5, panda, iiwa14) or a URDF file; repeat for several (default: delta)")
     g.add_argument("--tool", help="URDF: the tool frame (a link name)")
     g.add_argument("--joints", help="URDF: the 6 (7 with --redundancy) actuated joints, comma separated "
                    "(default: the chain to the tool)")
     g.add_argument("--redundancy", metavar="SPEC", help="a 7-joint arm's extra output: joint:NAME (y_n = q of "
-                   "joint NAME; panda: joint:panda_joint3 by default) or arm-angle[:X,Y,Z] (an S-R-S arm's "
+                   "joint NAME; panda, iiwa14: joint 3 by default) or arm-angle[:X,Y,Z] (an S-R-S arm's "
                    "swivel angle from the reference vector X,Y,Z)")
     g.add_argument("--name", help="URDF: the robot's name (prefix of its C symbols; default: the URDF's name)")
     g.set_defaults(func=_cmd_generate)
