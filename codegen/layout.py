@@ -8,6 +8,7 @@ CasADi import, so it can be read anywhere.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from . import force_layout
@@ -22,6 +23,7 @@ ARC_SHORT_FRACTION = 1.0 / 16.0  # of its segment's knot span (error at rounding
 ZOH_SIZE = 6  # ZOH entries per impedance channel (35): Phi column-major (2x2), then Gamma (2)
 CASADI_INT = "long long int"  # one place for the integer type of the generated C
 PLANT_SUBSTEPS = 10  # RK4 sub-steps of the plant per control period
+JOINT_LIMIT_MARGIN = math.radians(5.0)  # p_ctrl joint_limit_margin (arms): JOINT_LIMIT within it of a limit
 
 
 @dataclass(frozen=True)
@@ -138,8 +140,10 @@ def reference_layout(m_r: int = 0) -> Layout:
     return Layout("ref", entries)
 
 
-def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0) -> Layout:
-    """Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults."""
+def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0,
+                   joint_limits: bool = False) -> Layout:
+    """Controller parameters: Table I (gains of (49)) and Table II (impedance (35)) are the defaults;
+    joint_limits (arms): the JOINT_LIMIT margin, last, so that every other offset stays."""
     entries = [
         Entry("Ts", 1, 1e-3, "s", "sampling time"),
         Entry("mode", 1, MODE_POSITION, "-", "0: position control (49); 1: compliance control (35), (36); "
@@ -186,7 +190,11 @@ def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0
         Entry("zoh_for", 3 * n_ch + 1, 0.0, "-",
               "the (m_d, d_d, k_d[, m_r_d, d_r_d, k_r_d], Ts) zoh is for; where they differ the step computes it"),
     ]
-    return Layout("p_ctrl", entries + force_layout.control_entries(Entry))
+    entries += force_layout.control_entries(Entry)
+    if joint_limits:
+        entries.append(Entry("joint_limit_margin", 1, JOINT_LIMIT_MARGIN, "rad (m)",
+                             "JOINT_LIMIT (a warning) while a joint is within this of a URDF limit (arms)"))
+    return Layout("p_ctrl", entries)
 
 
 MODE_POSITION = 0.0
@@ -272,8 +280,19 @@ STATUS_BITS = {
 }
 
 
+# ... and an arm's (a robot with joint limits), after them: not in the DELTA's tables
+ARM_STATUS_BITS = {
+    "JOINT_LIMIT": (12, False, "a joint within joint_limit_margin of its URDF limit (arms; a warning: the law runs)"),
+}
+
+
+def status_bits(arm: bool = False) -> dict:
+    """The status bits of a robot: STATUS_BITS, and for an arm ARM_STATUS_BITS."""
+    return {**STATUS_BITS, **(ARM_STATUS_BITS if arm else {})}
+
+
 def status_bit(name: str) -> int:
-    return 1 << STATUS_BITS[name][0]
+    return 1 << status_bits(arm=True)[name][0]
 
 
 def fault_mask() -> int:
@@ -292,6 +311,8 @@ class Layouts:
     tau_max: tuple[float, ...] | float = 400.0  # one limit, or one per drive (an arm's URDF efforts)
     m_n: int = 0  # extra outputs of a redundant arm (0 or 1): J_hat square with m = 3 + m_r + m_n
     n_ref: float = 0.0  # the default reference of the extra output
+    # an arm's joint limits (lower, upper per joint; +-inf: none): JOINT_LIMIT and its margin
+    q_limits: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     state: Layout = field(init=False)
     ref: Layout = field(init=False)
     ctrl: Layout = field(init=False)
@@ -301,6 +322,9 @@ class Layouts:
     def __post_init__(self):
         self.state = state_layout(self.m_r, self.m_n)
         self.ref = reference_layout(self.m_r)
-        self.ctrl = control_layout(self.m_r, self.tau_max, self.m_n, self.n_ref)
+        self.ctrl = control_layout(self.m_r, self.tau_max, self.m_n, self.n_ref, self.q_limits is not None)
         self.diag = diag_layout(self.m_r, self.m_n)
         self.path_info = PATH_INFO
+
+    def status_bits(self) -> dict:
+        return status_bits(arm=self.q_limits is not None)

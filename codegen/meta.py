@@ -8,7 +8,7 @@ import casadi as ca
 
 from . import reference
 from .functions import SWITCHES
-from .layout import CASADI_INT, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS, STATUS_BITS, fault_mask
+from .layout import CASADI_INT, NEWTON_ITERS, NSEG_MAX, PATH_INFO, PLANT_SUBSTEPS, fault_mask
 from .robots.spec import RobotSpec
 
 
@@ -76,7 +76,7 @@ def meta(spec: RobotSpec, functions):
         "newton_iters": NEWTON_ITERS,
         "plant_substeps": PLANT_SUBSTEPS,
         "layouts": {lay.name: lay.to_json() for lay, _ in layouts(spec)},
-        "status_bits": {n: {"bit": b, "fault": f, "doc": d} for n, (b, f, d) in STATUS_BITS.items()},
+        "status_bits": {n: {"bit": b, "fault": f, "doc": d} for n, (b, f, d) in spec.layouts.status_bits().items()},
         "fault_mask": fault_mask(),
         **extra,
         "functions": {

@@ -18,6 +18,7 @@ C guard in front of it is c_source.guard_steps):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -518,6 +519,17 @@ def next_state(s: LawSymbols, fr: Frame, eta1, ch: Channels, ctl: Control, g: Gu
     return ca.vertcat(x_next, x_force)
 
 
+def near_joint_limit(q, q_limits, margin):
+    """1 while some joint is within margin of a finite limit (a joint without limits: never)."""
+    near = ca.SX(0)
+    for i, (lo, hi) in enumerate(zip(*q_limits)):
+        if math.isfinite(lo):
+            near = ca.logic_or(near, q[i] < lo + margin)
+        if math.isfinite(hi):
+            near = ca.logic_or(near, q[i] > hi - margin)
+    return near
+
+
 def diagnostics(s: LawSymbols, law: SymbolicLaw, fr: Frame, eta1, ch: Channels, ctl: Control, g: Guards, de_perp):
     """diag (layout diag): the status word and the step's quantities, e_perp still a symbol;
     it leaves unreplaced: output_clean_function replaces its non-finite entries."""
@@ -528,6 +540,9 @@ def diagnostics(s: LawSymbols, law: SymbolicLaw, fr: Frame, eta1, ch: Channels, 
               + _bit(g.numerical, "NUMERICAL"))
     if s.with_force:
         status = status + _bit(ch.force.limit, "FORCE_LIMIT") + _bit(ch.force.lost, "CONTACT_LOST")
+    if s.layouts.q_limits is not None:  # an arm: JOINT_LIMIT, a warning (the law's output is sent)
+        status = status + _bit(near_joint_limit(s.model.q, s.layouts.q_limits, s.P("joint_limit_margin")),
+                               "JOINT_LIMIT")
     y_hat, dy_hat, y_p = ch.y_hat, ch.dy_hat, ch.y_p
     diag = {
         "theta_star": s.theta_star, "eta1": eta1, "eta2": dy_hat[0], "xi1": y_hat[1], "xi2": dy_hat[1],

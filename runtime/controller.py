@@ -64,7 +64,8 @@ def check_gains(p_ctrl: np.ndarray, layout: Layout) -> None:
         raise ControllerError(f"controller parameter {bad[0]} = {p_ctrl[layout.slice(bad[0])].tolist()} is not finite")
     for name, ok, need in (("tau_max", lambda v: v > 0, "positive"), ("d_safe", lambda v: v >= 0, "non-negative"),
                            ("newton_tol", lambda v: v > 0, "positive"), ("theta_step_max", lambda v: v > 0, "positive"),
-                           ("hadamard_min", lambda v: 0 <= v < 1, "in [0, 1)")):
+                           ("hadamard_min", lambda v: 0 <= v < 1, "in [0, 1)"),
+                           ("joint_limit_margin", lambda v: v >= 0, "non-negative")):
         if name in layout.entries and not np.all(ok(p_ctrl[layout.slice(name)])):
             vals = p_ctrl[layout.slice(name)]
             shown = f"{vals[0]:g}" if vals.size == 1 else str(vals.tolist())

@@ -133,3 +133,55 @@ def test_nominal_pose_is_regular_with_the_flange_down(pin_iiwa):
     np.testing.assert_allclose(data.oMf[frame].rotation[:, 2], (0, 0, -1), atol=1e-12)
     J = np.vstack([pin.computeFrameJacobian(model, data, q, frame, LWA), np.eye(7)[[2]]])
     assert hadamard_ratio(J) > 10 * HADAMARD_NOMINAL
+
+
+def test_joint_limit_status_of_the_generated_step():
+    """JOINT_LIMIT in the iiwa's step, evaluated by CasADi (no build): clear at the nominal pose
+    (45 degrees from the nearest limit, joints 4 and 6) with the default margin of 5 degrees and
+    with a margin just below 45 degrees, set just above it and with joint 4 moved within 5 degrees
+    of its limit; a warning: the output is the law's in every case."""
+    from scipy.spatial.transform import Rotation
+
+    from pfcgen.codegen import step
+    from pfcgen.codegen.layout import status_bits
+    from pfcgen.runtime.path import Path
+
+    spec = get_robot("iiwa14")
+    lay = spec.layouts
+    bits = lay.status_bits()
+    assert bits["JOINT_LIMIT"] == (12, False, bits["JOINT_LIMIT"][2]) and "JOINT_LIMIT" not in status_bits()
+    f = step.step_function(spec.model, spec.nominal_q, spec.params.nominal(), prefix="iiwa14_")
+    model = pin.buildModelFromUrdf(str(iiwa14.URDF_PATH))
+    data, frame = model.createData(), model.getFrameId(iiwa14.TOOL)
+    q0 = np.array(iiwa14.NOMINAL_Q)
+    pin.framesForwardKinematics(model, data, q0)
+    y0, R0 = data.oMf[frame].translation, data.oMf[frame].rotation
+    s = np.linspace(-0.05, 0.05, 5)
+    path = Path.from_poses(y0 + np.outer(s, (1.0, 0.0, 0.0)), [Rotation.from_matrix(R0).as_quat()] * 5)
+    P, X, D = lay.ctrl, lay.state, lay.diag
+    x = np.zeros(X.size)
+    x[X.index("theta_star")], x[X.slice("e_perp")] = 0.5 * (path.theta_0 + path.theta_end), (0.0, 0.0, 1.0)
+    ins = {"q": q0, "dq": np.zeros(7), "f_meas": np.zeros(6), "x": x, "ref": np.zeros(lay.ref.size),
+           "p_robot": spec.params.nominal(), **path.table()}
+    d_min = np.radians(45.0)
+
+    def run(margin=None, q=None):
+        p = np.array(P.nominal())
+        if margin is not None:
+            p[P.index("joint_limit_margin")] = margin
+        args = {**ins, "p_ctrl": p, **({"q": q} if q is not None else {})}
+        tau, _, diag = (np.array(o).ravel() for o in f.call([args[n] for n in f.name_in()]))
+        status = int(diag[D.index("status")])
+        if q is None:  # on the path: no fault, the law's output
+            assert not status & sum(1 << b for b, fault, _ in bits.values() if fault), status
+        return tau, bool(status >> 12 & 1)
+
+    tau0, near = run()
+    assert not near and P.nominal()[P.index("joint_limit_margin")] == pytest.approx(np.radians(5.0))
+    tau1, near = run(d_min - 1e-3)
+    assert not near
+    tau2, near = run(d_min + 1e-3)
+    assert near and np.array_equal(tau1, tau2)  # a warning: the same output
+    q = q0.copy()
+    q[3] = -np.radians(120.0 - 4.0)  # off the path (a fault may be raised as well): the bit regardless
+    assert run(q=q)[1] and not run(0.0, q=q)[1]

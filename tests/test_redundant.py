@@ -282,6 +282,8 @@ def test_free_space_run_settles_all_seven_outputs(arm7):
           f"{rot:.3g} deg, extra output {red:.3g} rad")
     assert max(xi) <= 1e-6 and rot <= 0.01 and red <= 1e-4
     assert np.all(log["redundancy_ref"] == panda.nominal_q[redundancy_index(panda)])
+    bit = 1 << panda.lib.meta["status_bits"]["JOINT_LIMIT"]["bit"]
+    assert not np.any(log["status"].astype(np.int64) & bit)  # the run keeps 5 degrees from every limit
 
 
 @pytest.mark.parametrize("kind", ["without_gravity", "without_gravity_friction"])

@@ -496,6 +496,68 @@ def test_status_bits_are_documented_in_the_header(robot):
     assert lib.fault_mask == FAULT  # one status word for every robot
 
 
+def test_status_bits_are_in_the_status_tables_of_the_docs(robot):
+    from pfcgen.runtime.library import REPO
+
+    for page in ("concepts.md", "reliability.md"):
+        text = (REPO / "docs" / page).read_text()
+        for name, b in robot.lib.meta["status_bits"].items():
+            assert f"| {b['bit']} | {name} | {'yes' if b['fault'] else 'no'} |" in text, (page, name)
+
+
+def test_joint_limit_warns_within_the_margin_of_an_arms_limit(robot):
+    """JOINT_LIMIT (arms): clear while every joint is farther than joint_limit_margin from its URDF
+    limits, set as soon as one is within it; a warning: no other bit and the output change. The
+    DELTA has neither the bit nor the margin."""
+    lib = robot.lib
+    P = Layout("p_ctrl", lib)
+    if not lib.m_r:
+        assert "JOINT_LIMIT" not in lib.meta["status_bits"] and "joint_limit_margin" not in P.entries
+        return
+    assert lib.meta["status_bits"]["JOINT_LIMIT"]["bit"] == 12 and not lib.meta["status_bits"]["JOINT_LIMIT"]["fault"]
+    s = Step(robot, main_path(robot), 0.15, offset=(0.0, 0.002, -0.001))
+    bit = s.bits["JOINT_LIMIT"]
+    lower, upper = np.array(robot.lower), np.array(robot.upper)
+    d = min(np.min(s.q - lower), np.min(upper - s.q))  # the nearest limit
+
+    def call(margin=None, q=None):
+        p = s.p.copy()
+        if margin is not None:
+            p[P.index("joint_limit_margin")] = margin
+        tau, _, _, status = s(q=q, p=p)
+        return tau, status
+
+    tau0, st0 = call()
+    assert not st0 & bit and not st0 & s.fault  # the default margin (5 degrees) on the path
+    tau_a, st_a = call(d - 1e-3)
+    tau_b, st_b = call(d + 1e-3)
+    assert not st_a & bit and st_b == st_a | bit
+    np.testing.assert_array_equal(tau_a, tau_b)
+    np.testing.assert_array_equal(tau0, tau_a)
+    for k in (0, len(s.q) - 1):  # a joint moved within the default margin of a limit
+        for limit, inward in ((upper[k], -1.0), (lower[k], 1.0)):
+            q = s.q.copy()
+            q[k] = limit + inward * 0.5 * P.nominal()[P.index("joint_limit_margin")]
+            assert call(q=q)[1] & bit and not call(0.0, q=q)[1] & bit, (k, limit)
+
+
+def test_joint_limit_margin_from_the_config_and_its_errors(robot):
+    from pfcgen.runtime.errors import ConfigError, ControllerError
+    from pfcgen.runtime.sim.experiment import controller_parameters
+
+    cfg = {"simulation": {}, "guards": {"joint_limit_margin": 0.1}}
+    if not robot.lib.m_r:
+        with pytest.raises(ConfigError, match=r"^\[guards\] joint_limit_margin: robot 'delta' has no joint limits"):
+            controller_parameters(cfg, robot.lib)
+        return
+    assert controller_parameters(cfg, robot.lib)["joint_limit_margin"] == 0.1
+    path = main_path(robot)
+    ctrl = Controller(robot, path, joint_limit_margin=0.1, check_workspace=False)
+    assert ctrl.p_ctrl[ctrl.layout.index("joint_limit_margin")] == 0.1
+    with pytest.raises(ControllerError, match=r"^controller parameter joint_limit_margin = -0.1 must be non-negative$"):
+        Controller(robot, path, joint_limit_margin=-0.1, check_workspace=False)
+
+
 # -- serial arms: singularities, 180 degrees of rotation error, the orientation table -----------
 
 arm_only = pytest.mark.skipif("ur5" not in generated_robots(), reason="ur5 not generated (make ROBOTS=ur5)")

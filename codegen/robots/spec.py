@@ -8,6 +8,7 @@ model's symbols and are checked here.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -58,7 +59,13 @@ class RobotSpec:
         n_ref = 0.0
         if m.h_n is not None:  # the extra output's default reference: its value at nominal_q
             n_ref = float(ca.Function("h_n", [m.q], [m.h_n])(self.nominal_q))
-        self.layouts = Layouts(m.m_r, tuple(float(e) for e in efforts) if per_joint else 400.0, m.m_n, n_ref)
+        joints = self.info.get("joints", [])
+        q_limits = None
+        if m.R is not None and len(joints) == m.m:  # an arm: JOINT_LIMIT near its joints' limits
+            q_limits = (tuple(-math.inf if j.get("lower") is None else float(j["lower"]) for j in joints),
+                        tuple(math.inf if j.get("upper") is None else float(j["upper"]) for j in joints))
+        self.layouts = Layouts(m.m_r, tuple(float(e) for e in efforts) if per_joint else 400.0, m.m_n, n_ref,
+                               q_limits)
         m.layouts = self.layouts
         if self.plant_model is not None:
             self.plant_model.layouts = self.layouts

@@ -176,6 +176,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "reference": Key(_number, "rad", "its value at the robot's nominal configuration",
                          "constant reference of y_n, within the joint's limits (joint:NAME)"),
     }),
+    "guards": ("The step's warnings (status bits that are not faults: the law's output is sent).", {
+        "joint_limit_margin": Key(_nonneg, "rad (m)", "0.0873 (5 degrees)",
+                                  "JOINT_LIMIT while a joint is within this of a limit of its URDF (arms)"),
+    }),
     "robot": ("The real robot's interface the step is written for (arms); the simulation's plant adds what "
               "that robot adds.", {
         "torque_interface": Key(_torque_interface, "-", '"full"', 'what the robot adds to the commanded torque: '

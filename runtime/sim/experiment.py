@@ -88,6 +88,10 @@ def controller_parameters(c: dict, lib) -> dict:
         if "redundancy_ref" not in Layout("p_ctrl", lib).entries:
             raise ConfigError(f"[redundancy] reference: robot {lib.name!r} has no extra output (not a 7-joint arm)")
         params["redundancy_ref"] = c["redundancy"]["reference"]
+    if "joint_limit_margin" in c.get("guards", {}):  # an arm's JOINT_LIMIT warning
+        if "joint_limit_margin" not in Layout("p_ctrl", lib).entries:
+            raise ConfigError(f"[guards] joint_limit_margin: robot {lib.name!r} has no joint limits (not an arm)")
+        params["joint_limit_margin"] = c["guards"]["joint_limit_margin"]
     if "torque_interface" in c.get("robot", {}):  # what the real robot adds to the command
         params["torque_interface"] = c["robot"]["torque_interface"]
     if "external" in c.get("sensor", {}):  # the external-force input as the robot gives it
