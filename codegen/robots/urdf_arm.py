@@ -33,7 +33,8 @@ from ..model import Model
 from .urdf_checks import URDFError, moving_inertias, read as _read, unit_axis
 from .chain_dynamics import inverse_dynamics as chain_inverse_dynamics, kinematics as chain_kinematics, \
     mass_matrix as chain_mass_matrix
-from . import iiwa14
+from .iiwa14 import JOINTS as IIWA_JOINTS, NOMINAL_Q as IIWA_NOMINAL, REDUNDANCY as IIWA_REDUNDANCY, \
+    TOOL as IIWA_TOOL, URDF_PATH as IIWA_URDF
 from .spec import RobotError
 from .urdf_chain import Chain, chain_of
 from .redundancy import OPTIONS as REDUNDANCY_OPTIONS, parse as parse_redundancy, output as redundancy_output
@@ -52,7 +53,7 @@ _BUNDLED = {
     "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),  # fingers off the chain: locked
 }
 # ... and pfcgen's own: URDF (package data) and tool frame; their joints' friction is the URDF's <dynamics>
-_OWN = {"iiwa14": (iiwa14.URDF_PATH, iiwa14.TOOL)}
+_OWN = {"iiwa14": (IIWA_URDF, IIWA_TOOL)}
 BUNDLED = tuple(_BUNDLED) + tuple(_OWN)
 _ROBOTS_DIR = "share/example-robot-data/robots/"
 
@@ -64,7 +65,7 @@ _PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 # (the arm along +y, the elbow bent 75 degrees, the flange pointing down; q_3 = 0; iiwa14.py)
 _KNOWN_NOMINAL = {_UR_JOINTS: (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0),
                   _PANDA_JOINTS: (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
-                  iiwa14.JOINTS: iiwa14.NOMINAL_Q}
+                  IIWA_JOINTS: IIWA_NOMINAL}
 
 
 @dataclass
@@ -419,7 +420,7 @@ def example_robot_data_dir() -> Path:
 
 
 # the default extra output of a bundled redundant arm (libfranka's elbow and the peer use joint 3)
-BUNDLED_REDUNDANCY = {"panda": "joint:panda_joint3", "iiwa14": iiwa14.REDUNDANCY}
+BUNDLED_REDUNDANCY = {"panda": "joint:panda_joint3", "iiwa14": IIWA_REDUNDANCY}
 
 
 def is_own(name: str) -> bool:
