@@ -1,0 +1,180 @@
+"""The public peer's own scenario side by side with pfcgen on the bundled iiwa14 (outside CI).
+
+    pfcgen generate --robot iiwa14 && pfcgen build --robot iiwa14
+    python -m pfcgen.runtime.tools.peer_compare PEER_CHECKOUT [--path Linear] [--peer-python PYTHON]
+
+PEER_CHECKOUT: a checkout of github.com/JeremyHTH/Path_Following_for_Fully_Actuated_Rigid_Body_Systems
+(its package Path_Following_Package is run from there by peer_worker.py under PYTHON, an environment
+with its own requirements: NumPy 1.x, SciPy, SymPy, Matplotlib, tqdm; nothing of it is part of
+pfcgen). Per path, from one fixed start:
+
+- the peer: its package's path frame, robot model and task-space control module with the gains of
+  its demo, driven the way its demo loop drives them (the 7th row y_7 = q_3 with v_7 = 100 (0 - q_3)
+  + 50 (0 - dq_3), u = J_H^-1 (v - J_H-dot dq) clipped to +-30, the computed torque on its own
+  model, semi-implicit Euler, q wrapped to [-pi, pi)) at its 5 ms;
+- pfcgen: the Controller of the generated iiwa14 (joint:iiwa14_joint_3 held at 0) on the generated
+  plant (plant_step), at 5 ms and 1 ms.
+
+The paths are the peer's "Linear" and "Random_smooth" (their points and orientations as its demo
+builds them), the reference its open-path profile (rest 10 s, L/10 m/s for 10 s, rest 10 s, back
+in 10 s). The peer's poses are of the wrist centre in a base frame at the shoulder: pfcgen's path
+is the same poses moved to the iiwa14's base (+0.36 m) and to its flange (+0.126 m along the tool
+axis). The start: the configuration with link 7 on the path's first pose and q_3 = 0 (Newton on
+pfcgen's kinematics, joint limits not applied: the peer's paths start outside the iiwa's joint 4
+range), at rest. Each controller's errors are its own: the peer's xi_1, xi_3 (wrist centre) and
+rotation error (against its desired orientation at the time-based reference, as it computes it),
+pfcgen's xi1, xi3 (flange) and rotation error at theta*.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path as FilePath
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+from scipy.spatial.transform import Rotation
+
+from ...codegen.robots import iiwa14
+from ..controller import Controller
+from ..errors import ControllerFault, PfcgenError
+from ..library import CFunction
+from ..path import Path
+from ..robot import ArmRobot
+from ..sim.arm import contact_parameters
+from ..sim.plants import GeneratedPlant
+from .peer_worker import reference
+
+GAINS = {"Kp_eta": 60, "Kd_eta": 50, "Kp_xi": 500, "Kd_xi": 50, "Kp_rot": 250, "Kd_rot": 200}  # its demo's
+PEER_DT, DURATION, SETTLE = 0.005, 40.0, 1.0  # s: its demo's period and length; errors after SETTLE
+U_CLIP = 30.0  # its demo's clip of u per entry
+
+
+def peer_path(name: str):
+    """The peer demo's pose path `name`: points (n x 3, m) and rotations (n x 3 x 3)."""
+    if name == "Linear":
+        n = 31
+        pts = np.array([[0.1 + 0.3 * i / n, 0.1 + 0.3 * i / n, 0.25 + 0.1 * i / n] for i in range(n)])
+        return pts, np.repeat(np.eye(3)[None], n, axis=0)
+    if name == "Random_smooth":
+        rng = np.random.default_rng(12345)
+        s_ctrl, s = np.linspace(0.0, 1.0, 8), np.linspace(0.0, 1.0, 60)
+        offsets = rng.normal(scale=0.05, size=(8, 3))
+        offsets[0] = 0.0
+        pts = make_interp_spline(s_ctrl, np.array([0.25, 0.15, 0.2]) + np.cumsum(offsets, axis=0), k=3)(s)
+        angles = rng.normal(scale=0.4, size=(8, 3))
+        angles[0] = 0.0
+        return pts, Rotation.from_euler("zyx", make_interp_spline(s_ctrl, angles, k=3)(s)).as_matrix()
+    raise PfcgenError(f"--path {name!r}: one of Linear, Random_smooth")
+
+
+def flange_poses(pts, rots):
+    """The peer's wrist-centre poses (base at the shoulder) as the iiwa14's flange poses."""
+    z = rots[:, :, 2]
+    return pts + np.array([0.0, 0.0, iiwa14.BASE_HEIGHT]) + iiwa14.FLANGE * z, rots
+
+
+def start_configuration(robot: ArmRobot, p_flange, R, q_guess) -> np.ndarray:
+    """q with the flange at (p_flange, R) and q_3 = 0, by Newton on the generated kinematics
+    (no joint limits)."""
+    q = np.array(q_guess, dtype=float)
+    for _ in range(100):
+        y, Rq = robot.pose(q)
+        e = np.concatenate([p_flange - y, Rotation.from_matrix(R @ Rq.T).as_rotvec(), [-q[2]]])
+        q = q + np.linalg.solve(np.vstack([robot.jacobian(q), robot.redundancy_row(q)]), e)
+    if np.linalg.norm(e) > 1e-10:
+        raise PfcgenError(f"no start configuration found (pose error {np.linalg.norm(e):.2g})")
+    return (q + np.pi) % (2 * np.pi) - np.pi  # the same pose, each angle in [-pi, pi)
+
+
+def run_peer(checkout: FilePath, python: str, pts, rots, q0, duration=DURATION, dt=PEER_DT):
+    """The peer's demo loop (peer_worker.py) under `python`; per-step errors and step times."""
+    cfg = {"robot": {"alpha": iiwa14.ALPHA, "a": iiwa14.A, "d": iiwa14.D, "offset": [0.0] * 7, "mass": iiwa14.MASS,
+                     "com": iiwa14.COM, "inertia": iiwa14.INERTIA, "fv": iiwa14.FV, "fc": iiwa14.FC,
+                     "gravity": [0.0, 0.0, -9.81], "range_deg": iiwa14.RANGE_DEG},
+           "points": np.asarray(pts).tolist(), "rotations": np.asarray(rots).tolist(), "q0": np.asarray(q0).tolist(),
+           "dt": dt, "duration": duration, "gains": GAINS, "u_clip": U_CLIP}
+    with tempfile.TemporaryDirectory() as tmp:
+        (FilePath(tmp) / "in.json").write_text(json.dumps(cfg))
+        r = subprocess.run([python, str(FilePath(__file__).with_name("peer_worker.py")), str(checkout),
+                            str(FilePath(tmp) / "in.json"), str(FilePath(tmp) / "out.npz")],
+                           capture_output=True, text=True, cwd=tmp)
+        if r.returncode:
+            return np.zeros((1, 6)), np.zeros(1), "the peer's loop failed: " + (r.stderr.strip().splitlines() or ["?"])[-1]
+        out = np.load(FilePath(tmp) / "out.npz")
+        return out["rows"], out["times"], ""
+
+
+def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION):
+    """pfcgen's Controller on the generated plant; per-step errors and step times."""
+    ctrl = Controller(robot, path, Ts=dt, redundancy_ref=0.0, check_workspace=False)
+    ctrl.reset(q0)
+    plant = GeneratedPlant(CFunction("plant_step", robot.lib), robot.p, contact_parameters({}, robot, path),
+                           path.table(), dt)
+    plant.reset(q0, np.zeros(7), ctrl.state, ctrl.state_layout)
+    D = ctrl.diag_layout
+    i = {n: D.index(n) for n in ("xi1", "xi3", "rot_error", "redundancy")}
+    ref = np.zeros(ctrl.ref_layout.size)
+    rng = np.radians(iiwa14.RANGE_DEG)
+    q, dq, f = q0.copy(), np.zeros(7), np.zeros(6)
+    rows, times, stopped = [], [], ""
+    for k in range(int(round(duration / dt))):
+        ref[:3] = reference(k * dt, path.length)
+        t0 = time.perf_counter()
+        try:
+            tau = ctrl.step(q, dq, f, ref)
+        except ControllerFault:
+            stopped = f"t = {k * dt:.3f} s: {ctrl.fault_reason}"
+            break
+        times.append(time.perf_counter() - t0)
+        d = ctrl.diag
+        rows.append((k * dt, d[i["xi1"]], d[i["xi3"]], d[i["rot_error"]], d[i["redundancy"]],
+                     np.max(np.abs(q) - rng)))
+        q, dq, f, _ = plant.step(tau)
+        q, dq, f = q.copy(), dq.copy(), f.copy()
+    return np.array(rows), np.array(times), stopped
+
+
+def summary(rows, times, stopped):
+    late = rows[:, 0] >= min(SETTLE, rows[-1, 0])
+    return {"xi": np.max(np.hypot(rows[late, 1], rows[late, 2])), "rot": np.degrees(np.max(rows[late, 3])),
+            "extra": np.max(np.abs(rows[late, 4])), "step_us": 1e6 * np.median(times),
+            "beyond": 100.0 * np.mean(rows[:, 5] > 0), "stopped": stopped or "-"}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("peer", help="a checkout of the peer's repository (its Path_Following_Package/)")
+    ap.add_argument("--path", action="append", choices=["Linear", "Random_smooth"], help="default: both")
+    ap.add_argument("--duration", type=float, default=DURATION, help="simulated time in s (default: its demo's 40)")
+    ap.add_argument("--peer-python", default=sys.executable,
+                    help="the Python of an environment with the peer's requirements (default: this one)")
+    args = ap.parse_args(argv)
+    checkout = FilePath(args.peer).resolve()
+    if not (checkout / "Path_Following_Package" / "__init__.py").is_file():
+        raise SystemExit(f"{checkout}: no Path_Following_Package/ (a checkout of the peer's repository?)")
+    robot = ArmRobot("iiwa14")
+    print("| path | loop | dt (ms) | max transversal error after 1 s (mm) | max rotation error after 1 s (deg) "
+          "| max extra output error after 1 s (rad) | median time per control step (us) | steps with a joint beyond "
+          "its range (%) | stopped |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in args.path or ["Linear", "Random_smooth"]:
+        pts, rots = peer_path(name)
+        fp, fr = flange_poses(pts, rots)
+        path = Path.from_poses(fp, Rotation.from_matrix(fr).as_quat())
+        q0 = start_configuration(robot, fp[0], fr[0], (0.8, 0.6, 0.0, 2.4, 0.0, 1.8, -0.8))
+        runs = [("peer", PEER_DT, run_peer(checkout, args.peer_python, pts, rots, q0, args.duration))]
+        runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration)) for dt in (0.005, 0.001)]
+        for who, dt, out in runs:
+            s = summary(*out)
+            print(f"| {name} | {who} | {1e3 * dt:g} | {1e3 * s['xi']:.3g} | {s['rot']:.3g} | {s['extra']:.3g} | "
+                  f"{s['step_us']:.3g} | {s['beyond']:.3g} | {s['stopped']} |")
+        print(f"start q (deg): {np.round(np.degrees(q0), 1).tolist()}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
