@@ -43,30 +43,6 @@ def _sources_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def built_robot(name, tmp_path_factory):
-    """A bundled 7-joint arm's generated library, generated and built at most once per source
-    state (a generator for a module fixture: yields its ArmRobot, PFCGEN_GENERATED set meanwhile)."""
-    from pfcgen.codegen.generate import generate
-    from pfcgen.runtime.engine.build import build
-    from pfcgen.runtime.robot import ArmRobot
-
-    out = (REPO / "generated" / ".redundant" / _sources_hash()) if in_checkout() else tmp_path_factory.mktemp("gen")
-    out.mkdir(parents=True, exist_ok=True)
-    mp = pytest.MonkeyPatch()
-    mp.setenv("PFCGEN_GENERATED", str(out))
-    with open(out / ".lock", "w") as lock:  # pytest-xdist workers: one builds, the others wait
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (out / name / ".built").exists():
-            for old in (out.parent.iterdir() if in_checkout() else ()):  # builds of earlier sources
-                if old != out and old.is_dir():
-                    shutil.rmtree(old, ignore_errors=True)
-            generate(out, get_robot(name), verbose=False)
-            build(name, verbose=False)
-            (out / name / ".built").touch()
-    yield ArmRobot(name)
-    mp.undo()
-
-
 @pytest.fixture(scope="module")
 def redundant_dir(tmp_path_factory):
     """The folder of this module's builds, PFCGEN_GENERATED while the module runs."""

@@ -165,10 +165,14 @@ def main(argv=None) -> None:
     for name in args.path or ["Linear", "Random_smooth"]:
         pts, rots = peer_path(name)
         fp, fr = flange_poses(pts, rots)
-        path = Path.from_poses(fp, Rotation.from_matrix(fr).as_quat())
         q0 = start_configuration(robot, fp[0], fr[0], (0.8, 0.6, 0.0, 2.4, 0.0, 1.8, -0.8))
         runs = [("peer", PEER_DT, run_peer(checkout, args.peer_python, pts, rots, q0, args.duration))]
-        runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration)) for dt in (0.005, 0.001)]
+        try:  # the flange's path: the wrist centre's moved along the turning tool axis
+            path = Path.from_poses(fp, Rotation.from_matrix(fr).as_quat())
+        except PfcgenError as exc:
+            print(f"| {name} | pfcgen | - | - | - | - | - | - | the flange's path refused: {exc} |")
+            path = None
+        runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration)) for dt in (0.005, 0.001) if path]
         for who, dt, out in runs:
             s = summary(*out)
             print(f"| {name} | {who} | {1e3 * dt:g} | {1e3 * s['xi']:.3g} | {s['rot']:.3g} | {s['extra']:.3g} | "
