@@ -190,6 +190,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "reference": Key(_number, "rad", "its value at the robot's nominal configuration",
                          "constant reference of y_n, within the joint's limits (joint:NAME)"),
     }),
+    "guards": ("The step's warnings (status bits that are not faults: the law's output is sent).", {
+        "joint_limit_margin": Key(_nonneg, "rad (m)", "0.0873 (5 degrees)",
+                                  "JOINT_LIMIT while a joint is within this of a limit of its URDF (arms)"),
+    }),
     "robot": ("The real robot's interface the step is written for (arms); the simulation's plant adds what "
               "that robot adds.", {
         "torque_interface": Key(_torque_interface, "-", '"full"', 'what the robot adds to the commanded torque: '
@@ -202,8 +206,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
                           "inertias) times 1 + mass_error, > -1"),
         "stiction": Key(_bool, "-", "false", "Stribeck friction with static friction in the drives (DELTA)"),
         "engine": Key(_engine, "-", '"generated"', "the generated plant_step, or MuJoCo (arms, free space only)"),
-        "d_visc": Key(_num_or_vec, "N m s/rad", "0.5 per joint", "viscous joint friction of an arm's plant"),
-        "f_coulomb": Key(_num_or_vec, "N m", "0.2 per joint", "Coulomb joint friction of an arm's plant"),
+        "d_visc": Key(_num_or_vec, "N m s/rad", "0.5 per joint (iiwa14: its identified values)",
+                      "viscous joint friction of an arm's plant"),
+        "f_coulomb": Key(_num_or_vec, "N m", "0.2 per joint (iiwa14: its identified values)",
+                         "Coulomb joint friction of an arm's plant"),
         "integrator": Key(_integrator, "-", '"rk4"', "plant_step (RK4, 10 sub-steps) or plant_step_fast "
                           "(DELTA: 2 sub-steps, 8 where stiff)"),
     }),
