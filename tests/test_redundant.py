@@ -450,3 +450,15 @@ def test_arm_angle_needs_an_srs_arm_and_a_reference_vector(tmp_path):
         get_robot(_panda_urdf(), tool="panda_hand_tcp", redundancy="arm-angle")
     with pytest.raises(RobotError, match=r"the reference vector must be three finite numbers X,Y,Z, not all zero$"):
         get_robot(_srs_urdf(tmp_path), tool="flange", redundancy="arm-angle:0,0")
+
+
+def test_a_seven_joint_arms_fmu_variables_are_unique(panda):
+    """The Panda's controller FMU: its constant reference (p_ctrl redundancy_ref) and the reference
+    the step used (diag redundancy_ref) are two variables, the parameter as control.redundancy_ref."""
+    from pfcgen.runtime.tools import fmu
+
+    for fmi in (2, 3):
+        names = [v.name for v in fmu.variables("controller", fmi, fmu.export_inputs(robot="panda"))]
+        assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+        assert {"redundancy_ref", "control.redundancy_ref"} <= set(names) or fmi == 2 and \
+            {"redundancy_ref", "control.redundancy_ref"} <= {n.split("[")[0] for n in names}
