@@ -170,7 +170,7 @@ def test_closed_loop_soak_short(robot):
     assert r["returncode"] == 0 and r["first_fault"] == -1, r
     # an arm saturates in its pull-in only; its tool's turn per lap winds the last joint, which reaches
     # its URDF limit (JOINT_LIMIT, a warning) after about one lap: past these 4 s
-    assert r["status_after_settle"] & ~(1 << 12) == 0, r
+    assert int(r["status_after_settle"]) & ~(1 << 12) == 0, r
     assert r["robot"] == robot.name and r["steps"] == 4000
     # measured over these 4000 steps (README's `make soak` numbers are of 1e7 steps: frame error
     # 5.6e-16 at most, eta1 drift 7.1e-10 m, max |xi| after 1 s 1.1e-5 m): the frame orthonormal to
