@@ -543,15 +543,21 @@ def test_a_write_cut_by_a_kill_and_a_compaction_cut_in_half_leave_every_run_once
     dead.wait()  # a pid that no longer runs
     torn = runs / f".part-3-{dead.pid}.parquet.{dead.pid}.tmp"
     torn.write_bytes(b"PAR1\x00half a parquet file")
+    # and the table that client was writing when it was killed
+    torn_table = [tmp_path / "out" / f".results.{ext}.{dead.pid}.tmp" for ext in ("parquet", "csv")]
+    for t in torn_table:
+        t.write_bytes(b"half a table")
     table = sweep.Table(tmp_path / "out", study)
-    assert not torn.exists()
+    assert not torn.exists() and not any(t.exists() for t in torn_table)
     df = table.frame()
     assert len(df) == len(study.runs) == 4 and df["hash"].is_unique
     assert list(df["max_abs_xi_after_settle"]) == [0.0, 1.0, 2.0, 3.0]
     live = runs / f".part-4-1.parquet.{os.getpid()}.tmp"  # a write in progress of a live process: kept
+    live_table = tmp_path / "out" / f".results.parquet.{os.getpid()}.tmp"
     live.write_bytes(b"")
+    live_table.write_bytes(b"")
     sweep.Table(tmp_path / "out", study)
-    assert live.exists()
+    assert live.exists() and live_table.exists()
 
 
 def _limit_file_size(limit: int):

@@ -501,7 +501,8 @@ class Table:
             self.parts.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise SweepError(f"cannot create the sweep's folder {self.parts}: {exc.strerror or exc}") from None
-        for tmp in self.parts.glob(".part-*.tmp"):  # a write a killed client left: never renamed, never read
+        # a write a killed client left (a journal part, or the table it was writing): never renamed, never read
+        for tmp in [*self.parts.glob(".part-*.tmp"), *self.out.glob(f".{TABLE}.*.tmp")]:
             if not _alive(tmp.suffixes[-2].lstrip(".")):
                 try:
                     tmp.unlink()
