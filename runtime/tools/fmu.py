@@ -23,7 +23,6 @@ A different path, gains or experiment is a new export (seconds), never a regener
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
