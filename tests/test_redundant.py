@@ -240,26 +240,96 @@ def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
     print(f"{panda.name} mode {mode:g}: worst |y_hat-ddot - v| / max(1, |v|) = {worst:.2g} over 8 states")
 
 
-def test_free_space_run_settles_all_seven_outputs(arm7):
-    """1 s of the free-space experiment on the generated plant, started 20 mm, 10 degrees and
-    0.3 rad of the extra output off."""
-    from pfcgen.runtime.sim.simulation import Simulation
+def near(value, measured, factor=2.0):
+    """value within a factor of `factor` of the measurement, both ways (same sign)."""
+    return measured / factor <= value <= measured * factor
 
+
+# the README's and docs/robots.md's numbers (`pfcgen simulate free-space|compliance --robot NAME
+# --json`): after 0.5 s max|xi1|, max|xi3| (m), rotation error (deg), extra output error (rad); on
+# the plate the final force (N) and the face's final misalignment (deg)
+FREE_SPACE = {"panda": (3.1e-7, 7.7e-7, 1.1e-3, 6.9e-7), "iiwa14": (4.7e-7, 4.1e-7, 7.1e-4, 4.9e-7)}
+PLATE = {"panda": (3.32, 0.294), "iiwa14": (3.32, 0.294)}
+
+
+@pytest.fixture(scope="module")
+def free_space_runs():
+    return {}
+
+
+def free_space_run(robot, runs, cfg=None):
+    """The whole free-space experiment (5.5 s) of a 7-joint arm, once per module and plant."""
+    from pfcgen.runtime.sim.simulation import Simulation
+    from pfcgen.runtime.sim.summary import summary
+
+    key = (robot.name, repr(cfg))
+    if key not in runs:
+        log = Simulation(cfg or {}, "free-space", progress=False, robot=robot.name).run()
+        runs[key] = log, summary(log)
+    return runs[key]
+
+
+def test_free_space_experiment_settles_all_seven_outputs(arm7, free_space_runs):
+    """The free-space experiment on the generated plant, started 20 mm, 10 degrees and 0.3 rad of
+    the extra output off: after 0.5 s max|xi| <= 1 um, rotation error <= 0.01 deg, extra output
+    <= 1e-4 rad from its reference (each within a factor 2 of the docs' numbers); no joint comes
+    within 5 degrees of a limit."""
     panda = arm7
-    log = Simulation({"simulation": {"duration": 1.0}}, "free-space", progress=False, robot=panda.name).run()
-    assert not log["stopped"] and len(log["t"]) == 1000
-    late = log["t"] >= 0.5
+    log, s = free_space_run(panda, free_space_runs)
+    assert not log["stopped"] and len(log["t"]) == 5500
     e_n = log["redundancy"] - log["redundancy_ref"]
     assert abs(abs(e_n[0]) - 0.3) < 1e-6 and abs(np.degrees(log["rot_error"][0]) - 10.0) < 0.5
     assert abs(np.hypot(log["xi1"][0], log["xi3"][0]) - 0.02) < 2e-3
-    xi, rot, red = (np.max(np.abs(log["xi1"][late])), np.max(np.abs(log["xi3"][late]))), \
-        np.degrees(np.max(log["rot_error"][late])), np.max(np.abs(e_n[late]))
+    assert abs(s["initial_redundancy_error"] - e_n[0]) == 0.0
+    xi, rot, red = (s["max_abs_xi1_after_settle"], s["max_abs_xi3_after_settle"]), \
+        s["max_rot_error_after_settle_deg"], s["max_redundancy_error_after_settle"]
     print(f"{panda.name} free space after 0.5 s: max|xi1|, max|xi3| = {xi[0]:.3g}, {xi[1]:.3g} m, rotation error "
-          f"{rot:.3g} deg, extra output {red:.3g} rad")
+          f"{rot:.3g} deg, extra output {red:.3g} rad, closest joint to a limit {s['min_joint_limit_distance_deg']:.3g} deg")
     assert max(xi) <= 1e-6 and rot <= 0.01 and red <= 1e-4
+    assert all(near(v, m) for v, m in zip((*xi, rot, red), FREE_SPACE[panda.name])), (xi, rot, red)
+    assert abs(s["eta1_final"] - 0.40) < 1e-13, s["eta1_final"]
     assert np.all(log["redundancy_ref"] == panda.nominal_q[redundancy_index(panda)])
     bit = 1 << panda.lib.meta["status_bits"]["JOINT_LIMIT"]["bit"]
     assert not np.any(log["status"].astype(np.int64) & bit)  # the run keeps 5 degrees from every limit
+    distance = np.minimum(log["q"] - panda.lower, panda.upper - log["q"])
+    assert abs(s["min_joint_limit_distance_deg"] - np.degrees(distance.min())) < 1e-12
+    assert s["min_joint_limit_distance_deg"] > 5.0
+
+
+def test_compliance_on_the_plate_aligns_the_face(arm7):
+    """The compliance experiment (the plate 5 mm off and tilted 5 degrees): the face aligns with
+    the plate and the contact force settles, as on the UR5 (3.32 N, 0.29 degrees); the extra output
+    keeps its stiff position control (within 1e-5 rad of its reference while the tool presses)."""
+    from pfcgen.runtime.sim.simulation import Simulation
+    from pfcgen.runtime.sim.summary import summary
+
+    log = Simulation({}, "compliance", progress=False, robot=arm7.name).run()
+    s = summary(log)
+    assert not log["stopped"]
+    f = np.linalg.norm(log["f_contact"][:, :3], axis=1)
+    settled = log["t"] >= log["t"][-1] - 0.2
+    print(f"{arm7.name} on the plate: peak {s['peak_contact_force']:.3g} N, final {s['final_contact_force']:.3g} N, "
+          f"face {s['final_face_misalignment_deg']:.3g} deg, extra output {s['max_redundancy_error_after_settle']:.2g} rad")
+    force, face = PLATE[arm7.name]
+    assert near(s["final_contact_force"], force, 1.2) and near(s["final_face_misalignment_deg"], face, 1.5)
+    assert np.ptp(f[settled]) < 0.05 * force  # settled: within 5 % over the last 0.2 s
+    assert s["max_redundancy_error_after_settle"] < 1e-5
+    assert abs(s["eta1_final"] - 0.28) < 1e-3
+
+
+def test_mujoco_plant_agrees_with_the_generated_plant(panda, free_space_runs):
+    """The Panda's free-space run against MuJoCo (as the UR5's: the joint friction and the payload
+    held over MuJoCo's sub-steps, a difference by construction): both follow the path and the
+    extra output as well, and the tool's positions agree to a few um."""
+    gen, _ = free_space_run(panda, free_space_runs)
+    mj, s = free_space_run(panda, free_space_runs, {"plant": {"engine": "mujoco"}})
+    late = gen["t"] > 0.5
+    dy, dy_late = np.max(np.abs(gen["y"] - mj["y"])), np.max(np.abs(gen["y"][late] - mj["y"][late]))
+    print(f"panda, MuJoCo vs generated plant: max |q| difference {np.max(np.abs(gen['q'] - mj['q'])):.2g} rad, "
+          f"tool position {dy:.2g} m, after 0.5 s {dy_late:.2g} m")
+    assert not mj["stopped"] and dy < 1e-5 and dy_late < 1e-6
+    assert s["max_rot_error_after_settle_deg"] < 0.01 and s["max_redundancy_error_after_settle"] < 1e-4
+    assert max(s["max_abs_xi1_after_settle"], s["max_abs_xi3_after_settle"]) < 1e-6
 
 
 @pytest.mark.parametrize("kind", ["without_gravity", "without_gravity_friction"])

@@ -268,11 +268,13 @@ def mujoco_plant(sim, q0, dq0) -> MujocoPeriod:
 
 
 def add_to_log(sim, log: dict) -> None:
-    """The taught poses' samples, the plate, the robot's name and the tool's rotation every 1/40 of the run."""
+    """The taught poses' samples, the plate, the robot's name, its joint limits and the tool's rotation
+    every 1/40 of the run."""
     _, pts, Rs = sim.path.sample_poses(400)
     log["path_samples"], log["path_rotations"] = pts, Rs
     log["path_points"] = sim.path.points
     lay = Layout("p_contact", sim.robot.lib)
     log["plate_point"], log["plate_normal"] = sim.p_contact[lay.slice("plate_point")], sim.p_contact[lay.slice("plate_normal")]
     log["robot"] = np.array(sim.robot.name)
+    log["q_lower"], log["q_upper"] = sim.robot.lower, sim.robot.upper  # the URDF's joint limits
     log["tool_R"] = np.array([sim.robot.pose(qk)[1] for qk in log["q"][:: max(1, len(log["q"]) // 40)]])

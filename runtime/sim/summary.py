@@ -1,5 +1,6 @@
 """The numbers of a run's log (the README's results): tracking after settling, contact forces,
-and for a robot with orientation output the rotation error and the contact torque."""
+and for a robot with orientation output the rotation error and the contact torque (a 7-joint
+arm: the extra output's error; an arm: the joints' distance to their limits)."""
 from __future__ import annotations
 
 import numpy as np
@@ -50,6 +51,11 @@ def translational_summary(log: dict, t_settle: float = 0.5) -> dict:
     return out
 
 
+def joint_limit_distance(log: dict) -> np.ndarray:
+    """Each joint's distance to its nearer URDF limit, per period (rad; negative: beyond it)."""
+    return np.minimum(log["q"] - log["q_lower"], log["q_upper"] - log["q"])
+
+
 def rotational_summary(log: dict, t_settle: float = 0.5) -> dict:
     """The translational numbers (on the wrench's force part) and the rotation error, the contact
     torque and the face's final misalignment with the plate."""
@@ -57,6 +63,12 @@ def rotational_summary(log: dict, t_settle: float = 0.5) -> dict:
     late = log["t"] >= min(t_settle, log["t"][-1] / 2)
     out["max_rot_error_after_settle_deg"] = float(np.degrees(np.max(log["rot_error"][late])))
     out["initial_rot_error_deg"] = float(np.degrees(log["rot_error"][0]))
+    if "redundancy" in log:  # a 7-joint arm's extra output y_n against its reference
+        e_n = log["redundancy"] - log["redundancy_ref"]
+        out["max_redundancy_error_after_settle"] = float(np.max(np.abs(e_n[late])))
+        out["initial_redundancy_error"] = float(e_n[0])
+    if "q_lower" in log:  # the closest any joint came to its URDF limit
+        out["min_joint_limit_distance_deg"] = float(np.degrees(np.min(joint_limit_distance(log))))
     if float(log.get("contact_enabled", 0.0)) > 0.5:
         out["peak_contact_torque"] = float(np.max(np.linalg.norm(log["f_contact"][:, 3:], axis=1)))
         out["final_contact_torque"] = float(np.linalg.norm(log["f_contact"][-1, 3:]))

@@ -9,6 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..sim.summary import joint_limit_distance  # noqa: E402
+
 
 def _path3d(log, title, ax=None, extra=None):
     fig = None
@@ -184,6 +186,24 @@ def _rotational_panels(ax_err, ax_zeta, t, log):
     ax_zeta.set_ylabel(r"$\zeta_1$ / deg")
 
 
+def joint_figure(log: dict, path, title: str) -> FsPath:
+    """Each joint's distance to its nearer URDF limit and, for a 7-joint arm, the extra output y_n
+    against its reference."""
+    t = log["t"]
+    rows = 2 if "redundancy" in log else 1
+    fig, ax = plt.subplots(rows, 1, figsize=(8, 3.2 * rows), sharex=True, squeeze=False)
+    d = np.degrees(joint_limit_distance(log))
+    for i in range(d.shape[1]):
+        ax[0, 0].plot(t, d[:, i], label=f"joint {i + 1}")
+    ax[0, 0].set_ylabel("distance to limit / deg")
+    ax[0, 0].set_ylim(bottom=0.0)
+    if rows == 2:
+        ax[1, 0].plot(t, log["redundancy_ref"], "--", label=r"$y_n^{ref}$")
+        ax[1, 0].plot(t, log["redundancy"], label=r"$y_n$")
+        ax[1, 0].set_ylabel("extra output / rad")
+    return _save_signals(fig, ax, title, path)
+
+
 def arm_free_space_figures(log: dict, outdir) -> list[FsPath]:
     out = FsPath(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -199,6 +219,8 @@ def arm_free_space_figures(log: dict, outdir) -> list[FsPath]:
     ax[3, 1].set_ylabel(r"rad/s$^2$")
     files.append(_save_signals(fig, ax, f"Pose path following in free space, {log['robot']} (cf. Fig. 5)",
                                out / "fig5_signals.png"))
+    if "q_lower" in log:
+        files.append(joint_figure(log, out / "joints.png", f"Joints in free space, {log['robot']}"))
     return files
 
 
@@ -242,6 +264,8 @@ def arm_compliance_figures(log: dict, outdir) -> list[FsPath]:
     ax[3, 1].set_ylabel("projected torque / N m")
     files.append(_save_signals(fig, ax, f"Compliant pose path following, {log['robot']} (cf. Fig. 7)",
                                out / "fig7_signals.png"))
+    if "q_lower" in log:
+        files.append(joint_figure(log, out / "joints.png", f"Joints on the plate, {log['robot']}"))
     return files
 
 
