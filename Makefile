@@ -73,6 +73,15 @@ figures: build
 	  $(PFCGEN) simulate free-space --robot $$r --config runtime/configs/$${r}_path_$$k.toml --quiet \
 	    --plot $(FIGURES)/path_changes/$${r}_$$k || exit 1; done; done
 
+# the 7-joint arms' figures in docs/robots.md (generates and builds panda and iiwa14 first)
+ROBOTS_7DOF := panda iiwa14
+.PHONY: figures-7dof
+figures-7dof: $(VENV)/.installed
+	for r in $(ROBOTS_7DOF); do \
+	  $(PFCGEN) generate --robot $$r && $(PFCGEN) build --robot $$r && \
+	  $(PFCGEN) simulate free-space --robot $$r --quiet --plot $(FIGURES)/$${r}_free_space && \
+	  $(PFCGEN) simulate compliance --robot $$r --quiet --plot $(FIGURES)/$${r}_compliance || exit 1; done
+
 clean:
 	find generated -mindepth 1 ! -name README.md -delete
 	rm -rf $(OUT) $(EMBED) .pytest_cache
