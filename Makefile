@@ -35,16 +35,21 @@ generated/%/.built: $(VENV)/.installed $(wildcard codegen/*.py codegen/robots/*.
 build: $(foreach r,$(ROBOTS),generated/$(r)/.built)
 
 # `make test`: the whole suite, slow tests included, on every core (pytest-xdist, TEST_WORKERS=1 for
-# one process); a module's tests stay on one worker (--dist loadfile), so its fixtures run once
+# one process); a module's tests stay on one worker (--dist loadfile), so its fixtures run once; the
+# 25 slowest tests are listed at the end. The long series (marker `long`) are `make test-long`'s.
 TEST_WORKERS ?= auto
 test: build
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not long" --durations=25
+
+.PHONY: test-long
+test-long: build
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m long
 
 # `make check`: the edit-test loop, the suite without the tests marked slow (pyproject.toml's
 # markers), on every core with pytest-xdist (CHECK_ARGS="tests/test_path.py" for one module)
 CHECK_ARGS ?=
 check: build
-	$(PY) -m pytest -q -m "not slow" -n auto $(CHECK_ARGS)
+	$(PY) -m pytest -q -m "not slow and not long" -n auto $(CHECK_ARGS)
 
 # `make docs`: the documentation site (mkdocs.yml, docs/) into $(OUT)/site, --strict: a warning fails
 # (docs/configuration.md is generated: python -m pfcgen.runtime.tools.docs_config --write docs/configuration.md)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import os
 import shutil
 import subprocess
 import sys
@@ -29,6 +30,7 @@ from pfcgen.codegen.robots.urdf_arm import arm_model, bundled_urdf
 from pfcgen.runtime.errors import ControllerError
 from pfcgen.runtime.library import REPO, CFunction, Layout, in_checkout
 
+GENERATED = os.environ.get("PFCGEN_GENERATED")  # the suite's folder of generated robots, before this module's
 TOL = 1e-10  # as the UR5 against Pinocchio (tests/test_arm_dynamics.py)
 LIN_TOL = 1e-6  # as tests/test_linearisation.py
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -532,3 +534,86 @@ def test_a_seven_joint_arms_fmu_variables_are_unique(panda):
         assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
         assert {"redundancy_ref", "control.redundancy_ref"} <= set(names) or fmi == 2 and \
             {"redundancy_ref", "control.redundancy_ref"} <= {n.split("[")[0] for n in names}
+
+
+# -- the 7-joint step in the other targets: an embedded folder, the FMUs -----------------------------
+
+@pytest.fixture(scope="module")
+def panda_folder(panda, tmp_path_factory):
+    """`pfcgen embed --robot panda` built for the host (gcc -O2 -Werror -pedantic), and its log of
+    the free-space experiment (`pfc_loop --fast`)."""
+    from test_embed import make, need
+
+    from pfcgen.runtime.tools import embed
+
+    need("gcc", "make")
+    folder = tmp_path_factory.mktemp("embed_panda")
+    embed.embed(folder, "free-space", verbose=False, robot="panda")
+    make(folder, "pfc_loop", CC="gcc")
+    r = subprocess.run([str(folder / "pfc_loop"), "--fast", "-o", "log.csv"], cwd=folder, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return folder, embed.read_log(folder / "log.csv")
+
+
+def test_embedded_folder_runs_the_free_space_experiment_as_simulate(panda, panda_folder, free_space_runs):
+    """The Panda's embedded folder (no malloc, the run's data as literals) runs the free-space
+    experiment as `pfcgen simulate` does, every log column to 1e-12 (as the DELTA's and the UR5's)."""
+    from test_embed import close
+
+    from pfcgen.runtime.tools import embed
+
+    _, host = panda_folder
+    log, _ = free_space_run(panda, free_space_runs)
+    assert len(host["t"]) == len(log["t"]) == 5500 and "q6" in host and "q7" not in host
+    assert close(host, embed.python_log_columns(log), 1e-12)
+
+
+@pytest.mark.long
+def test_embedded_folder_on_aarch64_and_the_cortex_m7(panda, panda_folder):
+    """The same folder cross-built: aarch64 under qemu equals x86-64 (1e-12 over the run), the
+    Cortex-M7 build has no warning, its first 100 steps under QEMU equal the host's, and
+    `make count-m7` counts one 7-joint step (more instructions than its SX operations, status 0)."""
+    from test_embed import close, make, need
+
+    from pfcgen.runtime.tools import embed
+
+    folder, host = panda_folder
+    need("aarch64-linux-gnu-gcc", "qemu-aarch64-static", "arm-none-eabi-gcc", "qemu-system-arm")
+    make(folder, "run-aarch64", timeout=900)
+    assert close(embed.read_log(folder / "log_aarch64.csv"), host, 1e-12)
+    r = make(folder, "m7", timeout=900)
+    assert "warning" not in (r.stdout + r.stderr).lower(), r.stderr
+    make(folder, "run-m7", timeout=600)
+    m7 = embed.read_log(folder / "log_m7.txt")
+    assert len(m7["t"]) == 100 and close(m7, host, 1e-12)
+    make(folder, "count-m7", timeout=900)
+    counts = embed.m7_instructions(folder)
+    print(f"panda on the Cortex-M7: {counts['pfc_step_instructions']} instructions per pfc_step")
+    assert counts["pfc_step_instructions"] > panda.lib.meta["functions"]["pfc_step"]["sx_ops"], counts
+    assert "status 0" in (folder / "count_m7.txt").read_text()
+
+
+def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path, monkeypatch):
+    """`pfcgen fmu --robot panda` (FMI 2.0, controller and plant) stepped by FMPy in closed loop:
+    q, tau and eta1 of the free-space experiment as `pfcgen simulate` (to 1e-9, as the UR5's)."""
+    with monkeypatch.context() as m:  # tests/test_fmu.py reads the default robot's sizes on import
+        if GENERATED is None:
+            m.delenv("PFCGEN_GENERATED", raising=False)
+        else:
+            m.setenv("PFCGEN_GENERATED", GENERATED)
+        test_fmu = pytest.importorskip("test_fmu")
+    TOL, Instance, agreement, closed_loop = test_fmu.TOL, test_fmu.Instance, test_fmu.agreement, test_fmu.closed_loop
+
+    from pfcgen.runtime.tools import fmu
+
+    paths = {kind: tmp_path / f"{kind}.fmu" for kind in ("controller", "plant")}
+    for kind, path in paths.items():
+        fmu.export_fmu(path, 2, kind == "plant", "free-space", robot="panda")
+    log, _ = free_space_run(panda, free_space_runs)
+    ctrl, plant = Instance(paths["controller"], name="ctrl"), Instance(paths["plant"], name="plant")
+    Q, T, E = closed_loop(ctrl, plant, len(log["t"]))
+    assert ctrl.get_int("status") & panda.lib.meta["fault_mask"] == 0
+    ctrl.close()
+    plant.close()
+    assert Q.shape == (5500, 7) and agreement(log, Q, T, E) <= TOL

@@ -53,10 +53,13 @@ class NumpyArm:
         self.pin = pin
         info = meta(robot)
         self.model = pin.buildModelFromUrdf(info["urdf"])
+        chain = [j["name"] for j in info["joints"]]
+        locked = [i for i in range(1, self.model.njoints) if self.model.names[i] not in chain]
+        if locked:  # joints off the generated chain (the Panda's fingers): locked at their neutral value
+            self.model = pin.buildReducedModel(self.model, locked, pin.neutral(self.model))
         names = [self.model.names[i] for i in range(1, self.model.njoints)]
-        if names != [j["name"] for j in info["joints"]]:
-            raise ValueError(f"{robot}: the URDF's joints {names} are not the generated chain's; "
-                             "a reduced model is not supported here")
+        if names != chain:
+            raise ValueError(f"{robot}: the URDF's joints {names} are not the generated chain's {chain}")
         lay = Layout("p_robot", robot)
         self.p = {n: p_robot[lay.slice(n)] if lay.entries[n]["size"] > 1 else float(p_robot[lay.index(n)])
                   for n in lay.names()}
