@@ -191,6 +191,21 @@ def test_bench_arm_targets_are_issue_8s(ur5):
     assert all(x["at_most"] and x["met"] == (x["value"] <= x["target"]) for x in t.values())
 
 
+def test_a_seven_joint_arm_is_held_to_its_own_targets():
+    """A 7-joint arm's result (pfcgen bench --robot panda): native <= 3 us, <= 20,000 instructions,
+    Controller.step <= 6 us, clean generate + build <= 90 s; a 6-joint arm's stay issue 8's."""
+    mode = {"native_us": {"median": 2.5}, "runtime_us": {"median": 6.5}, "runtime_packed_us": {"median": 3.5},
+            "callgrind_instructions": 19000.0, "vm_us": {"median": 1000.0}, "sim_realtime_factor": 7.0}
+    result = {"family": "urdf_arm", "m": 7, "build_s": 80.0, "free_space": mode, "compliance": mode}
+    t = {x["name"]: x for x in benchmod.targets(result)}
+    assert (t["free_space.native_median_us"]["target"], t["compliance.callgrind_instructions"]["target"],
+            t["free_space.runtime_median_us"]["target"], t["build_s"]["target"]) == (3.0, 20000, 6.0, 90.0)
+    assert t["build_s"]["met"] and t["free_space.callgrind_instructions"]["met"]
+    assert not t["free_space.runtime_median_us"]["met"] and t["free_space.runtime_median_us"]["missed_by"]
+    six = {x["name"] for x in benchmod.targets({**result, "m": 6})}
+    assert "free_space.callgrind_instructions" not in six and {"build_s", "free_space.native_median_us"} <= six
+
+
 def test_bench_table_reports_both_robots(bench):
     text = benchmod.table(bench)
     assert "== delta: delta, m = 3" in text and "== ur5: urdf_arm, m = 6, m_r = 3, C symbol ur5_pfc_step ==" in text

@@ -617,3 +617,12 @@ def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path
     ctrl.close()
     plant.close()
     assert Q.shape == (5500, 7) and agreement(log, Q, T, E) <= TOL
+
+
+# docs/benchmarks.md's and the README's SX operation counts of the step (free space, compliance)
+SX_OPS = {"panda": (8218, 8334), "iiwa14": (7971, 8087)}
+
+
+def test_the_steps_sx_operation_counts_are_the_docs(arm7):
+    info = arm7.lib.meta["functions"]["pfc_step"]
+    assert (info["sx_ops"], info["sx_ops_compliance"]) == SX_OPS[arm7.name]

@@ -71,8 +71,18 @@ TARGETS = {
         ("native_median_us", "native step median", "us", 3.0, True),
         ("runtime_median_us", "Python runtime step median", "us", 6.0, True),
     ),
+    "urdf_arm_7": (  # a 7-joint arm (issues 18, 20)
+        ("native_median_us", "native step median", "us", 3.0, True),
+        ("callgrind_instructions", "callgrind instructions per step", "", 20000, True),
+        ("runtime_median_us", "Python runtime step median", "us", 6.0, True),
+    ),
 }
-BUILD_TARGET_S = {"delta": 30.0, "urdf_arm": 60.0}
+BUILD_TARGET_S = {"delta": 30.0, "urdf_arm": 60.0, "urdf_arm_7": 90.0}
+
+
+def target_family(result: dict) -> str:
+    """The targets a robot's result is held to: its family's, a 7-joint arm's its own."""
+    return "urdf_arm_7" if result["family"] == "urdf_arm" and result["m"] == 7 else result["family"]
 
 # call counts (full, quick)
 REPEATS = 3  # timings on a shared machine: best of REPEATS runs, by median
@@ -794,7 +804,7 @@ def _cse_on_off(robot, result, captured, compile_s, native_outputs, count, work,
 
 def targets(result: dict) -> list[dict]:
     """One robot's targets (its family's), met or missed."""
-    family = result["family"]
+    family = target_family(result)
     out = []
     for key in MODES:
         r = result[key]
@@ -857,7 +867,7 @@ def table(result: dict) -> str:
 
 
 def robot_table(result: dict) -> list[str]:
-    fam = result["family"]
+    fam = target_family(result)
     fs, cp = result["free_space"], result["compliance"]
     lines = ["", f"{'pfc_step':34s} {'free_space':>24s} {'compliance':>24s}   target",
              f"{'  (min / median / p99, us)':34s}"]
