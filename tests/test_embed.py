@@ -16,6 +16,7 @@ from pfcgen.runtime.engine import C_DIR
 from pfcgen.runtime.tools import embed
 from pfcgen.runtime.library import generated_robots, meta
 from pfcgen.runtime.sim.simulation import Simulation
+from pfcgen.runtime.tools.cli import main as cli_main
 
 # slow: each robot's folder is embedded and built with make, its whole run on the host, under
 # qemu (aarch64, Cortex-M7) and memcheck
@@ -251,6 +252,23 @@ def test_encoders_drives_and_delay_compensation_run_as_in_simulate(tmp_path, dc)
     assert close(log, py, 1e-9), embed.max_errors(log, py, columns=embed.robot_log_columns("delta"))
     exact = embed.python_log_columns(Simulation({}, EXPERIMENT, progress=False, robot="delta").run())
     assert np.max(np.abs(log["tau0"] - exact["tau0"])) > 1e-3  # the drive is in the loop
+
+
+def test_force_mode_runs_as_in_simulate(tmp_path):
+    """`pfcgen embed --experiment polishing`: the DELTA pressing 5 N on its displaced, tilted plane
+    (force mode in the generated step, the plane in the generated plant): the same log as
+    `pfcgen simulate polishing` to 1e-9, the force reached."""
+    need("gcc", "make")
+    assert cli_main(["embed", str(tmp_path / "e"), "--experiment", "polishing"]) == 0
+    out = tmp_path / "e"
+    make(out, "pfc_loop", CC="gcc")
+    subprocess.run([str(out / "pfc_loop"), "--fast", "-q", "-o", "log.csv"], cwd=out, check=True, timeout=300)
+    log = embed.read_log(out / "log.csv")
+    sim = Simulation({}, "polishing", progress=False, robot="delta").run()
+    py = embed.python_log_columns(sim)
+    assert len(log["t"]) == len(py["t"]) == 3900 and np.all(log["status"] == py["status"])
+    assert close(log, py, 1e-9), embed.max_errors(log, py, columns=embed.robot_log_columns("delta"))
+    assert abs(sim["f_n"][-1] - 5.0) < 0.05 and np.all(sim["f_n_ref"][-100:] == 5.0)
 
 
 @pytest.mark.parametrize("robot_, cfg, named", [

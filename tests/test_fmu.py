@@ -666,6 +666,48 @@ def test_delay_compensation_in_the_controller_fmu_behind_a_delaying_master(tmp_p
         assert agreement(log, Q, T, E) <= TOL, loop.__name__
 
 
+@pytest.mark.parametrize("robot, fmi", [("delta", 2), ("delta", 3), (ARM, 2)])
+def test_force_mode_in_closed_loop_reproduces_simulate(tmp_path, robot, fmi):
+    """`pfcgen fmu --experiment polishing` (force mode in the controller; the plant with the run's
+    workpiece, the UR5's pipe): the pair in FMPy presses as `pfcgen simulate polishing` does, q,
+    tau and eta1 to 1e-9 over the whole run."""
+    if robot not in generated_robots():
+        pytest.skip(f"{robot} not generated (`make build`)")
+    paths = {kind: tmp_path / f"{kind}.fmu" for kind in ("controller", "plant")}
+    for kind, path in paths.items():
+        fmumod.export_fmu(path, fmi, kind == "plant", "polishing", robot=robot)
+    log = Simulation({}, "polishing", progress=False, robot=robot).run()
+    assert not log["stopped"]
+    ctrl, plant = Instance(paths["controller"], name="ctrl"), Instance(paths["plant"], name="plant")
+    assert ctrl.get_int("mode") == 2
+    Q, T, E = closed_loop(ctrl, plant, len(log["t"]))
+    f_n, status = ctrl.get("f_n")[0], ctrl.get_int("status")
+    ctrl.close()
+    plant.close()
+    assert agreement(log, Q, T, E) <= TOL and status & meta(robot)["fault_mask"] == 0
+    assert abs(f_n - log["f_n"][-1]) <= 1e-6 and abs(f_n - log["f_n_ref"][-1]) < 0.1  # pressing at its set force
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"f_d": 0.1}, "force mode needs f_contact < f_d < f_max"),
+    ({"approach_speed": 0.0}, "approach_speed must be positive (force mode)"),
+])
+def test_force_mode_parameters_are_checked_at_initialisation(tmp_path, change, message):
+    """A tunable force parameter set out of range before initialisation: the FMU refuses to leave
+    initialisation, with the Controller's message."""
+    path = tmp_path / "controller.fmu"
+    fmumod.export_fmu(path, 2, False, "polishing")
+    logger = Logger()
+    ctrl = Instance(path, name="ctrl", logger=logger)
+    ctrl.enter()
+    for name, value in change.items():
+        ctrl.set(name, np.array([value]))
+    with pytest.raises(FMICallException):
+        ctrl.exit()
+    assert message in logger.text(), logger.text()
+    ctrl.s.freeInstance()
+
+
 @pytest.mark.parametrize("cfg, named", [
     ({"sensor": {"encoder_resolution": 1e-6}, "loop": {"delay": 1}}, "[sensor] encoder_resolution, [loop] delay"),
     ({"actuator": {"tau_rate_max": 100.0}}, "[actuator] tau_rate_max"),

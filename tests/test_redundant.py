@@ -626,3 +626,19 @@ SX_OPS = {"panda": (8218, 8334), "iiwa14": (7971, 8087)}
 def test_the_steps_sx_operation_counts_are_the_docs(arm7):
     info = arm7.lib.meta["functions"]["pfc_step"]
     assert (info["sx_ops"], info["sx_ops_compliance"]) == SX_OPS[arm7.name]
+
+
+@pytest.mark.long
+def test_the_step_under_sanitizers(arm7):
+    """`python -m pfcgen.runtime.tools.harness fuzz --robot NAME` (ASan + UBSan, random NaN / Inf /
+    huge / tiny inputs and disturbed path tables) on a 7-joint arm: no sanitizer report, every
+    output finite, every status bit reached (but FK_NO_SOLUTION: a serial arm's FK exists everywhere)."""
+    from pfcgen.runtime.tools.harness import fuzz, fuzz_passed
+
+    r = fuzz(calls=10_000, seed=7, verbose=False, robot=arm7.name)
+    assert r["returncode"] == 0, r["stderr"][-2000:]
+    assert "runtime error" not in r["stderr"] and "AddressSanitizer" not in r["stderr"]
+    assert r["calls"] == 10_000 and r["bad"] == 0 and fuzz_passed(r) and 0 < r["faults"] < 10_000
+    assert r["quat_fuzzed"] > 0 and r["tables_fuzzed"] > 0 and r["info_nonfinite"] > 0
+    for name, v in arm7.lib.meta["status_bits"].items():
+        assert name == "FK_NO_SOLUTION" or r.get(f"bit{v['bit']}", 0) > 0, name

@@ -440,7 +440,8 @@ def add_parser(sub) -> None:
                        "that runs the closed loop at 1 kHz without Python")
     e.add_argument("dir", nargs="?", default="embed", help="output folder (default: embed/)")
     e.add_argument("--robot", default=DEFAULT_ROBOT, help="a generated robot (default: delta; e.g. ur5)")
-    e.add_argument("--experiment", choices=["free-space", "compliance"], default="free-space")
+    e.add_argument("--experiment", choices=["free-space", "compliance", "polishing"], default="free-space",
+                   help="the run whose inputs the folder holds (polishing: force mode on its workpiece)")
     e.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate)")
     e.add_argument("--duration", type=float, help="simulated time in s (default: the experiment's)")
     e.add_argument("--report", action="store_true",

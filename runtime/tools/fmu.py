@@ -676,7 +676,7 @@ def add_parser(sub) -> None:
     f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
     f.add_argument("--plant", action="store_true", help="the simulated robot with its contact model instead")
     f.add_argument("--robot", help="robot, any that `pfcgen generate` wrote (default: delta)")
-    f.add_argument("--experiment", choices=["free-space", "compliance"], default="free-space",
+    f.add_argument("--experiment", choices=["free-space", "compliance", "polishing"], default="free-space",
                    help="whose defaults (path, reference, gains, workpiece) give the start values")
     f.add_argument("--config", help="TOML file overriding the experiment's defaults (as for simulate); its "
                    "[path] is written into the FMU")

@@ -309,7 +309,20 @@ static const char *check_parameters(struct pfc_fmu *F) {
 #else
   if (!all_finite(p, PFC_P_SIZE)) return "a controller parameter is not finite";
   if (!all_finite(F->p_ref, PFC_PREF_SIZE)) return "a reference parameter is not finite";
+#ifdef PFC_P_F_D /* a step with force mode */
+  if (p[PFC_P_MODE] != 0.0 && p[PFC_P_MODE] != 1.0 && p[PFC_P_MODE] != 2.0)
+    return "mode must be 0 (position), 1 (compliance) or 2 (force)";
+  if (p[PFC_P_MODE] == 2.0) { /* as the Controller's check (runtime/force.py) */
+    if (!(p[PFC_P_APPROACH_SPEED] > 0)) return "approach_speed must be positive (force mode)";
+    if (!(p[PFC_P_MAX_DEVIATION] > 0)) return "max_deviation must be positive (force mode)";
+    if (!(p[PFC_P_T_LOST] > 0)) return "t_lost must be positive (force mode)";
+    if (!(p[PFC_P_FORCE_KI] >= 0 && p[PFC_P_F_CONTACT] >= 0)) return "force_ki and f_contact must not be negative (force mode)";
+    if (!(p[PFC_P_F_CONTACT] < p[PFC_P_F_D] && p[PFC_P_F_D] < p[PFC_P_F_MAX]))
+      return "force mode needs f_contact < f_d < f_max";
+  }
+#else
   if (p[PFC_P_MODE] != 0.0 && p[PFC_P_MODE] != 1.0) return "mode must be 0 (position) or 1 (compliance)";
+#endif
   if (F->ref_source != 0.0 && F->ref_source != 1.0) return "reference_source must be 0 (internal) or 1 (inputs)";
 #if PFC_FMU_P_A_ETA_N == 3 && PFC_FMU_P_A_XI_N == 3
   if (!HURWITZ3(p + PFC_P_A_ETA))
