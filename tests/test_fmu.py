@@ -712,13 +712,20 @@ def test_force_mode_parameters_are_checked_at_initialisation(tmp_path, change, m
     ({"sensor": {"encoder_resolution": 1e-6}, "loop": {"delay": 1}}, "[sensor] encoder_resolution, [loop] delay"),
     ({"actuator": {"tau_rate_max": 100.0}}, "[actuator] tau_rate_max"),
     ({"plant": {"integrator": "fast"}}, "[plant] integrator"),
+    ({"robot": {"torque_interface": "without_gravity"}}, "[robot] torque_interface"),
+    ({"sensor": {"external": "joint_torques"}}, "[sensor] external"),
 ])
 def test_what_lies_between_the_fmus_is_refused_in_one_line(tmp_path, cfg, named):
     from pfcgen.runtime.errors import PfcgenError
 
+    robot = ARM if "torque_interface" in cfg.get("robot", {}) or "external" in cfg.get("sensor", {}) else "delta"
+    if robot not in generated_robots():
+        pytest.skip(f"{robot} not generated (`make build`)")
     with pytest.raises(PfcgenError) as e:
-        fmumod.export_fmu(tmp_path / "x.fmu", 2, True, "free-space", cfg)
+        fmumod.export_fmu(tmp_path / "x.fmu", 2, True, "free-space", cfg, robot=robot)
     assert named in str(e.value) and "\n" not in str(e.value) and not (tmp_path / "x.fmu").exists()
+    if robot == ARM:  # the controller FMU takes it: a real robot's interface
+        fmumod.export_fmu(tmp_path / "c.fmu", 2, False, "free-space", cfg, robot=robot, source_only=True)
 
 
 TOOLCHAIN_OBJECTS = {"completed.0", "__dso_handle", "__TMC_END__"}  # crtstuff's, not pfcgen's

@@ -594,6 +594,12 @@ def check_carried(sim, plant: bool) -> None:
         raise PfcgenError("[[path.changes]]: an FMU follows the one path it is exported with")
     if plant and sim.plant is not None and sim.plant.name != "plant_step":
         raise PfcgenError("[plant] integrator = \"fast\": the plant FMU steps plant_step")
+    if plant and sim.ctrl.torque_interface != "full":  # the controller FMU sends tau less g(q) then
+        raise PfcgenError(f"[robot] torque_interface = \"{sim.ctrl.torque_interface}\": the plant FMU adds "
+                          "nothing to the torque it gets; export the plant without it (the controller FMU takes it)")
+    if plant and sim.ctrl.external != "wrench":
+        raise PfcgenError(f"[sensor] external = \"{sim.ctrl.external}\": the plant FMU outputs the sensor's "
+                          "wrench; export the plant without it (the controller FMU takes it)")
 
 
 def export_fmu(out, fmi: int = 2, plant: bool = False, experiment: str = "free-space", cfg: dict | None = None,
