@@ -56,9 +56,10 @@ def redundant_dir(tmp_path_factory):
     mp.undo()
 
 
-def built_robot(out, name):
+def built_robot(out, name, bundled=None, redundancy=None):
     """A bundled 7-joint arm's generated library in `out`, generated and built at most once per
-    source state."""
+    source state (bundled, redundancy: the bundled arm `bundled` under the name `name` with that
+    extra output)."""
     from pfcgen.codegen.generate import generate
     from pfcgen.runtime.engine.build import build
     from pfcgen.runtime.robot import ArmRobot
@@ -69,7 +70,8 @@ def built_robot(out, name):
             for old in (out.parent.iterdir() if in_checkout() else ()):  # builds of earlier sources
                 if old != out and old.is_dir():
                     shutil.rmtree(old, ignore_errors=True)
-            generate(out, get_robot(name), verbose=False)
+            spec = get_robot(bundled, name=name, redundancy=redundancy) if bundled else get_robot(name)
+            generate(out, spec, verbose=False)
             build(name, verbose=False)
             (out / name / ".built").touch()
     return ArmRobot(name)
@@ -642,3 +644,25 @@ def test_the_step_under_sanitizers(arm7):
     assert r["quat_fuzzed"] > 0 and r["tables_fuzzed"] > 0 and r["info_nonfinite"] > 0
     for name, v in arm7.lib.meta["status_bits"].items():
         assert name == "FK_NO_SOLUTION" or r.get(f"bit{v['bit']}", 0) > 0, name
+
+
+@pytest.mark.long
+def test_the_arm_angle_closes_the_loop(redundant_dir):
+    """The iiwa 14 generated with `--redundancy arm-angle` (the elbow's swivel angle about the
+    shoulder-wrist line as y_n, from the world x axis): its free-space experiment, started 0.3 rad
+    of the swivel angle off, settles as the joint-3 arm's (measured 0.45 um, 0.0007 deg, 3.3e-7 rad);
+    on the plate the face aligns as on the UR5."""
+    from pfcgen.runtime.sim.simulation import Simulation
+    from pfcgen.runtime.sim.summary import summary
+
+    arm = built_robot(redundant_dir, "iiwa14_swivel", "iiwa14", "arm-angle")
+    assert arm.lib.meta["redundancy"]["kind"] == "arm-angle"
+    log = Simulation({}, "free-space", progress=False, robot=arm.name).run()
+    s = summary(log)
+    assert not log["stopped"] and abs(s["initial_redundancy_error"] - 0.3) < 1e-9
+    assert max(s["max_abs_xi1_after_settle"], s["max_abs_xi3_after_settle"]) <= 1e-6
+    assert s["max_rot_error_after_settle_deg"] <= 0.01 and s["max_redundancy_error_after_settle"] <= 1e-4
+    y_n = np.array([arm.redundancy(q) for q in log["q"][::500]])
+    assert np.max(np.abs(y_n - log["redundancy"][::500])) < 1e-12  # the log's y_n is the swivel angle of q
+    plate = summary(Simulation({}, "compliance", progress=False, robot=arm.name).run())
+    assert near(plate["final_contact_force"], 3.32, 1.2) and near(plate["final_face_misalignment_deg"], 0.294, 1.5)
