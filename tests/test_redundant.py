@@ -56,7 +56,7 @@ def redundant_dir(tmp_path_factory):
     mp.undo()
 
 
-def built_robot(out, name, bundled=None, redundancy=None):
+def built_robot(out, name, bundled=None, redundancy=None, tool=None):
     """A bundled 7-joint arm's generated library in `out`, generated and built at most once per
     source state (bundled, redundancy: the bundled arm `bundled` under the name `name` with that
     extra output)."""
@@ -70,7 +70,7 @@ def built_robot(out, name, bundled=None, redundancy=None):
             for old in (out.parent.iterdir() if in_checkout() else ()):  # builds of earlier sources
                 if old != out and old.is_dir():
                     shutil.rmtree(old, ignore_errors=True)
-            spec = get_robot(bundled, name=name, redundancy=redundancy) if bundled else get_robot(name)
+            spec = get_robot(bundled, tool, name=name, redundancy=redundancy) if bundled else get_robot(name)
             generate(out, spec, verbose=False)
             build(name, verbose=False)
             (out / name / ".built").touch()
@@ -86,6 +86,16 @@ def panda(redundant_dir):
 @pytest.fixture(scope="module", params=["panda", "iiwa14"])
 def arm7(request, redundant_dir):
     """Each bundled 7-joint arm's generated library (the checks every such arm passes)."""
+    return built_robot(redundant_dir, request.param)
+
+
+@pytest.fixture(scope="module", params=["panda", "iiwa14", pytest.param("srs7", marks=pytest.mark.long)])
+def any_arm7(request, redundant_dir):
+    """The bundled 7-joint arms and (`make test-long`) a user's: a light S-R-S arm from a modified
+    DH table in a URDF of its own (`_srs_urdf`), extra output joint:j3, generated from the file as
+    `pfcgen generate --robot srs.urdf --tool flange --redundancy joint:j3 --name srs7` does."""
+    if request.param == "srs7":
+        return built_robot(redundant_dir, "srs7", _srs_urdf(redundant_dir), "joint:j3", tool="flange")
     return built_robot(redundant_dir, request.param)
 
 
@@ -130,9 +140,9 @@ def redundancy_index(robot) -> int:
     return [j["name"] for j in robot.joints].index(name)
 
 
-def test_generated_functions_match_pinocchio(arm7):
+def test_generated_functions_match_pinocchio(any_arm7):
     """The generated plant functions (ADAM's model): M, h, tool pose, J, J-dot dq."""
-    panda = arm7
+    panda = any_arm7
     model, data, frame = pinocchio_arm(panda)
     robot = panda.with_params(d_visc=0.0, f_coulomb=0.0)
     worst = 0.0
