@@ -584,7 +584,7 @@ def test_embedded_folder_runs_the_free_space_experiment_as_simulate(panda, panda
 @pytest.mark.long
 def test_embedded_folder_on_aarch64_and_the_cortex_m7(panda, panda_folder):
     """The same folder cross-built: aarch64 under qemu equals x86-64 (1e-12 over the run), the
-    Cortex-M7 build has no warning, its first 100 steps under QEMU equal the host's, and
+    Cortex-M7 build has no warning, its first 100 steps under QEMU equal the host's (1e-11), and
     `make count-m7` counts one 7-joint step (more instructions than its SX operations, status 0)."""
     from test_embed import close, make, need
 
@@ -598,7 +598,9 @@ def test_embedded_folder_on_aarch64_and_the_cortex_m7(panda, panda_folder):
     assert "warning" not in (r.stdout + r.stderr).lower(), r.stderr
     make(folder, "run-m7", timeout=600)
     m7 = embed.read_log(folder / "log_m7.txt")
-    assert len(m7["t"]) == 100 and close(m7, host, 1e-12)
+    # newlib's libm on the M7 against glibc's on the host: measured 2.2e-12 (relative, tau's first
+    # 100 steps; aarch64 with glibc: 0.0)
+    assert len(m7["t"]) == 100 and close(m7, host, 1e-11)
     make(folder, "count-m7", timeout=900)
     counts = embed.m7_instructions(folder)
     print(f"panda on the Cortex-M7: {counts['pfc_step_instructions']} instructions per pfc_step")
