@@ -335,3 +335,236 @@ def test_bad_step_inputs(arm):
     with pytest.raises(MujocoPlantError, match=r"q must have shape \(6,\)"):
         plant.reset(np.zeros(7))
     np.testing.assert_array_equal(plant.q, Q0)  # a refused step leaves the state alone
+
+
+# -- the workpiece's contact: MuJoCo's solver against the generated plant's shell law ------------
+K_SHELL, D_SHELL, R_DISC, MU = 10000.0, 30.0, 0.03, 0.2  # the generated plant's p_contact defaults
+DEPTH = 1e-3  # m: the face centre this far inside the workpiece
+
+
+def disc_points():
+    """The generated plant's sample points of the face, from its description: the centre, 6 at half
+    radius (every 60 deg), 12 on the rim (every 30 deg)."""
+    ring = [(0.5 * np.cos(np.radians(60 * k)), 0.5 * np.sin(np.radians(60 * k))) for k in range(6)]
+    rim = [(np.cos(np.radians(30 * k)), np.sin(np.radians(30 * k))) for k in range(12)]
+    return np.array([(0.0, 0.0)] + ring + rim)
+
+
+def plane(point, n):
+    return lambda x: (n @ (point - x), n)
+
+
+def cylinder(point, n, radius, axis):
+    def surface(x):
+        r = x - (point - radius * n)
+        r = r - (r @ axis) * axis
+        return radius - np.linalg.norm(r), r / np.linalg.norm(r)
+    return surface
+
+
+def sphere(point, n, radius):
+    def surface(x):
+        r = x - (point - radius * n)
+        return radius - np.linalg.norm(r), r / np.linalg.norm(r)
+    return surface
+
+
+def shell_wrench(p, R, surface, v=np.zeros(3), ends=lambda x: False):
+    """[f; m] at the tool origin of the generated plant's law, written here: every face point x
+    (depth below the surface, outward normal) pushes with (k depth - d v_n)+ / 19 along the normal;
+    `ends(x)`: beyond the material's end, no force."""
+    f, m = np.zeros(3), np.zeros(3)
+    for a, b in disc_points():
+        r = R @ np.array([a * R_DISC, b * R_DISC, 0.0])
+        depth, n = surface(p + r)
+        if depth > 0 and not ends(p + r):
+            f_i = max(0.0, (K_SHELL * depth - D_SHELL * (n @ v)) / 19) * n
+            f, m = f + f_i, m + np.cross(r, f_i)
+    return np.concatenate([f, m])
+
+
+@pytest.fixture(scope="module")
+def tool_at_q0():
+    """The UR5's tool pose at Q0 (a general orientation: no axis along the world's)."""
+    plant = MujocoPlant(ur_urdf("ur5"), UR_JOINTS, TOOL, g=G)
+    plant.reset(Q0)
+    return plant.tool_pose()
+
+
+def pressed(wp, dq=np.zeros(6)):
+    """MuJoCo's contact wrench at Q0, dq with gravity compensated (tau = h(q, dq))."""
+    plant = MujocoPlant(ur_urdf("ur5"), UR_JOINTS, TOOL, g=G, workpiece=wp)
+    return plant, plant.contact_wrench_at(Q0, dq, plant.bias(Q0, dq))
+
+
+def test_disc_points_are_the_generated_plants():
+    from pfcgen.codegen.plate_plant import DISC_POINTS as generated
+    from pfcgen.runtime.sim.mujoco_plant import DISC_POINTS
+
+    np.testing.assert_array_equal(np.array(DISC_POINTS), np.array(generated))
+    np.testing.assert_allclose(np.array(DISC_POINTS), disc_points(), rtol=0, atol=1e-15)
+
+
+def tilted(v, axis, deg):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.radians(deg) * axis / np.linalg.norm(axis)).apply(v)
+
+
+SURFACES = {  # name: (shape, radius, axis in tool axes or None, tilt of the normal: axis in tool axes, degrees)
+    "plate": ("plane", None, None, ((1.0, 0.0, 0.0), 0.0)),
+    "plate tilted 3 deg about the tool's x": ("plane", None, None, ((1.0, 0.0, 0.0), 3.0)),
+    "plate tilted 4 deg about a diagonal": ("plane", None, None, ((1.0, 1.0, 0.0), 4.0)),
+    "cylinder along the tool's x": ("cylinder", 0.05, (1.0, 0.0, 0.0), ((1.0, 0.0, 0.0), 0.0)),
+    "cylinder, skew axis, tilted 2 deg": ("cylinder", 0.08, (1.0, 0.7, 0.0), ((0.3, 1.0, 0.0), 2.0)),
+    "sphere": ("sphere", 0.3, None, ((1.0, 0.0, 0.0), 0.0)),
+}
+
+
+@pytest.mark.parametrize("name", SURFACES)
+def test_pressed_disc_gives_the_shell_force(name, tool_at_q0):
+    """The disc pressed 1 mm (its centre) into a workpiece at rest, frictionless: MuJoCo's summed
+    contact force and moment are the generated plant's shell law at the 19 points, computed here
+    from the surface's geometry (measured within 0.35 %); on a plane every contact pushes along
+    the plane's normal, tilted or not, so the force is along it to rounding."""
+    from pfcgen.runtime.sim.mujoco_plant import Workpiece
+
+    p, R = tool_at_q0
+    shape, radius, axis, (tilt_axis, deg) = SURFACES[name]
+    n = tilted(-R[:, 2], R @ np.array(tilt_axis), deg)  # outward normal where it touches the face centre
+    point = p + DEPTH * n
+    if shape == "plane":
+        surface, extra = plane(point, n), {}
+    elif shape == "cylinder":
+        a = R @ np.array(axis)
+        a = (a - (a @ n) * n) / np.linalg.norm(a - (a @ n) * n)
+        surface, extra = cylinder(point, n, radius, a), {"radius": radius, "axis": a}
+    else:
+        surface, extra = sphere(point, n, radius), {"radius": radius}
+    _, w = pressed(Workpiece(shape=shape, point=point, normal=n, mu=0.0, **extra))
+    expected = shell_wrench(p, R, surface)
+    f = np.linalg.norm(expected[:3])
+    print(f"{name}: MuJoCo {w.round(5)}, expected {expected.round(5)}, force error "
+          f"{np.linalg.norm(w[:3] - expected[:3]) / f:.2%}, moment error "
+          f"{np.linalg.norm(w[3:] - expected[3:]) / (f * R_DISC):.2%} of |f| r_disc")
+    assert f > 2.0  # several points touch
+    np.testing.assert_allclose(w[:3], expected[:3], rtol=0, atol=1e-2 * f)
+    np.testing.assert_allclose(w[3:], expected[3:], rtol=0, atol=1e-2 * f * R_DISC)
+    if shape == "plane":
+        assert np.linalg.norm(np.cross(w[:3], n)) < 1e-9 * f
+
+
+def test_damping_and_sliding_friction(tool_at_q0):
+    """The disc 1 mm into a plate, moving into it at 10 mm/s: k depth + d v_n (10.3 N; the damping's
+    0.3 N within 3 %); sliding along it at 50 mm/s with mu = 0.2: the normal force stays the spring's
+    (within 1 %) and the friction is Coulomb's, mu f_n against the motion (within 1 %)."""
+    from pfcgen.runtime.sim.mujoco_plant import Workpiece
+
+    p, R = tool_at_q0
+    n = -R[:, 2]
+    plant, w0 = pressed(Workpiece(point=p + DEPTH * n, normal=n, mu=MU))
+    J = plant.jacobian(Q0)
+    into = np.linalg.solve(J, np.concatenate([-0.01 * n, np.zeros(3)]))
+    _, w_in = pressed(Workpiece(point=p + DEPTH * n, normal=n, mu=MU), into)
+    assert w0[:3] @ n == pytest.approx(K_SHELL * DEPTH, rel=1e-2)
+    assert w_in[:3] @ n == pytest.approx(K_SHELL * DEPTH + D_SHELL * 0.01, rel=1e-2)
+    assert (w_in - w0)[:3] @ n == pytest.approx(D_SHELL * 0.01, rel=3e-2)
+    t = R[:, 0]
+    slide = np.linalg.solve(J, np.concatenate([0.05 * t, np.zeros(3)]))
+    _, w = pressed(Workpiece(point=p + DEPTH * n, normal=n, mu=MU), slide)
+    f_n = w[:3] @ n
+    f_t = w[:3] - f_n * n
+    assert f_n == pytest.approx(K_SHELL * DEPTH, rel=1e-2)
+    assert np.linalg.norm(f_t) == pytest.approx(MU * f_n, rel=1e-2)
+    assert -f_t @ t / np.linalg.norm(f_t) > 0.999
+
+
+def test_plate_that_ends_is_a_box(tool_at_q0):
+    """[workpiece] extent 6 mm beyond the face centre along the tool's x: MuJoCo's box pushes on the
+    points before its end only, as the generated plant's plate (no sample point within the sphere
+    radius of the end: 7.5 mm is the nearest beyond it)."""
+    from pfcgen.runtime.sim.mujoco_plant import Workpiece
+
+    p, R = tool_at_q0
+    n, e = -R[:, 2], R[:, 0]
+    point = p + DEPTH * n
+    plant, w = pressed(Workpiece(point=point, normal=n, mu=0.0, extent_dir=e, extent=0.006))
+    assert plant.model.geom_type[plant.model.ngeom - 20] == mujoco.mjtGeom.mjGEOM_BOX
+    expected = shell_wrench(p, R, plane(point, n), ends=lambda x: (x - point) @ e > 0.006)
+    whole = shell_wrench(p, R, plane(point, n))
+    assert np.linalg.norm(expected[:3]) < 0.75 * np.linalg.norm(whole[:3])  # the end matters
+    np.testing.assert_allclose(w, expected, rtol=0, atol=1e-2 * np.linalg.norm(expected[:3]))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"shape": "sphere", "extent": 0.02}, r"\[workpiece\] extent: a sphere that ends is not a MuJoCo geom"),
+    ({"shape": "cylinder", "axis": (1.0, 0.0, 0.0), "extent_dir": (0.0, 1.0, 0.0), "extent": 0.02},
+     r"\[workpiece\] extent: the MuJoCo plant ends a cylinder at a cap"),
+    ({"shape": "cylinder", "axis": (0.0, 0.0, 1.0)}, r"workpiece axis \(across the normal\)"),
+    ({"shape": "cone"}, "workpiece shape 'cone' is not one of"),
+    ({"k_shell": 0.0}, "workpiece k_shell = 0.0 must be positive"),
+    ({"point": (0.0, np.nan, 0.0)}, "workpiece point = .* must be 3 finite numbers"),
+])
+def test_workpieces_mujoco_cannot_model_are_refused(kwargs, match):
+    from pfcgen.runtime.sim.mujoco_plant import Workpiece
+
+    with pytest.raises(MujocoPlantError, match=match):
+        Workpiece(**kwargs)
+
+
+def test_config_refusal_is_one_line():
+    from pfcgen.runtime.errors import ConfigError
+    from pfcgen.runtime.sim.simulation import Simulation
+
+    cfg = {"plant": {"engine": "mujoco"}, "workpiece": {"shape": "sphere", "extent": 0.02}}
+    with pytest.raises(ConfigError, match=r'^\[plant\] engine = "mujoco": \[workpiece\] extent: a sphere that '
+                       r"ends is not a MuJoCo geom[^\n]*$"):
+        Simulation(cfg, "polishing", progress=False, robot="ur5")
+
+
+def closed_loop(experiment, engine):
+    from pfcgen.runtime.sim.simulation import Simulation
+    from pfcgen.runtime.sim.summary import summary
+
+    sim = Simulation({"plant": {"engine": engine}}, experiment, progress=False, robot="ur5")
+    log = sim.run()
+    return sim, log, summary(log)
+
+
+def test_polishing_on_mujoco():
+    """`pfcgen simulate polishing --robot ur5` with MuJoCo as the plant (the pipe a MuJoCo cylinder,
+    the force MuJoCo's): the force error after settling stays within 1 N (measured RMS 0.052 N,
+    against 0.036 N on the generated plant; largest 0.16 N); the first-touch peak 10.75 N against
+    10.59 N (within 5 %); the run ends 0.21 mm further along the path. The controller's f_n (the sensor's reading through its low-pass, the
+    payload compensated) is MuJoCo's own contact force along the force direction (within 0.02 N on
+    average after settling)."""
+    sim, mj, s = closed_loop("polishing", "mujoco")
+    _, _, g = closed_loop("polishing", "generated")
+    f, fg = s["force"], g["force"]
+    print(f"MuJoCo: {f}\ngenerated: {fg}")
+    assert not s.get("stopped") and s["status_any"] == 0
+    assert f["rms_force_error"] <= 1.0
+    assert f["max_force_error"] <= 1.0
+    assert abs(f["first_touch_peak"] - fg["first_touch_peak"]) < 0.05 * fg["first_touch_peak"]
+    # where the path ends: 0.1397 m against 0.1395 m (the friction differs: see mujoco_plant.py)
+    assert abs(s["eta1_final"] - g["eta1_final"]) < 1e-3
+    late = mj["t"] > f["first_touch_time"] + 0.3
+    n_f = np.asarray(sim.cfg["force"]["direction"], dtype=float)
+    pushed = mj["f_contact"][late, :3] @ (-n_f / np.linalg.norm(n_f))  # MuJoCo's push against the force direction
+    print(f"f_n - MuJoCo's contact force along n_f after settling: mean {np.mean(mj['f_n'][late] - pushed):.2g} N")
+    assert abs(np.mean(mj["f_n"][late] - pushed)) < 0.02
+    assert np.mean(pushed) == pytest.approx(10.0, abs=0.05)
+
+
+def test_compliance_on_mujoco():
+    """`pfcgen simulate compliance --robot ur5` on MuJoCo (the tilted plate a MuJoCo plane): the
+    impedance takes up the plate's offset and the face aligns as on the generated plant. Measured:
+    peak contact force 31.56 N (generated 31.75 N), final 3.385 N (3.321 N), final face
+    misalignment 0.2936 deg (0.2940 deg); bounds 5 %, 10 %, 0.02 deg."""
+    _, _, s = closed_loop("compliance", "mujoco")
+    _, _, g = closed_loop("compliance", "generated")
+    print({k: (s[k], g[k]) for k in ("peak_contact_force", "final_contact_force", "final_face_misalignment_deg")})
+    assert not s.get("stopped")
+    assert abs(s["peak_contact_force"] - g["peak_contact_force"]) < 0.05 * g["peak_contact_force"]
+    assert abs(s["final_contact_force"] - g["final_contact_force"]) < 0.1 * g["final_contact_force"]
+    assert abs(s["final_face_misalignment_deg"] - g["final_face_misalignment_deg"]) < 0.02

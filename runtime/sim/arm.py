@@ -13,7 +13,8 @@ Polishing (force mode): the disc pressed at 10 N along a line on a pipe (a cylin
 tilted against the taught path (runtime/configs/polishing_plate.toml: on a plate).
 
 The plant: the generated plant_step (RK4 sub-steps, the plate's contact, the payload's weight,
-the sensor's low-pass) or MuJoCo (free space only) with the payload's weight as a wrench.
+the sensor's low-pass) or MuJoCo (sim/mujoco_plant.py: the workpiece as MuJoCo geoms, the disc's
+contact force from MuJoCo's solver) with the payload's weight as a wrench.
 """
 from __future__ import annotations
 
@@ -136,10 +137,25 @@ def check_config(cfg: dict, robot: str) -> None:
                           f"[x, y, z, w] unit quaternion each")
 
 
+def mujoco_workpiece(sim):
+    """The [workpiece] as the MuJoCo plant's (sim/mujoco_plant.py), from the generated plant's
+    p_contact; None in free space."""
+    from .mujoco_plant import Workpiece  # mujoco is imported only where it is used
+
+    if not sim.contact_enabled:
+        return None
+    return Workpiece.from_p_contact(Layout("p_contact", sim.robot.lib).as_dict(sim.p_contact))
+
+
 def check_mujoco(exp) -> None:
-    if exp.contact_enabled:
-        raise PfcgenError("[plant] engine = \"mujoco\" simulates free space only: the plate's contact is "
-                          "modelled by the generated plant (engine = \"generated\")")
+    """A workpiece MuJoCo's geoms cannot model is a one-line error (a sphere that ends, a cylinder
+    ending across its axis)."""
+    from .mujoco_plant import MujocoPlantError
+
+    try:
+        mujoco_workpiece(exp)
+    except MujocoPlantError as e:
+        raise ConfigError(f"[plant] engine = \"mujoco\": {e}") from None
 
 
 def plant_parameters(robot: ArmRobot, plant: dict) -> np.ndarray:
@@ -229,7 +245,10 @@ def _initial_redundancy(exp):
 
 class MujocoPeriod:
     """The arm in MuJoCo as the loop's plant: the same mass error and joint friction as the
-    generated plant's, the payload's weight held over each period, the wrench sensor's low-pass."""
+    generated plant's, the workpiece as MuJoCo geoms and the disc's contact as MuJoCo computes it,
+    the payload's weight held over each period; the sensor as the generated plant's: the flange's
+    wrench (contact and payload, at the period's end) in the tool axes through the first-order
+    low-pass."""
 
     def __init__(self, sim, q0, dq0):
         from .mujoco_plant import MujocoPlant  # mujoco is imported only where it is used
@@ -238,7 +257,7 @@ class MujocoPeriod:
         pr = robot.layout.as_dict(sim.p_plant)
         self.plant = pl = MujocoPlant(robot.meta["urdf"], [j["name"] for j in robot.joints], robot.tool, g=pr["g"],
                                       d_visc=pr["d_visc"], f_coulomb=pr["f_coulomb"], v_coulomb=pr["v_coulomb"],
-                                      substeps=robot.lib.meta["plant_substeps"])
+                                      substeps=robot.lib.meta["plant_substeps"], workpiece=mujoco_workpiece(sim))
         s = pr["mass_scale"]
         pl.model.body_mass[:] *= s  # the same mass error as the generated plant's mass_scale
         pl.model.body_inertia[:] *= s
@@ -257,10 +276,11 @@ class MujocoPeriod:
         _, R = pl.tool_pose()
         q, dq = pl.step(tau, self.Ts, self.payload(R))  # the payload's weight held over the period
         _, R = pl.tool_pose()
-        w = self.payload(R)
+        w_contact = pl.contact_wrench()
+        w = self.payload(R) + w_contact
         reading = np.concatenate([R.T @ w[:3], R.T @ w[3:]]) + (0.0 if noise is None else noise)
         self.f = self.a * self.f + (1 - self.a) * reading
-        return q, dq, self.f, np.zeros(6)
+        return q, dq, self.f, w_contact
 
 
 def mujoco_plant(sim, q0, dq0) -> MujocoPeriod:

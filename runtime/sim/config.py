@@ -205,7 +205,8 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "mass_error": Key(_number, "-", "0", "relative mass error of the plant: masses (and an arm's "
                           "inertias) times 1 + mass_error, > -1"),
         "stiction": Key(_bool, "-", "false", "Stribeck friction with static friction in the drives (DELTA)"),
-        "engine": Key(_engine, "-", '"generated"', "the generated plant_step, or MuJoCo (arms, free space only)"),
+        "engine": Key(_engine, "-", '"generated"', "the generated plant_step, or MuJoCo (arms; the [workpiece] as MuJoCo "
+                      "geoms, its contact force MuJoCo's)"),
         "d_visc": Key(_num_or_vec, "N m s/rad", "0.5 per joint (iiwa14: its identified values)",
                       "viscous joint friction of an arm's plant"),
         "f_coulomb": Key(_num_or_vec, "N m", "0.2 per joint (iiwa14: its identified values)",
