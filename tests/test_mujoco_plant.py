@@ -425,8 +425,8 @@ SURFACES = {  # name: (shape, radius, axis in tool axes or None, tilt of the nor
 def test_pressed_disc_gives_the_shell_force(name, tool_at_q0):
     """The disc pressed 1 mm (its centre) into a workpiece at rest, frictionless: MuJoCo's summed
     contact force and moment are the generated plant's shell law at the 19 points, computed here
-    from the surface's geometry (measured within 0.35 %); on a plane every contact pushes along
-    the plane's normal, tilted or not, so the force is along it to rounding."""
+    from the surface's geometry (measured within 0.35 %; bound 1 %); on a plane every contact pushes
+    along the plane's normal, tilted or not, so the force is along it to rounding."""
     from pfcgen.runtime.sim.mujoco_plant import Workpiece
 
     p, R = tool_at_q0
@@ -455,9 +455,11 @@ def test_pressed_disc_gives_the_shell_force(name, tool_at_q0):
 
 
 def test_damping_and_sliding_friction(tool_at_q0):
-    """The disc 1 mm into a plate, moving into it at 10 mm/s: k depth + d v_n (10.3 N; the damping's
-    0.3 N within 3 %); sliding along it at 50 mm/s with mu = 0.2: the normal force stays the spring's
-    (within 1 %) and the friction is Coulomb's, mu f_n against the motion (within 1 %)."""
+    """The disc 1 mm into a plate: k depth (measured 9.967 N for 10 N); moving into it at 10 mm/s adds
+    d v_n (measured 0.299 N for 0.3 N); sliding along it at 50 mm/s with mu = 0.2, the normal force
+    stays the spring's (9.983 N) and the friction is Coulomb's, mu f_n, against the motion (its
+    direction's cosine with -v 0.9993: the stuck friction's reaction to what the normal force
+    accelerates is left in it). Bounds 1 %, 3 %, 1 %, 0.998."""
     from pfcgen.runtime.sim.mujoco_plant import Workpiece
 
     p, R = tool_at_q0
@@ -476,7 +478,7 @@ def test_damping_and_sliding_friction(tool_at_q0):
     f_t = w[:3] - f_n * n
     assert f_n == pytest.approx(K_SHELL * DEPTH, rel=1e-2)
     assert np.linalg.norm(f_t) == pytest.approx(MU * f_n, rel=1e-2)
-    assert -f_t @ t / np.linalg.norm(f_t) > 0.999
+    assert -f_t @ t / np.linalg.norm(f_t) > 0.998
 
 
 def test_plate_that_ends_is_a_box(tool_at_q0):
@@ -534,10 +536,10 @@ def closed_loop(experiment, engine):
 def test_polishing_on_mujoco():
     """`pfcgen simulate polishing --robot ur5` with MuJoCo as the plant (the pipe a MuJoCo cylinder,
     the force MuJoCo's): the force error after settling stays within 1 N (measured RMS 0.052 N,
-    against 0.036 N on the generated plant; largest 0.16 N); the first-touch peak 10.75 N against
-    10.59 N (within 5 %); the run ends 0.21 mm further along the path. The controller's f_n (the sensor's reading through its low-pass, the
-    payload compensated) is MuJoCo's own contact force along the force direction (within 0.02 N on
-    average after settling)."""
+    against 0.036 N on the generated plant; largest 0.16 N); the first-touch peak 10.74 N against
+    10.59 N (within 5 %); the run ends 0.21 mm further along the path. The controller's f_n (the
+    sensor's reading through its low-pass, the payload compensated) is MuJoCo's own contact force
+    along the force direction (measured 2.5e-5 N apart on average after settling; bound 0.02 N)."""
     sim, mj, s = closed_loop("polishing", "mujoco")
     _, _, g = closed_loop("polishing", "generated")
     f, fg = s["force"], g["force"]
@@ -559,8 +561,8 @@ def test_polishing_on_mujoco():
 def test_compliance_on_mujoco():
     """`pfcgen simulate compliance --robot ur5` on MuJoCo (the tilted plate a MuJoCo plane): the
     impedance takes up the plate's offset and the face aligns as on the generated plant. Measured:
-    peak contact force 31.56 N (generated 31.75 N), final 3.385 N (3.321 N), final face
-    misalignment 0.2936 deg (0.2940 deg); bounds 5 %, 10 %, 0.02 deg."""
+    peak contact force 31.54 N (generated 31.75 N), final 3.385 N (3.321 N), final face
+    misalignment 0.2937 deg (0.2940 deg); bounds 5 %, 10 %, 0.02 deg."""
     _, _, s = closed_loop("compliance", "mujoco")
     _, _, g = closed_loop("compliance", "generated")
     print({k: (s[k], g[k]) for k in ("peak_contact_force", "final_contact_force", "final_face_misalignment_deg")})

@@ -380,8 +380,6 @@ class MujocoPlant:
         m.pair_solref[:] = (-wp.k_shell / N * scale, -wp.d_shell / N * scale)
         b_f = wp.mu * wp.k_shell * SLIP_DEPTH / wp.v_eps * a_hat
         m.pair_solreffriction[:] = (0.0, -b_f * IMP)  # the reference's damping is -solref[1] / IMP
-        self._disc = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{self.tool}{WRENCH_BODY_SUFFIX}_disc{i}")
-                               for i in range(N)])
         self._piece = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "pfcgen_workpiece")
 
     def contact_wrench(self) -> np.ndarray:
