@@ -79,7 +79,7 @@ DISC_POINTS = [(0.0, 0.0)] + [(0.5 * math.cos(2 * math.pi * k / RING), 0.5 * mat
     [(math.cos(math.pi * k / RING), math.sin(math.pi * k / RING)) for k in range(2 * RING)]
 SPHERE_RADIUS = 5e-4  # m: each sample point is the bottom of a sphere this size behind the face
 IMP = 1e-4  # MuJoCo's smallest constraint impedance (mjMINIMP): the force is the spring-damper alone
-IMPRATIO = 1 / IMP  # the friction rows' regulariser is A_hat (a default MuJoCo contact's): Coulomb when sliding
+IMPRATIO = 1 / IMP  # the friction rows' regulariser is A_hat (an impedance of 0.5): Coulomb when sliding
 SLIP_DEPTH = 1e-3  # m: a stuck contact's friction slope is the smoothed Coulomb law's at f_n = k_shell SLIP_DEPTH
 FAR = 10.0  # m: half the size of a box or cylinder along a direction in which the workpiece does not end
 THICKNESS = 0.1  # m: a plate that ends (a box) this thick
@@ -188,7 +188,7 @@ class Workpiece:
         object.__setattr__(self, "geom", workpiece_geom(self))
 
     @classmethod
-    def from_p_contact(cls, values: dict) -> "Workpiece":
+    def from_p_contact(cls, values: dict) -> Workpiece:
         """From p_contact's entries by name (Layout.as_dict); shape 1, 2, 3: plane, cylinder, sphere."""
         shapes = {1: "plane", 2: "cylinder", 3: "sphere"}
         code = int(round(float(values.get("shape", 1.0))))
@@ -367,11 +367,14 @@ class MujocoPlant:
         d_i = k_shell / N, d_shell / N over the generated plant's N sample points (to ~N IMP of the
         force, and IMP of what else pushes on the tool); A_hat is MuJoCo's estimate of the inverse
         mass, body_invweight0 of the tool (the workpiece is the world).
-        Friction: the elliptic cone with mu; its rows' regulariser R / IMPRATIO = A_hat, so that a
-        sliding contact carries mu f_n (the cone's middle zone couples f_n to the friction's reference
-        through the normal row's R alone: f_n stays the spring's), and a stuck contact's slip decays
-        at the rate b_f = c A_hat, c = mu k_shell SLIP_DEPTH / v_eps the smoothed Coulomb law's slope
-        at rest (for a rigid tool the friction then rises as ~c v_t up to the cone)."""
+        Friction: the elliptic cone with mu; its rows' regulariser R / IMPRATIO = A_hat (stiff), so
+        that a small reference damping b_f reaches the cone at a small slip: a sliding contact carries
+        mu f_n, and a stuck one holds as a soft constraint whose slip decays at the rate b_f. In the
+        cone's middle zone (sliding) MuJoCo adds mu |a_ref,t| / R to f_n, a_ref,t = -b_f v_t: with
+        b_f small that stays ~1e-3 N per contact, where friction rows as soft as the normal one would
+        need b_f, and so the extra f_n, 1e4 times larger. b_f = c A_hat, c = mu k_shell SLIP_DEPTH /
+        v_eps the smoothed Coulomb law's slope at rest (for a rigid tool the stuck friction then
+        rises as ~c v_t up to the cone)."""
         m, N = self.model, len(DISC_POINTS)
         a_hat = float(m.body_invweight0[self._wrench, 0] + m.body_invweight0[0, 0])
         if not a_hat > 0:
