@@ -2,6 +2,9 @@
 
 Pinocchio is the oracle: M (crba), h (nonLinearEffects), tool pose, Jacobian (LOCAL_WORLD_ALIGNED,
 the MIXED convention), forward dynamics (aba); trajectories are RK4 integrations of aba written here.
+With a workpiece, the oracle of MuJoCo's contact force is the generated plant's shell law at the
+disc's points, computed here from the surface's geometry; the closed loops are compared with the
+generated plant's runs.
 """
 from __future__ import annotations
 
