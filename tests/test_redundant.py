@@ -331,6 +331,22 @@ def test_compliance_on_the_plate_aligns_the_face(arm7):
     assert abs(s["eta1_final"] - 0.28) < 1e-3
 
 
+def test_polishing_on_the_pipe(arm7):
+    """`pfcgen simulate polishing --robot NAME`: the disc pressed at 10 N along a pipe displaced 3 mm
+    and tilted 5 degrees, unknown to the controller (measured: RMS force error 0.035 N on both arms,
+    first touch 10.60 N (Panda) and 10.58 N (iiwa 14)); the extra output keeps its reference."""
+    from pfcgen.runtime.sim.simulation import Simulation
+    from pfcgen.runtime.sim.summary import summary
+
+    s = summary(Simulation({}, "polishing", progress=False, robot=arm7.name).run())
+    f = s["force"]
+    print(f"{arm7.name} polishing: RMS force error {f['rms_force_error']:.3g} N, first touch {f['first_touch_peak']:.4g} N")
+    assert not s.get("stopped") and s["status_any"] == 0
+    assert f["rms_force_error"] <= 0.3 and near(f["rms_force_error"], 0.035)
+    assert f["first_touch_peak"] <= 1.5 * f["f_ref"] and f["max_abs_xi_o"] <= 1e-4
+    assert s["max_redundancy_error_after_settle"] < 1e-5
+
+
 def test_mujoco_plant_agrees_with_the_generated_plant(panda, free_space_runs):
     """The Panda's free-space run against MuJoCo (as the UR5's: the joint friction and the payload
     held over MuJoCo's sub-steps, a difference by construction): both follow the path and the

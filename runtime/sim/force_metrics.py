@@ -38,7 +38,7 @@ def force_summary(log: dict, f_ref: float | None = None, settle: float = SETTLE)
     first = (t >= t[k0]) & (t < t[k0] + settle)
     late = t >= t[k0] + settle
     if "status" in log:
-        late &= (np.asarray(log["status"]) & contact_lost_bit()) == 0
+        late &= (np.asarray(log["status"]) & contact_lost_bit(str(log["robot"]) if "robot" in log else None)) == 0
     err = f[late] - ref_t[late]
     out.update({"first_touch_time": float(t[k0]), "first_touch_peak": float(np.max(f[first])),
                 "max_abs_xi_o": float(np.max(np.abs(log["xi_o"][t >= t[k0]]))) if "xi_o" in log else float("nan")})
@@ -48,6 +48,6 @@ def force_summary(log: dict, f_ref: float | None = None, settle: float = SETTLE)
     return out
 
 
-def contact_lost_bit() -> int:
-    """CONTACT_LOST's bit (the same for every robot: the generated meta's)."""
-    return 1 << meta()["status_bits"]["CONTACT_LOST"]["bit"]
+def contact_lost_bit(robot: str | None = None) -> int:
+    """CONTACT_LOST's bit in the generated meta of `robot` (default: the default robot's)."""
+    return 1 << meta(robot)["status_bits"]["CONTACT_LOST"]["bit"]
