@@ -26,6 +26,7 @@ TORQUE_INTERFACES = {"full": 0.0, "without_gravity": 1.0, "without_gravity_frict
 MEASURED = ("q", "dq", "f_meas", "ref")  # the inputs of one step, first in the packed buffer
 FRAMES = {"parallel-transport": "pfc_step", "frenet": "pfc_step_frenet"}  # generated entry points
 ON_FAULT = ("hold", "raise")
+ON_CONTACT_LOST = ("hold", "stop")  # force mode: CONTACT_LOST a warning (the step holds), or a fault of the run
 POLICIES = ("keep", "reset")  # set_path: integrators and impedance states kept or reset
 AMBIGUITY_MARGIN = 1e-3  # m: set_path refuses when a second projection is less than this farther
 FRAME_KEEP_SIN = 0.5  # sin 30 deg: set_path continues e_perp unless it is closer than 30 deg to the new tangent
@@ -118,11 +119,17 @@ class Controller:
     reason (`fault_reason`); on_fault="raise" raises ControllerFault after the step (the
     output buffer holds the safe output). The path must lie in the robot's workspace
     (check_workspace=False skips the check).
+
+    Force mode's lost contact: on_contact_lost="hold" (default) leaves CONTACT_LOST a warning bit
+    (the step holds the deviation along the force direction and goes on along the path);
+    "stop" makes it a fault of this controller as the fault bits are (`fault_mask`: warned once
+    per episode, or ControllerFault with on_fault="raise"), the step's output unchanged.
     """
 
     def __init__(self, robot: DeltaRobot, path: Path, on_fault: str = "hold", check_workspace: bool = True,
-                 **params):
+                 on_contact_lost: str = "hold", **params):
         _choice(on_fault, ON_FAULT, "on_fault")
+        _choice(on_contact_lost, ON_CONTACT_LOST, "on_contact_lost")
         _flag(check_workspace, "check_workspace")
         _is_path(path)
         if check_workspace:
@@ -183,6 +190,12 @@ class Controller:
         self._status_i = self.diag_layout.index("status")
         self._status = ctypes.c_double.from_buffer(self._diag, 8 * self._status_i)  # no numpy per step
         self._fault = lib.fault_mask
+        if on_contact_lost == "stop":
+            if "CONTACT_LOST" not in lib.meta["status_bits"]:
+                raise ControllerError(f"on_contact_lost: library {lib.name!r} has no force mode: run `pfcgen "
+                                      "generate` and `pfcgen build` again")
+            self._fault |= 1 << lib.meta["status_bits"]["CONTACT_LOST"]["bit"]
+        self.on_contact_lost = on_contact_lost
         self._call = self._packed_call(s)
         n_in = sum(s.input(n).size for n in MEASURED)
         self.inputs = s.packed_in[:n_in]  # q, dq, f_meas, ref of the next step_packed(), one buffer
@@ -277,6 +290,12 @@ class Controller:
         return self._step
 
     @property
+    def fault_mask(self) -> int:
+        """The status bits this controller treats as faults: the library's, and CONTACT_LOST with
+        on_contact_lost="stop"."""
+        return self._fault
+
+    @property
     def in_fault(self) -> bool:
         """The latest step had a fault bit: a fault episode is going on."""
         return self._in_fault
@@ -351,11 +370,14 @@ class Controller:
             if not self._in_fault or self.on_fault == "raise":
                 self._in_fault = True
                 self.fault_reason = f"step {self.steps}: {describe_status(status & self._fault, self.lib)}"
+                safe = bool(status & self.lib.fault_mask)  # else CONTACT_LOST alone (on_contact_lost="stop")
                 if self.on_fault == "raise":
-                    raise ControllerFault(f"controller fault at {self.fault_reason}; the output is the safe "
-                                          "output (gravity compensation minus damping)", status)
-                warnings.warn(f"controller fault at {self.fault_reason}; holding the safe output",
-                              ControllerFaultWarning, stacklevel=2)
+                    raise ControllerFault(f"controller fault at {self.fault_reason}; " + (
+                        "the output is the safe output (gravity compensation minus damping)" if safe else
+                        "the output holds the deviation along the force direction"), status)
+                warnings.warn(f"controller fault at {self.fault_reason}; " + (
+                    "holding the safe output" if safe else "the step holds the deviation along the force direction"),
+                    ControllerFaultWarning, stacklevel=2)
         else:
             self._in_fault = False
         return self._tau

@@ -714,6 +714,7 @@ def test_force_mode_parameters_are_checked_at_initialisation(tmp_path, change, m
     ({"plant": {"integrator": "fast"}}, "[plant] integrator"),
     ({"robot": {"torque_interface": "without_gravity"}}, "[robot] torque_interface"),
     ({"sensor": {"external": "joint_torques"}}, "[sensor] external"),
+    ({"force": {"on_contact_lost": "stop"}}, "[force] on_contact_lost"),
 ])
 def test_what_lies_between_the_fmus_is_refused_in_one_line(tmp_path, cfg, named):
     from pfcgen.runtime.errors import PfcgenError

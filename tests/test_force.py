@@ -121,6 +121,35 @@ def test_contact_lost_where_the_plane_ends_is_raised_in_time_without_a_fault():
     assert np.ptp(xi_f) < 1e-3 and np.max(xi_f) <= sim.ctrl.p_ctrl[sim.ctrl.layout.index("max_deviation")] + 1e-3
 
 
+def test_on_contact_lost_stop_ends_the_run_where_the_contact_is_lost():
+    """[force] on_contact_lost = "stop" on the plane that ends: the run stops at the first step
+    with CONTACT_LOST, naming it; the C engine and the Python loop at the same step with the same
+    log (bit for bit); until then the run is the "hold" run's."""
+    need("delta")
+    cfg = {"workpiece": {"extent": 0.02}, "force": {"on_contact_lost": "stop"}}
+    (sim, log), (_, py) = run("delta", cfg), run("delta", cfg, "python")
+    _, hold = run("delta", {"workpiece": {"extent": 0.02}})
+    bit = 1 << sim.robot.lib.meta["status_bits"]["CONTACT_LOST"]["bit"]
+    k = int(np.argmax((hold["status"].astype(np.int64) & bit) != 0))
+    assert k > 0 and not hold["stopped"] and len(hold["t"]) == 3900
+    assert len(log["t"]) == len(py["t"]) == k + 1 and "CONTACT_LOST" in log["stopped"] and log["stopped"] == py["stopped"]
+    for key in ("q", "dq", "tau", "f_n", "status"):
+        assert np.array_equal(log[key], py[key]) and np.array_equal(log[key], hold[key][: k + 1]), key
+    assert sim.ctrl.fault_mask == sim.robot.lib.fault_mask | bit
+
+
+def test_on_contact_lost_is_checked_and_not_embedded(tmp_path):
+    from pfcgen.runtime.errors import PfcgenError
+    from pfcgen.runtime.tools import embed
+
+    need("delta")
+    with pytest.raises(ConfigError, match="on_contact_lost"):
+        Simulation({"force": {"on_contact_lost": "retract"}}, "polishing", progress=False)
+    with pytest.raises(PfcgenError, match="on_contact_lost") as e:
+        embed.embed(tmp_path / "e", "polishing", {"force": {"on_contact_lost": "stop"}}, verbose=False)
+    assert "\n" not in str(e.value) and not (tmp_path / "e").exists()
+
+
 class ForceStep:
     """pfc_step of `robot` in force mode on the DELTA's polishing path (an arm's: its own)."""
 

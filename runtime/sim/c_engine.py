@@ -195,7 +195,7 @@ def run_into(sim, log: dict, q0, dq0, noise, n: int, schedule=None) -> tuple[str
     loop = np.zeros(int(so.pfc_engine_loop_size()) // 8 + 1)  # struct pfc_loop, 8-byte aligned
     failed_at = c_long(0)
     drive = _drive_struct(so, sim.drive, keep) if sim.drive.active else None
-    rows = so.pfc_engine_run(loop.ctypes.data, ctypes.byref(run), n, lib.fault_mask, int(sim.on_fault == "stop"),
+    rows = so.pfc_engine_run(loop.ctypes.data, ctypes.byref(run), n, sim.ctrl.fault_mask, int(sim.on_fault == "stop"),
                              ctypes.byref(out), ctypes.byref(failed_at), ctypes.byref(changes.struct) if changes else None,
                              ctypes.byref(drive) if drive else None)
     if rows < 0:
@@ -284,7 +284,7 @@ def _hand_over(sim, log: dict, rows: int, x_final) -> str:
     episodes: one warning per episode with on_fault="hold"); returns log["stopped"]."""
     ctrl, lib, Ts = sim.ctrl, sim.ctrl.lib, float(sim.Ts)
     steps0, was_in_fault = ctrl.steps, ctrl.in_fault
-    status = log["diag"][:rows, ctrl.diag_layout.index("status")].astype(np.int64) & lib.fault_mask
+    status = log["diag"][:rows, ctrl.diag_layout.index("status")].astype(np.int64) & ctrl.fault_mask
     faulted = status != 0
     stopped, reason = "", None
     if sim.on_fault == "stop":  # on_fault="raise" in the controller: the faulted step is the last row

@@ -256,6 +256,9 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "limit": Key(_positive, "N", "50", "FORCE_LIMIT (a fault: the safe output) above this force"),
         "contact_threshold": Key(_positive, "N", "1", "in contact while the force is at least this"),
         "lost_time": Key(_positive, "s", "0.01", "CONTACT_LOST after this long below the threshold while in contact"),
+        "on_contact_lost": Key(_one_of("hold", "stop"), "-", '"hold"', "after CONTACT_LOST: \"hold\" goes on along the "
+                               "path with the deviation held (a warning bit), \"stop\" makes it a fault of the run "
+                               "(pfcgen simulate stops there)"),
     }),
     "workpiece": ("The simulated workpiece: the DELTA's ball notch, or a plane, a cylinder (a pipe) or a sphere "
                   "(the DELTA's ball or an arm's disc on it). Without this section: free space.", {

@@ -73,7 +73,8 @@ def impedance_parameters(imp: dict, lay: Layout) -> dict:
 
 FORCE_KEYS = {"magnitude": "f_d", "profile": "f_profile", "direction": "force_dir", "approach_speed": "approach_speed",  # [force] -> p_ctrl
               "max_deviation": "max_deviation", "integral": "force_ki", "limit": "f_max",
-              "contact_threshold": "f_contact", "lost_time": "t_lost"}
+              "contact_threshold": "f_contact", "lost_time": "t_lost",
+              "on_contact_lost": "on_contact_lost"}  # the Controller's policy, not a parameter of the step
 
 
 def controller_parameters(c: dict, lib) -> dict:

@@ -110,7 +110,9 @@ def check_carried(sim) -> None:
            f"[robot] torque_interface = {ctrl.torque_interface!r}: the embedded loop's plant takes the full torque"
            if ctrl.torque_interface != "full" else
            f"[sensor] external = {ctrl.external!r}: the embedded loop reads the wrench sensor"
-           if ctrl.external != "wrench" else None)
+           if ctrl.external != "wrench" else
+           "[force] on_contact_lost = \"stop\": the embedded loop runs every period (its status word has CONTACT_LOST)"
+           if ctrl.on_contact_lost != "hold" else None)
     if why:
         raise PfcgenError(f"pfcgen embed cannot carry {why} (`pfcgen simulate` runs it)")
 

@@ -592,6 +592,9 @@ def check_carried(sim, plant: bool) -> None:
                           "and plant, which the co-simulation connects: export without them")
     if sim.changes:
         raise PfcgenError("[[path.changes]]: an FMU follows the one path it is exported with")
+    if sim.ctrl.on_contact_lost != "hold":
+        raise PfcgenError("[force] on_contact_lost = \"stop\": the FMU steps on; the master reads CONTACT_LOST "
+                          "in the controller's status and stops the co-simulation itself")
     if plant and sim.plant is not None and sim.plant.name != "plant_step":
         raise PfcgenError("[plant] integrator = \"fast\": the plant FMU steps plant_step")
     if plant and sim.ctrl.torque_interface != "full":  # the controller FMU sends tau less g(q) then
