@@ -624,15 +624,21 @@ def test_embedded_folder_on_aarch64_and_the_cortex_m7(panda, panda_folder):
     assert "status 0" in (folder / "count_m7.txt").read_text()
 
 
-def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path, monkeypatch):
-    """`pfcgen fmu --robot panda` (FMI 2.0, controller and plant) stepped by FMPy in closed loop:
-    q, tau and eta1 of the free-space experiment as `pfcgen simulate` (to 1e-9, as the UR5's)."""
-    with monkeypatch.context() as m:  # tests/test_fmu.py reads the default robot's sizes on import
+def suite_module(name, monkeypatch):
+    """Another test module of the suite, imported with the suite's generated robots (not this
+    module's folder): its helpers, where its import reads the generated robots."""
+    with monkeypatch.context() as m:
         if GENERATED is None:
             m.delenv("PFCGEN_GENERATED", raising=False)
         else:
             m.setenv("PFCGEN_GENERATED", GENERATED)
-        test_fmu = pytest.importorskip("test_fmu")
+        return pytest.importorskip(name)
+
+
+def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path, monkeypatch):
+    """`pfcgen fmu --robot panda` (FMI 2.0, controller and plant) stepped by FMPy in closed loop:
+    q, tau and eta1 of the free-space experiment as `pfcgen simulate` (to 1e-9, as the UR5's)."""
+    test_fmu = suite_module("test_fmu", monkeypatch)  # it reads the default robot's sizes on import
     TOL, Instance, agreement, closed_loop = test_fmu.TOL, test_fmu.Instance, test_fmu.agreement, test_fmu.closed_loop
 
     from pfcgen.runtime.tools import fmu
@@ -694,3 +700,24 @@ def test_the_arm_angle_closes_the_loop(redundant_dir):
     assert np.max(np.abs(y_n - log["redundancy"][::500])) < 1e-12  # the log's y_n is the swivel angle of q
     plate = summary(Simulation({}, "compliance", progress=False, robot=arm.name).run())
     assert near(plate["final_contact_force"], 3.32, 1.2) and near(plate["final_face_misalignment_deg"], 0.294, 1.5)
+
+
+@pytest.mark.parametrize("mode", [0.0, 1.0])
+def test_generated_step_equals_the_numpy_step(arm7, mode, monkeypatch):
+    """The whole generated step against the independent numpy step (runtime/oracles/arm.py with
+    Pinocchio's M, h, FK, J, J-dot dq; the extra output y_n = q_k's row of (49) by hand) at random
+    states near the free-space path, a payload on, the extra output's integrator set: tau, the
+    next state and the diagnostics (the extra output's too) as for the UR5 (measured tau to 6e-12)."""
+    ref_tests = suite_module("test_numpy_reference", monkeypatch)
+    ArmFamily, assert_same, both_steps, controls, random_case = (getattr(ref_tests, n) for n in (
+        "ArmFamily", "assert_same", "both_steps", "controls", "random_case"))
+    family, X = ArmFamily(), Layout("x", arm7.lib)
+    path = family.path(arm7)
+    samples = family.samples(arm7, path)
+    rng = np.random.default_rng(5)
+    p = controls(arm7, family, mode)
+    for _ in range(10):
+        q, dq, f, x, ref = random_case(arm7, family, path, samples, rng)
+        x[X.slice("z_n")] = rng.uniform(-1e-4, 1e-4, 1)
+        generated, oracle = both_steps(arm7, family, path, p, (q, dq, f, x, ref))
+        assert_same(arm7, generated, oracle, family.diag + ("redundancy", "dredundancy", "redundancy_ref", "v_n"))

@@ -116,6 +116,18 @@ def theta_ddot(g, Jd_t):
     return (d_num - th_dot * d_den) / g.den
 
 
+def extra_joint(robot: str) -> int | None:
+    """q's index of a 7-joint arm's extra output `joint:NAME` (None for a 6-joint arm); the
+    arm-angle is not in this oracle."""
+    info = meta(robot)
+    spec = info.get("redundancy")
+    if not spec:
+        return None
+    if spec["kind"] != "joint":
+        raise NotImplementedError(f"{robot}: the numpy oracle's extra output is a joint angle, not {spec['kind']}")
+    return [j["name"] for j in info["joints"]].index(spec["spec"].split(":", 1)[1])
+
+
 class NumpyArmStep(OracleStep):
     """pfc_step of an arm in numpy + Pinocchio: step(q, dq, f_meas, x, ref) -> (tau, x_next, diag)."""
 
@@ -125,11 +137,35 @@ class NumpyArmStep(OracleStep):
         self.arm = NumpyArm(p_robot, robot)
         self.add_channel(Channel(("z_r", "w_r", "dw_r"), tuple(self.P("a_r")), ("m_r_d", "d_r_d", "k_r_d"),
                                  ("zeta", "dzeta", "ddzeta"), "v_r", "f_proj_r", ("zeta_p",)))
+        self.k = extra_joint(robot)  # a 7-joint arm's extra output y_n = q_k (None: 6 joints)
+        self._extra = {}
 
     def terms(self, q, dq):
         y, R_e, J, Jd_dq, D, n, g_q = self.arm.terms(q, dq)
         return SimpleNamespace(y=y, R_e=R_e, fk_ok=True, J=J, J_t=J[:3], J_w=J[3:], Jd_dq=Jd_dq, D=D, n=n, g_q=g_q,
-                               dq=dq)
+                               q=q, dq=dq)
+
+    def extra_law(self, t, out, x) -> np.ndarray:
+        """The extra output's row of (49) against the constant redundancy_ref, stiff in both
+        modes, its integral always on: v_n = -a2 dy_n - a1 (y_n - r_n) - a0 z_n."""
+        if self.k is None:
+            return np.zeros(0)
+        a0, a1, a2 = self.P("a_n")
+        y_n, dy_n, r_n = t.q[self.k], t.dq[self.k], self.P("redundancy_ref")
+        z_prev = self.state(x, "z_n")
+        z_n = z_prev + self.P("Ts") * (y_n - r_n)
+        v_n = -a2 * dy_n - a1 * (y_n - r_n) - a0 * z_n
+        self._extra = {"z_prev": z_prev, "z_n": z_n, "diag": {"redundancy": y_n, "dredundancy": dy_n,
+                                                            "redundancy_ref": r_n, "v_n": v_n}}
+        return np.array([v_n])
+
+    def extra_next(self, hold: bool) -> dict:
+        if self.k is None:
+            return {}
+        return {"z_n": self._extra["z_prev"] if hold else self._extra["z_n"]}
+
+    def extra_diag(self) -> dict:
+        return self._extra.get("diag", {}) if self.k is not None else {}
 
     def output_rows(self, t, g):
         """The translational rows (core) and the rotational rows (21'), (22'), (25') with their
@@ -152,11 +188,15 @@ class NumpyArmStep(OracleStep):
         dw_de = (-sig.T @ np.cross(om_s * g.th_dot, om_e - om_s * g.th_dot)
                  + sig.T @ (Jd_w - dom_s * g.th_dot ** 2 - om_s * th_dd))
         deps, deta = 0.5 * A @ w_de, -0.5 * eps @ w_de
-        return Output(np.vstack([Jh_t, A @ sig.T @ (t.J_w - np.outer(om_s, dth_ddq))]),
-                      np.concatenate([Jhdq_t, dzeta]),
-                      np.concatenate([Jhd_t, (deta * np.eye(3) - _skew(deps)) @ w_de + A @ dw_de]),
-                      positions=[g.yhat, 2 * eps], regular=rot_error < self.P("rot_error_max"),
-                      diag={"zeta": 2 * eps, "dzeta": dzeta, "rot_error": rot_error})
+        J_hat = np.vstack([Jh_t, A @ sig.T @ (t.J_w - np.outer(om_s, dth_ddq))])
+        Jhat_dq = np.concatenate([Jhdq_t, dzeta])
+        Jhat_dot_dq = np.concatenate([Jhd_t, (deta * np.eye(3) - _skew(deps)) @ w_de + A @ dw_de])
+        diag = {"zeta": 2 * eps, "dzeta": dzeta, "rot_error": rot_error}
+        if self.k is not None:  # y_n = q_k: its row of J_hat is e_k, of J_hat-dot dq zero
+            J_hat = np.vstack([J_hat, np.eye(len(dq))[self.k]])
+            Jhat_dq, Jhat_dot_dq = np.append(Jhat_dq, dq[self.k]), np.append(Jhat_dot_dq, 0.0)
+        return Output(J_hat, Jhat_dq, Jhat_dot_dq, positions=[g.yhat, 2 * eps], regular=rot_error < self.P("rot_error_max"),
+                      diag=diag)
 
     def contact_force(self, t, f):
         """The contact force in world axes: the sensor's, without the payload's weight."""
@@ -170,4 +210,4 @@ class NumpyArmStep(OracleStep):
         w_raw = np.concatenate([R_e @ f[:3], R_e @ f[3:]])
         w_contact = w_raw - np.concatenate([weight, np.cross(R_e @ P("payload_com"), weight)])
         f_all = solve(out.J_hat.T, t.J.T @ w_contact)
-        return t.J.T @ w_raw, [f_all[:3], f_all[3:]]
+        return t.J.T @ w_raw, [f_all[:3], f_all[3:6]]  # (a 7-joint arm: the extra output takes no force)

@@ -63,8 +63,8 @@ def poly_derivs(c, t: float, orders: int) -> list:
 class NumpyPath:
     """sigma_t(theta) from the path tables: lookup, derivatives, wrapping, arc length (13)."""
 
-    def __init__(self, table):
-        info = Layout("path_info")
+    def __init__(self, table, robot: str | None = None):
+        info = Layout("path_info", robot)
         pi = table["path_info"]
         self.n = int(pi[info.index("n_seg")])
         self.closed = pi[info.index("closed")] > 0.5
@@ -295,7 +295,7 @@ class OracleStep:
     def __init__(self, path, p_ctrl, robot: str):
         table = path.table() if hasattr(path, "table") else path
         self.table = table
-        self.path = NumpyPath(table)
+        self.path = NumpyPath(table, robot)
         info = meta(robot)
         self.newton_iters = info["newton_iters"]
         self.bit = {k: 1 << v["bit"] for k, v in info["status_bits"].items()}
@@ -309,6 +309,18 @@ class OracleStep:
                                  ("m_d", "d_d", "k_d"), (("eta1", "xi1", "xi3"), ("deta1", "dxi1", "dxi3"),
                                                          ("ddeta1", "ddxi1", "ddxi3")),
                                  "v", "f_proj", ("eta1_p", "xi1_p", "xi3_p")))
+
+    def extra_law(self, t, out, x) -> np.ndarray:
+        """v of the rows beyond the channels' (a 7-joint arm's extra output); none here."""
+        return np.zeros(0)
+
+    def extra_next(self, hold: bool) -> dict:
+        """The next state's entries of those rows (held with the integrators)."""
+        return {}
+
+    def extra_diag(self) -> dict:
+        """Their diagnostics."""
+        return {}
 
     def add_channel(self, ch: Channel) -> None:
         """A channel and its exact ZOH of (35) from p_ctrl's impedance parameters and Ts."""
@@ -332,10 +344,11 @@ class OracleStep:
             out = self.output_rows(t, g)
             tau_ext, chan_forces = self.forces(t, g, out, f)
             self._f_world = self.contact_force(t, f)  # the force entries (oracles/force.py)
-            vels = np.split(out.Jhat_dq, np.cumsum([len(pos) for pos in out.positions])[:-1])
+            ends = np.cumsum([len(pos) for pos in out.positions])  # an extra output's rows follow the channels'
+            vels = [out.Jhat_dq[e - len(pos):e] for e, pos in zip(ends, out.positions)]
             rows = [channel_law(self, ch, pos, vel, force, x, ref) for ch, pos, vel, force in
                     zip(self.channels, out.positions, vels, chan_forces)]
-            v = np.concatenate([row.v for row in rows])
+            v = np.concatenate([row.v for row in rows] + [self.extra_law(t, out, x)])
             tau_raw = t.n - tau_ext + t.D @ solve(out.J_hat, v - out.Jhat_dot_dq)  # (30)
             self.last = {"J": t.J, "Jdot_dq": t.Jd_dq, "J_hat": out.J_hat, "Jhat_dq": out.Jhat_dq,
                          "Jhat_dot_dq": out.Jhat_dot_dq, "D": t.D, "n": t.n}
@@ -356,6 +369,7 @@ class OracleStep:
                "eta1": self.state(x, "eta1") if held else g.eta1}
         for ch, row in zip(self.channels, rows):
             nxt.update(zip(ch.state, channel_next(self, ch, row, hold, fault)))
+        nxt.update(self.extra_next(hold))
         x_force, self._diag_force = force_entries(self, g, self._f_world)
         nxt.update(x_force)
         x_next = self._vector(self.X, nxt)
@@ -368,7 +382,7 @@ class OracleStep:
         vals = {"theta_star": g.th, "eta1": g.eta1, "eta2": dyhat[0], "xi1": g.yhat[1], "xi2": dyhat[1],
                 "xi3": g.yhat[2], "xi4": dyhat[2], "alpha": g.alpha, "beta": g.beta, "y": t.y, "e_par": g.e_par,
                 "e_perp2": g.e_perp2, "hadamard": had, "newton_step": g.newton_step, "status": status,
-                "e_perp": g.e_perp, "de_perp": g.de_perp, **(out.diag or {}), **self._diag_force}
+                "e_perp": g.e_perp, "de_perp": g.de_perp, **(out.diag or {}), **self._diag_force, **self.extra_diag()}
         for ch, row in zip(self.channels, rows):
             vals[ch.diag_v], vals[ch.diag_f] = row.v, row.f
             vals.update(zip(ch.diag_p, row.p) if len(ch.diag_p) > 1 else [(ch.diag_p[0], row.p)])

@@ -359,13 +359,13 @@ def vm(inputs, n: int, n_buffer: int, robot: str = "delta") -> dict:
 
 def numpy_note(robot: str) -> str | None:
     """Why a robot has no numpy step timing (None: it has one): an arm's needs Pinocchio, and the
-    numpy oracle has no extra output (a 7-joint arm)."""
+    numpy oracle's extra output of a 7-joint arm is a joint angle (not the arm angle)."""
     info = meta(robot)
     family = info["robot"]["family"]
     if family == "delta":
         return None
-    if "redundancy" in info["functions"]:
-        return f"not available for {robot}: the numpy oracle has no extra output (a 7-joint arm)"
+    if info.get("redundancy") and info["redundancy"]["kind"] != "joint":
+        return f"not available for {robot}: the numpy oracle's extra output is a joint angle, not the arm angle"
     try:
         import pinocchio  # noqa: F401
     except ModuleNotFoundError:
