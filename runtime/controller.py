@@ -295,6 +295,13 @@ class Controller:
         on_contact_lost="stop"."""
         return self._fault
 
+    def fault_output(self, status: int) -> str:
+        """What the output of a step with this faulted status is: the safe output, or (CONTACT_LOST
+        alone, on_contact_lost="stop") the step's own, the deviation along the force direction held."""
+        if int(status) & self.lib.fault_mask:
+            return "is the safe output (gravity compensation minus damping)"
+        return "holds the deviation along the force direction"
+
     @property
     def in_fault(self) -> bool:
         """The latest step had a fault bit: a fault episode is going on."""
@@ -370,14 +377,11 @@ class Controller:
             if not self._in_fault or self.on_fault == "raise":
                 self._in_fault = True
                 self.fault_reason = f"step {self.steps}: {describe_status(status & self._fault, self.lib)}"
-                safe = bool(status & self.lib.fault_mask)  # else CONTACT_LOST alone (on_contact_lost="stop")
                 if self.on_fault == "raise":
-                    raise ControllerFault(f"controller fault at {self.fault_reason}; " + (
-                        "the output is the safe output (gravity compensation minus damping)" if safe else
-                        "the output holds the deviation along the force direction"), status)
-                warnings.warn(f"controller fault at {self.fault_reason}; " + (
-                    "holding the safe output" if safe else "the step holds the deviation along the force direction"),
-                    ControllerFaultWarning, stacklevel=2)
+                    raise ControllerFault(f"controller fault at {self.fault_reason}; the output "
+                                          f"{self.fault_output(status)}", status)
+                warnings.warn(f"controller fault at {self.fault_reason}; the output {self.fault_output(status)}",
+                              ControllerFaultWarning, stacklevel=2)
         else:
             self._in_fault = False
         return self._tau

@@ -119,13 +119,12 @@ def theta_ddot(g, Jd_t):
 def extra_joint(robot: str) -> int | None:
     """q's index of a 7-joint arm's extra output `joint:NAME` (None for a 6-joint arm); the
     arm-angle is not in this oracle."""
-    info = meta(robot)
-    spec = info.get("redundancy")
+    spec = meta(robot).get("redundancy")
     if not spec:
         return None
     if spec["kind"] != "joint":
         raise NotImplementedError(f"{robot}: the numpy oracle's extra output is a joint angle, not {spec['kind']}")
-    return [j["name"] for j in info["joints"]].index(spec["spec"].split(":", 1)[1])
+    return int(spec["index"])
 
 
 class NumpyArmStep(OracleStep):

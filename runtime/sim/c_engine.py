@@ -295,7 +295,7 @@ def _hand_over(sim, log: dict, rows: int, x_final) -> str:
     else:
         for k in np.flatnonzero(faulted & ~np.concatenate([[was_in_fault], faulted[:-1]])):
             reason = f"step {steps0 + k + 1}: {describe_status(int(status[k]), lib)}"
-            warnings.warn(f"controller fault at {reason}; holding the safe output", ControllerFaultWarning,
-                          stacklevel=4)  # _hand_over <- run_into <- Simulation.run <- its caller
+            warnings.warn(f"controller fault at {reason}; the output {ctrl.fault_output(status[k])}",
+                          ControllerFaultWarning, stacklevel=4)  # _hand_over <- run_into <- Simulation.run <- its caller
     ctrl.take_over(x_final, log["tau"][rows - 1], log["diag"][rows - 1], rows, fault_reason=reason)
     return stopped
