@@ -22,7 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from . import predictor, reference, step
+from . import observer, predictor, reference, step
 from .c_header import generic_header, header
 from .c_source import guard_steps, inline_min_max, silence_unused_parameters
 from .feedback_law import feedback_law
@@ -103,6 +103,8 @@ def all_functions(spec: RobotSpec | None = None):
         *path_functions(model, prefix=pre),
         predict,  # one period of delay compensated (codegen/predictor.py), after every other function
         predictor.step_dc_function(model, pfc_step, predict, prefix=pre),
+        observer.step_vo_function(model, pfc_step, predict, prefix=pre),  # codegen/observer.py
+        observer.step_vo_function(model, pfc_step, predict, dc=True, prefix=pre),
     ]
 
 

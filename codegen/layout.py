@@ -24,6 +24,7 @@ ZOH_SIZE = 6  # ZOH entries per impedance channel (35): Phi column-major (2x2), 
 CASADI_INT = "long long int"  # one place for the integer type of the generated C
 PLANT_SUBSTEPS = 10  # RK4 sub-steps of the plant per control period
 JOINT_LIMIT_MARGIN = math.radians(5.0)  # p_ctrl joint_limit_margin (arms): JOINT_LIMIT within it of a limit
+OBSERVER_BANDWIDTH = 100.0  # Hz, p_ctrl observer_bandwidth: the velocity observer's (codegen/observer.py)
 
 
 @dataclass(frozen=True)
@@ -193,8 +194,11 @@ def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0
     if joint_limits:
         entries.append(Entry("joint_limit_margin", 1, JOINT_LIMIT_MARGIN, "rad (m)",
                              "JOINT_LIMIT (a warning) while a joint is within this of a URDF limit (arms)"))
-    # force mode's last: its profile table ends p_ctrl, outside the input guard's sum (step.checked_ctrl_size)
-    return Layout("p_ctrl", entries + force_layout.control_entries(Entry, NSEG_MAX))
+    # force mode's last: its profile table and the velocity observer's bandwidth end p_ctrl, outside
+    # the input guard's sum (step.checked_ctrl_size; pfc_step does not read them)
+    observer = Entry("observer_bandwidth", 1, OBSERVER_BANDWIDTH, "Hz",
+                     "pfc_step_vo: both eigenvalues of the velocity observer's error at exp(-2 pi f Ts)")
+    return Layout("p_ctrl", entries + force_layout.control_entries(Entry, NSEG_MAX) + [observer])
 
 
 MODE_POSITION = 0.0

@@ -111,7 +111,10 @@ class Controller:
     a_eta=(...), k_d=(...), mode="compliance", frame="frenet"). An arm's real robot:
     torque_interface="without_gravity" or "without_gravity_friction" (the step sends tau less what
     the robot adds), external="estimated_wrench" or "joint_torques" (step()'s f_meas is the robot's
-    estimate, converted to the sensor wrench; docs/robot-interfaces.md).
+    estimate, converted to the sensor wrench; docs/robot-interfaces.md). The loop as a robot
+    closes it (docs/real-loop.md): delay_compensation=True (pfc_step_dc) and velocity_observer=f_o
+    in Hz (pfc_step_vo: the step estimates dq from q itself and reads step()'s dq at the first
+    call only); both together run pfc_step_vo_dc.
 
     Fault policy (status bits with fault = true in pfcgen_meta.json): the generated step has
     already replaced the output by the safe output (gravity compensation minus damping).
@@ -156,11 +159,13 @@ class Controller:
         params = force.direction_parameters(params, lib.m_r > 0)
         self.delay_compensation = params.pop("delay_compensation", False)
         _flag(self.delay_compensation, "delay_compensation")
-        self.torque_interface = torque_interface_parameter(params, self.layout, self.delay_compensation)
+        self.velocity_observer = params.pop("velocity_observer", None)
+        model_step = self.delay_compensation or self.velocity_observer is not None
+        self.torque_interface = torque_interface_parameter(params, self.layout, model_step)
         self.external = params.pop("external", "wrench")
         _choice(self.external, EXTERNAL_INPUTS, "external")
         self._external = ExternalInput(robot, self.external)
-        role = self._step_role(frame, self.delay_compensation)
+        role = self._step_role(frame, self.delay_compensation, self.velocity_observer)
         # one buffer for the measured inputs (packed_in starts with q, dq, f_meas, ref), the next
         # state written over the state: step_packed() is the ctypes call and the status check
         self._step = CFunction(role, lib, packed=MEASURED)
@@ -172,6 +177,8 @@ class Controller:
             raise ControllerError(str(exc)) from None
         if profile is not None:
             force.set_profile(p, self.layout, path, profile, "f_d" in params)
+        if self.velocity_observer is not None:
+            p[self.layout.index("observer_bandwidth")] = self.velocity_observer
         check_gains(p, self.layout)
         check_redundancy_reference(p, self.layout, lib.meta)
         if p[self.layout.index("mode")] == MODES["force"]:
@@ -200,18 +207,26 @@ class Controller:
         n_in = sum(s.input(n).size for n in MEASURED)
         self.inputs = s.packed_in[:n_in]  # q, dq, f_meas, ref of the next step_packed(), one buffer
 
-    def _step_role(self, frame: str, delay_compensation: bool) -> str:
-        """The generated entry point: pfc_step, pfc_step_frenet, or with delay_compensation=True
+    def _step_role(self, frame: str, delay_compensation: bool, velocity_observer) -> str:
+        """The generated entry point: pfc_step, pfc_step_frenet; with delay_compensation=True
         pfc_step_dc (pfc_step on the state predicted one period ahead with the torque already sent,
-        codegen/predictor.py; its state is x followed by that torque)."""
-        if not delay_compensation:
+        codegen/predictor.py; its state is x followed by that torque); with velocity_observer (Hz)
+        pfc_step_vo, or with both pfc_step_vo_dc (dq estimated from q in the step,
+        codegen/observer.py; its state is x followed by the estimate, the torques sent and a flag)."""
+        if velocity_observer is not None:
+            if isinstance(velocity_observer, bool) or not isinstance(velocity_observer, (int, float)) or \
+                    not np.isfinite(velocity_observer) or velocity_observer <= 0:
+                raise ControllerError(f"velocity_observer = {velocity_observer!r} must be a positive bandwidth in Hz")
+        if not delay_compensation and velocity_observer is None:
             return FRAMES[frame]
+        what = "delay_compensation" if velocity_observer is None else "velocity_observer"
+        role = ("pfc_step_vo" if velocity_observer is not None else "pfc_step") + ("_dc" if delay_compensation else "")
         if frame != "parallel-transport":
-            raise ControllerError(f"delay_compensation runs pfc_step (parallel transport), not frame = {frame!r}")
-        if "pfc_step_dc" not in self.lib.meta["functions"]:
-            raise ControllerError(f"robot {self.lib.name!r} was generated without pfc_step_dc: run "
+            raise ControllerError(f"{what} runs pfc_step (parallel transport), not frame = {frame!r}")
+        if role not in self.lib.meta["functions"]:
+            raise ControllerError(f"robot {self.lib.name!r} was generated without {role}: run "
                                   f"`pfcgen generate --robot {self.lib.name}` and `pfcgen build` again")
-        return "pfc_step_dc"
+        return role
 
     @staticmethod
     def _packed_call(s: CFunction):
@@ -270,9 +285,15 @@ class Controller:
         x0 = self._init.output("x0")
         self._q[:] = q  # the configuration of the latest step until there is one (set_path's default q)
         self._x[:x0.size] = x0
-        self._x[x0.size:] = 0.0  # pfc_step_dc: no torque sent before the first step
+        self._x[x0.size:] = 0.0  # pfc_step_dc: no torque sent before the first step; pfc_step_vo: not started
         self._diag[:] = 0.0
         return self._x
+
+    @property
+    def estimates_state(self) -> bool:
+        """True where the step runs on a state it estimates or predicts (delay_compensation,
+        velocity_observer), so its own errors are not those of the measured q."""
+        return self.delay_compensation or self.velocity_observer is not None
 
     @property
     def state(self) -> np.ndarray:
@@ -286,7 +307,8 @@ class Controller:
 
     @property
     def step_function(self) -> CFunction:
-        """The generated step this controller calls (pfc_step, or pfc_step_frenet), its buffers bound."""
+        """The generated step this controller calls (pfc_step, pfc_step_frenet, pfc_step_dc, pfc_step_vo,
+        pfc_step_vo_dc), its buffers bound."""
         return self._step
 
     @property
@@ -480,9 +502,9 @@ class Controller:
                                   "is one value per point of the path it was given for")
 
     def _no_path_change_with_dc(self) -> None:
-        if self.delay_compensation:
-            raise ControllerError("a path change with delay_compensation is not supported: its state is x and "
-                                  "the torque sent; use delay_compensation=False")
+        if self.delay_compensation or self.velocity_observer is not None:
+            raise ControllerError("a path change with delay_compensation or velocity_observer is not supported: "
+                                  "its state is x and the observer's or the torque sent; use neither")
 
     def _configuration_for_set_path(self, q) -> np.ndarray:
         """q as given, or the one of the latest step."""
@@ -589,10 +611,10 @@ class Controller:
         return bool(self.status & self._fault)
 
 
-def torque_interface_parameter(params: dict, layout: Layout, delay_compensation: bool) -> str:
+def torque_interface_parameter(params: dict, layout: Layout, model_step: bool) -> str:
     """The torque_interface keyword (popped from params) as p_ctrl's number in params; refused on a
-    robot without the entry (the DELTA) and with delay_compensation (its predictor takes the full
-    torque it sent)."""
+    robot without the entry (the DELTA) and with delay_compensation or velocity_observer
+    (`model_step`: their model step takes the full torque it sent)."""
     kind = params.pop("torque_interface", "full")
     _choice(kind, tuple(TORQUE_INTERFACES), "torque_interface")
     if kind == "full":
@@ -600,9 +622,9 @@ def torque_interface_parameter(params: dict, layout: Layout, delay_compensation:
     if "torque_interface" not in layout.entries:
         raise ControllerError(f"torque_interface = {kind!r}: this robot's step has no torque_interface "
                               "(arms only; regenerate an arm generated before it)")
-    if delay_compensation:
-        raise ControllerError(f"torque_interface = {kind!r} runs without delay_compensation (its predictor "
-                              "takes the full torque)")
+    if model_step:
+        raise ControllerError(f"torque_interface = {kind!r} runs without delay_compensation and velocity_observer "
+                              "(their model step takes the full torque)")
     params["torque_interface"] = TORQUE_INTERFACES[kind]
     return kind
 

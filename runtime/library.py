@@ -139,6 +139,14 @@ def meta(robot=None) -> dict:
     return load(robot).meta
 
 
+def state_extra(meta: dict, role: str) -> int:
+    """Entries of a generated step's state beyond the layout x: 0 for pfc_step, m for pfc_step_dc
+    (the torque sent), 3 m + 1 and 4 m + 1 for pfc_step_vo and pfc_step_vo_dc (the velocity
+    observer's estimate, the torques sent, its started flag), read from the function's signature."""
+    x = dict((name, rows) for name, rows, _ in meta["functions"][role]["inputs"])["x"]
+    return int(x) - int(meta["layouts"]["x"]["size"])
+
+
 def library(robot=None) -> ctypes.CDLL:
     return load(robot).lib
 

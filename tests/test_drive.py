@@ -183,3 +183,107 @@ def test_delay_compensation_is_refused_where_it_does_not_run():
     from pfcgen.runtime.errors import ControllerError
     with pytest.raises(ControllerError, match="delay_compensation runs pfc_step .parallel transport., not frame"):
         Simulation({"loop": {"delay_compensation": True}, "control": {"frame": "frenet"}}, "free-space", progress=False)
+
+
+# -- the velocity observer in the generated step (codegen/observer.py) ------------------------------
+
+OBSERVER = {"loop": {"velocity_observer": 100.0}}
+
+
+def reference(sim, k):
+    """The step's ref input at sample k as the Python loop builds it."""
+    ref = np.zeros(sim.ctrl.ref_layout.size)
+    ref[:3] = sim.tangential.evaluate(k * sim.Ts)
+    return ref
+
+
+def test_velocity_observer_is_the_model_step_and_its_correction():
+    """pfc_step_vo's estimate against the same recursion in numpy around pfc_predict, step by
+    step over a closed-loop run: gains from r = exp(-2 pi f_o Ts); the step's dq input is read at
+    the first call only; the estimate follows the plant's dq."""
+    need("delta")
+    from pfcgen.runtime.library import CFunction, load
+    sim = Simulation(cfgmod.merge(SHORT, OBSERVER), "free-space", progress=False)
+    ctrl, m, Ts = sim.ctrl, 3, 1e-3
+    assert ctrl.step_function.name == "pfc_step_vo"
+    n_x = ctrl.state_layout.size
+    assert ctrl.state.size == n_x + 3 * m + 1
+    pred = CFunction("pfc_predict", load("delta"))
+    r = math.exp(-2 * math.pi * 100.0 * Ts)
+    l1, l2 = 1 - r * r, (1 - r) ** 2
+    log = sim.run()
+    q, dq, tau, f = log["q"], log["dq"], log["tau"], log["f_meas"]
+    q_hat, dq_hat = q[0].copy(), dq[0].copy()
+    for k in range(1, 200):
+        q_pr, dq_pr = pred.evaluate(q_hat, dq_hat, tau[k - 1], f[k], sim.robot.p, Ts)
+        e = q[k] - q_pr
+        q_hat, dq_hat = q_pr + l1 * e, dq_pr + l2 / Ts * e
+    assert 0.1 < l1 < 0.9 and 0.05 < l2 < 0.5
+    again = Simulation(cfgmod.merge(SHORT, OBSERVER), "free-space", progress=False)
+    again.ctrl.reset(q[0])
+    for k in range(200):
+        again.ctrl.step(q[k], dq[k] if k == 0 else dq[k] + 1e3, f[k], reference(again, k))
+    assert np.array_equal(again.ctrl.tau, tau[199])  # dq after the first call: not read
+    x = again.ctrl.state
+    assert np.allclose(x[n_x:n_x + m], q_hat, rtol=0, atol=1e-12)
+    assert np.allclose(x[n_x + m:n_x + 2 * m], dq_hat, rtol=1e-9, atol=1e-9)
+    assert np.array_equal(x[n_x + 2 * m:n_x + 3 * m], tau[199]) and x[-1] == 1.0
+    assert np.max(np.abs(dq_hat - dq[199])) < 1e-3 * max(1.0, np.max(np.abs(dq[199])))
+
+
+def test_velocity_observer_reduces_the_error_with_coarse_encoders():
+    """10 um counts, one period of delay: the observer's velocity against the counts' difference."""
+    need("delta")
+    base = {"simulation": {"duration": 1.0}, "sensor": {"encoder_resolution": 1e-5}, "loop": {"delay": 1}}
+    late = None
+    errors = {}
+    for name, cfg in (("difference", {"sensor": {"velocity": "difference"}}), ("observer", OBSERVER)):
+        log = run("delta", cfgmod.merge(base, cfg))
+        late = log["t"] >= 0.5
+        assert not log["stopped"]
+        errors[name] = np.max(np.abs(log["xi1_true"][late])) + np.max(np.abs(log["xi3_true"][late]))
+    assert errors["observer"] < 0.7 * errors["difference"], errors
+
+
+def test_velocity_observer_restarts_after_a_bad_sample():
+    """A NaN sample: a finite output with the non-finite input's status bit, the observer's
+    entries of the state zero (not started), and the next sample starts it again."""
+    need("delta")
+    sim = Simulation(cfgmod.merge(SHORT, OBSERVER), "free-space", progress=False)
+    ctrl, n_x = sim.ctrl, sim.ctrl.state_layout.size
+    q0, dq0 = sim.initial_state()[:2]
+    f = np.zeros(3)
+    ctrl.on_fault = "hold"  # the simulation's is "raise"
+    ctrl.reset(q0)
+    with pytest.warns(Warning):
+        ctrl.step(q0, dq0, f, reference(sim, 0))
+        ctrl.step(np.full(3, np.nan), dq0, f, reference(sim, 1))
+    assert np.all(np.isfinite(ctrl.tau)) and ctrl.status != 0
+    assert np.all(ctrl.state[n_x:] == 0.0)
+    ctrl.step(q0, dq0, f, reference(sim, 2))
+    assert ctrl.state[-1] == 1.0 and np.array_equal(ctrl.state[n_x:n_x + 3], q0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot,plant,dc", [("delta", "rk4", False), ("delta", "fast", True), ("ur5", "rk4", True)])
+def test_c_engine_equals_python_loop_with_the_velocity_observer(robot, plant, dc):
+    need(robot)
+    cfg = cfgmod.merge(EVERY, {"loop": {"velocity_observer": 80.0, "delay_compensation": dc},
+                               "plant": {"integrator": plant}})
+    py, c = run(robot, cfg), run(robot, cfg, engine="c")
+    for key in py:
+        if isinstance(py[key], np.ndarray):
+            assert np.array_equal(py[key], c[key]), key
+
+
+@pytest.mark.parametrize("cfg,message", [
+    ({"loop": {"velocity_observer": 0.0}}, r"velocity_observer = 0.0 must be a positive number"),
+    ({"loop": {"velocity_observer": 100.0}, "control": {"frame": "frenet"}},
+     r"velocity_observer runs pfc_step .parallel transport., not frame"),
+])
+def test_velocity_observer_is_refused_where_it_does_not_run(cfg, message):
+    need("delta")
+    from pfcgen.runtime.errors import PfcgenError
+    with pytest.raises(PfcgenError, match=message) as err:
+        Simulation(cfg, "free-space", progress=False)
+    assert "\n" not in str(err.value)

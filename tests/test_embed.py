@@ -229,11 +229,12 @@ def test_step_stack_use_is_static_and_bounded(folder, robot, target, tools):
 REAL = "runtime/configs/delta_real_free_space"  # 1 um encoders, filtered velocity, one period of delay
 
 
-@pytest.mark.parametrize("dc", ("", "_dc"))
+@pytest.mark.parametrize("dc", ("", "_dc", "_vo"))
 def test_encoders_drives_and_delay_compensation_run_as_in_simulate(tmp_path, dc):
     """The paper's experiment as measured (encoders, velocity filter, one period of delay,
-    stiction, mass error), without and with the delay compensation: the folder steps
-    pfc_drive.c and pfc_step (pfc_step_dc) as the Python loop does, the same log to 1e-9."""
+    stiction, mass error), without and with the delay compensation, and with the step's velocity
+    observer: the folder steps pfc_drive.c and pfc_step (pfc_step_dc, pfc_step_vo) as the Python
+    loop does, the same log to 1e-9."""
     import tomllib
 
     from pfcgen.runtime import CONFIGS
@@ -243,7 +244,7 @@ def test_encoders_drives_and_delay_compensation_run_as_in_simulate(tmp_path, dc)
     out = tmp_path / "e"
     inp = embed.embed(out, EXPERIMENT, cfg, verbose=False, robot="delta")
     mk = (out / "robot.mk").read_text()
-    assert ("pfc_step_dc" in mk) == bool(dc) and "DRIVE = pfc_drive.c pfc_drive.h" in mk
+    assert ("PFC_LOOP_STEP_FN=pfc_step" + dc + " " in mk + " ") == bool(dc) and "DRIVE = pfc_drive.c pfc_drive.h" in mk
     make(out, "pfc_loop", CC="gcc")
     subprocess.run([str(out / "pfc_loop"), "--fast", "-q", "-o", "log.csv"], cwd=out, check=True, timeout=300)
     log = embed.read_log(out / "log.csv")

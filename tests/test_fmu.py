@@ -666,6 +666,25 @@ def test_delay_compensation_in_the_controller_fmu_behind_a_delaying_master(tmp_p
         assert agreement(log, Q, T, E) <= TOL, loop.__name__
 
 
+def test_velocity_observer_in_the_controller_fmu_reproduces_simulate(tmp_path):
+    """[loop] velocity_observer exports pfc_step_vo (its state: x, the observer's estimate, the
+    torque sent, its flag; the dq input read at the first step only): the pair in FMPy as
+    `pfcgen simulate` with the observer."""
+    cfg = {"loop": {"velocity_observer": 100.0}}
+    paths = {}
+    for kind in ("controller", "plant"):
+        paths[kind] = tmp_path / f"{kind}.fmu"
+        fmumod.export_fmu(paths[kind], 2, kind == "plant", "free-space", cfg)
+    config = zipfile.ZipFile(paths["controller"]).read("sources/fmu_config.h").decode()
+    assert "#define PFC_FMU_STEP pfc_step_vo " in config and "#define PFC_FMU_X_EXTRA 10 " in config
+    log = Simulation(cfg, "free-space", progress=False).run()
+    ctrl, plant = Instance(paths["controller"]), Instance(paths["plant"])
+    Q, T, E = closed_loop(ctrl, plant, len(log["t"]))
+    ctrl.close()
+    plant.close()
+    assert agreement(log, Q, T, E) <= TOL
+
+
 @pytest.mark.parametrize("robot, fmi", [("delta", 2), ("delta", 3), (ARM, 2)])
 def test_force_mode_in_closed_loop_reproduces_simulate(tmp_path, robot, fmi):
     """`pfcgen fmu --experiment polishing` (force mode in the controller; the plant with the run's

@@ -7,7 +7,7 @@ import shlex
 import subprocess
 import time
 
-from ..library import generated_dir, generated_robots, meta
+from ..library import generated_dir, generated_robots, meta, state_extra
 from .run_table import loop_sizes_source
 from . import C_DIR
 from ..errors import PfcgenError
@@ -83,8 +83,17 @@ ENGINE_SOURCES = ("pfc_loop.c", "pfc_loop_path.c", "pfc_path.c", "pfc_engine.c",
 ENGINE_PLANTS = {"plant_step": "", "plant_step_fast": "_fast"}
 
 
-# the controller steps it is built for, and the library's further suffix ([loop] delay_compensation)
-ENGINE_STEPS = {"pfc_step": "", "pfc_step_dc": "_dc"}
+# the controller steps it is built for, and the library's further suffix ([loop] delay_compensation,
+# velocity_observer)
+ENGINE_STEPS = {"pfc_step": "", "pfc_step_dc": "_dc", "pfc_step_vo": "_vo", "pfc_step_vo_dc": "_vo_dc"}
+
+
+def step_defines(robot_meta: dict, step: str) -> list[str]:
+    """The loop core's macros (pfc_loop.h) for one of ENGINE_STEPS: its function and how many
+    entries its state has beyond x (library.state_extra)."""
+    if step == "pfc_step":
+        return []
+    return [f"-DPFC_LOOP_STEP_FN={step}", f"-DPFC_LOOP_X_EXTRA={state_extra(robot_meta, step)}"]
 
 
 def declare_flags(folder, role: str) -> list[str]:
@@ -101,7 +110,8 @@ def declare_flags(folder, role: str) -> list[str]:
 def engine_library(robot: str, plant: str = "plant_step", step: str = "pfc_step"):
     """The C engine's library of a generated robot for one plant function and step (next to its
     libpfcgen_<robot>.so): libpfcloop_<robot>.so for plant_step, libpfcloop_<robot>_fast.so for
-    plant_step_fast; with pfc_step_dc, libpfcloop_<robot>_dc.so, libpfcloop_<robot>_fast_dc.so."""
+    plant_step_fast; with pfc_step_dc, libpfcloop_<robot>_dc.so, libpfcloop_<robot>_fast_dc.so; _vo and
+    _vo_dc for pfc_step_vo and pfc_step_vo_dc."""
     return generated_dir() / robot / f"libpfcloop_{robot}{ENGINE_PLANTS[plant]}{ENGINE_STEPS[step]}.so"
 
 
@@ -120,7 +130,7 @@ def build_engine(robot: str = "delta", cc: str | None = None, verbose=True) -> f
     t0 = time.perf_counter()
     funs = meta(robot)["functions"]
     for plant, step in ((p, s) for p in ENGINE_PLANTS for s in ENGINE_STEPS if p in funs and s in funs):
-        dc = ["-DPFC_LOOP_STEP_FN=pfc_step_dc", "-DPFC_LOOP_X_EXTRA=PFC_M"] if step == "pfc_step_dc" else []
+        dc = step_defines(meta(robot), step)
         dc += declare_flags(folder, plant)
         cmd = [cc, *CFLAGS, "-Wextra", "-shared", f"-I{folder}", f"-I{C_DIR}", f"-DPFC_LOOP_PLANT_FN={plant}", *dc,
                *(str(C_DIR / f) for f in ENGINE_SOURCES), f"-L{folder}", f"-l:{lib.name}", "-Wl,-rpath,$ORIGIN",

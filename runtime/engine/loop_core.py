@@ -8,7 +8,7 @@ import ctypes
 from ctypes import POINTER, c_char_p, c_double, c_int, c_long
 
 from ..errors import LibraryMissing
-from ..library import RobotLibrary
+from ..library import RobotLibrary, state_extra
 from .build import ENGINE_PLANTS, ENGINE_STEPS
 
 DOUBLE_P = POINTER(c_double)
@@ -80,7 +80,8 @@ _CACHE: dict = {}
 
 def engine_library(lib: RobotLibrary, plant: str = "plant_step", step: str = "pfc_step") -> ctypes.CDLL:
     """The robot's libpfcloop_<robot>.so (libpfcloop_<robot>_fast.so for plant_step_fast; _dc after
-    either for pfc_step_dc), checked against its meta (sizes) and library (age)."""
+    either for pfc_step_dc, _vo, _vo_dc for pfc_step_vo, pfc_step_vo_dc), checked against its meta
+    (sizes) and library (age)."""
     path = engine_library_path(lib, plant, step)
     key = str(path)
     if key in _CACHE:
@@ -104,7 +105,7 @@ def engine_library(lib: RobotLibrary, plant: str = "plant_step", step: str = "pf
     so.pfc_drive_work_size.restype = c_long
     want = {"m": lib.m, "f_size": lib.f_size, "diag": lib.meta["layouts"]["diag"]["size"],
             "x": lib.meta["layouts"]["x"]["size"]}
-    want["x_step"] = want["x"] + (lib.m if step == "pfc_step_dc" else 0)  # the step's state (pfc_step_dc: x, tau)
+    want["x_step"] = want["x"] + state_extra(lib.meta, step)  # the step's state (pfc_step_dc: x, tau; ...)
     got = {k: int(so.pfc_engine_size(i)) for i, k in enumerate(want)}
     if got != want:
         raise LibraryMissing(f"{path} was built for other sizes ({got}, the meta says {want}): rebuild with "

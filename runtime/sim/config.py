@@ -308,6 +308,9 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "delay": Key(_delay, "periods", "0", "periods between the sample and the torque it produces (0 to 3)"),
         "delay_compensation": Key(_bool, "-", "false", "the step on the state predicted one period ahead with "
                                   "the torque already sent (pfc_step_dc)"),
+        "velocity_observer": Key(_positive, "Hz", "none", "the generated step estimates dq from q itself (pfc_step_vo: "
+                                 "a model-based observer with both error eigenvalues at this bandwidth); the step's "
+                                 "dq input is read at the first call only"),
     }),
     "actuator": ("The drives between the commanded and the applied torque.", {
         "tau_rate_max": Key(_pos_or_vec, "N m/s or N/s", "none", "the largest rate of change of the applied torque, per joint"),

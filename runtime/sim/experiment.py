@@ -101,6 +101,8 @@ def controller_parameters(c: dict, lib) -> dict:
         params[FORCE_KEYS[key]] = tuple(value) if isinstance(value, list) else value
     if c.get("loop", {}).get("delay_compensation", False):  # pfc_step_dc (codegen/predictor.py)
         params["delay_compensation"] = True
+    if "velocity_observer" in c.get("loop", {}):  # pfc_step_vo (codegen/observer.py)
+        params["velocity_observer"] = c["loop"]["velocity_observer"]
     payload = c.get("payload")
     if payload is not None and payload.get("compensate", True):
         params["payload_mass"] = payload.get("mass", 0.0)
@@ -184,9 +186,10 @@ class Experiment:
         self.steps = int(round(steps))
         self._set_up_plant(c.get("plant", {}))
         self.drive = Drive(c, lib.m, self.Ts, self.steps)  # encoders and drives ([sensor], [loop], [actuator])
-        if (self.drive.active or self.ctrl.delay_compensation) and self.changes:
+        if (self.drive.active or self.ctrl.estimates_state) and self.changes:
             raise ConfigError("[[path.changes]] run with the exact measurement only: drop the encoder, velocity, "
-                              "delay, delay_compensation and actuator keys of [sensor], [loop], [actuator]")
+                              "delay, delay_compensation, velocity_observer and actuator keys of [sensor], [loop], "
+                              "[actuator]")
         self.tangential = TangentialReference(lib, c["reference"])  # pfc_reference with a restart offset
         self.reference = self.tangential.fn
         if self.loop_engine == "c":

@@ -83,7 +83,7 @@ class Simulation(Experiment):
             log.update(self.drive.log)
         log["stopped"] = stopped
         D = log["diag"]
-        if self.drive.active or ctrl.delay_compensation:  # the errors of the plant's q (the step's: measured)
+        if self.drive.active or ctrl.estimates_state:  # the errors of the plant's q (the step's: measured, estimated)
             log.update(true_errors(self.robot, self.path, log["q"], D[:, dl.index("theta_star")], D[:, dl.slice("e_perp")],
                                    D[:, dl.slice("e_perp2")]))
         D = log.pop("diag")

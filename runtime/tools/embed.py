@@ -98,7 +98,8 @@ def run_inputs(experiment: str = "free-space", cfg: dict | None = None, robot: s
 
 
 def check_carried(sim) -> None:
-    """The folder runs the generated plant, pfc_step (or pfc_step_dc with [loop] delay_compensation)
+    """The folder runs the generated plant, pfc_step (or pfc_step_dc, pfc_step_vo, pfc_step_vo_dc with
+    [loop] delay_compensation, velocity_observer)
     and the drive model of pfc_drive.c: a config that needs more is refused in one line."""
     ctrl = sim.ctrl
     why = ("[[path.changes]]: the embedded loop follows one path" if sim.changes else
@@ -119,7 +120,9 @@ def check_carried(sim) -> None:
 
 def loop_defines(sim) -> str:
     """The loop core's macros for the run's controller step (pfc_loop.h)."""
-    return "-DPFC_LOOP_STEP_FN=pfc_step_dc -DPFC_LOOP_X_EXTRA=PFC_M" if sim.ctrl.delay_compensation else ""
+    from ..engine.build import step_defines
+
+    return " ".join(step_defines(sim.ctrl.lib.meta, sim.ctrl.step_function.name))
 
 
 def drive_sources(drive) -> tuple[list[str], list[str]]:

@@ -38,7 +38,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..library import generated_robots, meta, robot_dir
+from ..library import generated_robots, meta, robot_dir, state_extra
 from ..errors import PfcgenError
 
 TEMPLATE = FsPath(__file__).resolve().parent / "fmu_template"
@@ -454,8 +454,10 @@ def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str
     robot = inp.get("robot")
     s = sizes(robot)
     frame = inp["sim"].ctrl.frame
-    dc = kind == "controller" and inp["sim"].ctrl.delay_compensation  # x is x, then the torque sent
-    step = "pfc_step_dc" if dc else "pfc_step" if frame == "parallel-transport" else "pfc_step_frenet"
+    ctrl = inp["sim"].ctrl
+    step = ctrl.step_function.name if kind == "controller" else \
+        "pfc_step" if frame == "parallel-transport" else "pfc_step_frenet"  # the controller's: the Controller's
+    extra = state_extra(ctrl.lib.meta, step)  # pfc_step_dc: the torque sent; pfc_step_vo[_dc]: the observer's
     lay = _layout("p_ctrl", robot)
     ident = _ids(kind, fmi, robot)
     lines = [
@@ -472,8 +474,11 @@ def config_header(kind: str, fmi: int, inp: dict, var_list: list[Var], guid: str
         *[f"#define PFC_FMU_{k} {v}  /* from the generated signatures */" for k, v in s.items() if k != "NSEG_MAX"],
         *[f"#define PFC_FMU_P_{e['name'].upper()}_N {e['size']}  /* entries of p_ctrl.{e['name']} */"
           for e in lay["entries"]],
-        f"#define PFC_FMU_STEP {step}  /* control.frame = {frame}" + (", [loop] delay_compensation" if dc else "") + " */",
-        f"#define PFC_FMU_X_EXTRA {'PFC_M' if dc else 0}  /* the step's state beyond x: the torque sent (pfc_step_dc) */",
+        f"#define PFC_FMU_STEP {step}  /* control.frame = {frame}" +
+        (", [loop] delay_compensation" if ctrl.delay_compensation and kind == "controller" else "") +
+        (", [loop] velocity_observer" if ctrl.velocity_observer is not None and kind == "controller" else "") + " */",
+        f"#define PFC_FMU_X_EXTRA {extra}  /* the step's state beyond x (pfc_step_dc: the torque sent; "
+        "pfc_step_vo: the observer's estimate, the torques sent, its flag) */",
         f"#define PFC_FMU_STEP_WORK {step}_work",
         f"#define PFC_FMU_START_REF_SOURCE 0.0",
         "#if PFC_NSEG_MAX != " + str(s["NSEG_MAX"]),

@@ -56,7 +56,9 @@ struct pfc_run {
 
 /* The controller step the loop calls: pfc_step, or -DPFC_LOOP_STEP_FN=pfc_step_dc -DPFC_LOOP_X_EXTRA=PFC_M for
  * the step with one period of delay compensated (its state: x, then the torque sent; the C engine's
- * libpfcloop_<robot>_dc.so). Its role name stays "pfc_step" for the run data's scoping. */
+ * libpfcloop_<robot>_dc.so), or pfc_step_vo / pfc_step_vo_dc with their state's extra entries
+ * (3 m + 1, 4 m + 1: the velocity observer's). Its role name stays "pfc_step" for the run data's
+ * scoping. */
 #ifndef PFC_LOOP_STEP_FN
 #define PFC_LOOP_STEP_FN pfc_step
 #endif

@@ -551,7 +551,7 @@ int pfc_fmu_exit_init(struct pfc_fmu *F) {
                   PFC_FMU_NQ > 1 ? F->q[1 % PFC_FMU_NQ] : 0.0, PFC_FMU_NQ > 2 ? F->q[2 % PFC_FMU_NQ] : 0.0,
                   F->init_status);
   if (!PFC_FMU_PLANT || F->plant_theta_c) {
-    memset(F->x, 0, sizeof F->x);  /* pfc_step_dc's torque sent starts at 0 */
+    memset(F->x, 0, sizeof F->x);  /* pfc_step_dc's torque sent starts at 0; pfc_step_vo: not started */
     memcpy(F->x, F->x0, sizeof F->x0);
     F->theta_c = F->x0[PFC_X_THETA_STAR];
   }
