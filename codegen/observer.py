@@ -17,7 +17,7 @@ pfc_step_vo_dc: the same, then pfc_step_dc's prediction one period ahead with th
 last, x_vo = [x; q_hat; dq_hat; tau; tau_before; started] (4 m + 1): with one period of delay
 the torque that acted over the last period is the one sent before the latest.
 
-A non-finite estimate (a NaN sample) restarts the observer: its entries of x_next are zero, so
+A non-finite estimate (a NaN sample) or torque restarts the observer: its entries of x_next are zero, so
 the next step starts from its sample again; pfc_step's own guard gives the safe output and the
 status bit for the step that saw it. Both functions call the robot's pfc_predict and pfc_step
 function objects and are generated after every other function of the robot's C file.
@@ -68,8 +68,8 @@ def step_vo_function(model: Model, step: ca.Function, predict: ca.Function, dc: 
     else:
         q_s, dq_s = q_e, dq_e
     tau, x_next, diag = step(q_s, dq_s, f, x_vo[:n_x], ref, p_ctrl, p_robot, *ins[7:])
-    finite = ca.sum1(ca.fabs(ca.vertcat(q_e, dq_e))) < ca.inf  # false for NaN and Inf
     sent = ca.vertcat(tau, tau_last) if dc else tau
+    finite = ca.sum1(ca.fabs(ca.vertcat(q_e, dq_e, sent))) < ca.inf  # false for NaN and Inf
     obs = ca.if_else(finite, ca.vertcat(q_e, dq_e, sent, 1.0), ca.MX.zeros(extra_size(m, dc)))
     ins[3] = x_vo
     name = "pfc_step_vo_dc" if dc else "pfc_step_vo"

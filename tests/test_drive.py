@@ -287,3 +287,39 @@ def test_velocity_observer_is_refused_where_it_does_not_run(cfg, message):
     with pytest.raises(PfcgenError, match=message) as err:
         Simulation(cfg, "free-space", progress=False)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("dc", (False, True))
+def test_velocity_observer_gives_finite_outputs_on_hostile_inputs(dc):
+    """Random NaN, Inf and huge values in q, dq, f_meas, the observer's state entries and its
+    bandwidth: tau and x_next stay finite every call; a non-finite q, f_meas or bandwidth gives
+    NONFINITE_INPUT or zeroes the observer's entries (its restart)."""
+    need("delta")
+    sim = Simulation(cfgmod.merge(SHORT, {"loop": {"velocity_observer": 100.0, "delay_compensation": dc}}),
+                     "free-space", progress=False)
+    ctrl, n_x = sim.ctrl, sim.ctrl.state_layout.size
+    step, lay = ctrl.step_function, ctrl.layout
+    q0, dq0 = sim.initial_state()[:2]
+    ctrl.reset(q0)
+    ctrl.step(q0, dq0, np.zeros(3), reference(sim, 0))
+    x1, p1 = ctrl.state.copy(), ctrl.p_ctrl.copy()
+    rng = np.random.default_rng(7)
+    bad_values = np.array([np.nan, np.inf, -np.inf, 1e300, -1e300, 0.0])
+    i_bw = lay.index("observer_bandwidth")
+    for _ in range(600):
+        q, dq, f = q0 + rng.normal(0, 1e-3, 3), rng.normal(0, 0.1, 3), rng.normal(0, 5, 3)
+        x, p = x1.copy(), p1.copy()
+        for arr in (q, dq, f, x[n_x:]):
+            hit = rng.random(arr.size) < 0.15
+            arr[hit] = rng.choice(bad_values, hit.sum())
+        if rng.random() < 0.1:
+            p[i_bw] = rng.choice(bad_values)
+        step.input("q")[:], step.input("dq")[:], step.input("f_meas")[:] = q, dq, f
+        step.input("x")[:], step.input("p_ctrl")[:] = x, p
+        step.input("ref")[:] = reference(sim, 1)
+        step()
+        tau, x_next = step.output("tau"), step.output("x_next")
+        assert np.all(np.isfinite(tau)) and np.all(np.isfinite(x_next))
+        obs = x_next[n_x:]
+        assert obs[-1] in (0.0, 1.0) and (obs[-1] == 1.0 or np.all(obs == 0.0))
+    step.input("p_ctrl")[:] = p1
