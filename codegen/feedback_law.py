@@ -75,7 +75,7 @@ def tool_rotation_terms(model: Model, c, theta_s, theta_star, e_perp, c_r):
         "de_perp": sub(de_perp)}
 
 
-def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=None):
+def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=None, n_ref=None):
     """(30): tau = n - tau_ext + D J_hat^-1 (v - J_hat-dot dq).
 
     theta_star and e_perp are symbols; J_hat-dot dq is the time derivative of
@@ -92,11 +92,14 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
     through the tool's pose and twist with the model's J-dot dq (tool_rotation_terms). Where the
     model gives its inverse dynamics (an arm: Newton-Euler along the chain), D ddq + n of (30)
     is that recursion at ddq = J_hat^-1 (v - J_hat-dot dq), without forming D.
+
+    A redundant arm (model.h_n) adds the rows of its extra output's error y_n - n_ref(theta*)
+    (with_redundancy_rows); n_ref: its reference, an expression of theta_star.
     """
     if model.R is not None:
         coords, t = tool_rotation_terms(model, c, theta_s, theta_star, e_perp, c_r)
         if model.h_n is not None:
-            t = with_redundancy_rows(model, t)
+            t = with_redundancy_rows(model, t, n_ref, (c, theta_s, theta_star))
         zeta, angle = rotational_output(model, c_r, theta_s, theta_star)  # (21')
         J_hat_f = JhatFactor(t["J_hat"])
         a = J_hat_f.solve(v - t["Jhat_dot_dq"])
@@ -123,14 +126,37 @@ def feedback_law(model: Model, c, theta_s, theta_star, e_perp, v, tau_ext, c_r=N
     }
 
 
-def with_redundancy_rows(model: Model, t):
-    """A redundant arm's extra output y_n = h_n(q) as the last rows of J_hat: J_n = dh_n/dq,
-    J_hat dq gains J_n dq and J_hat-dot dq the time derivative of J_n dq along the motion with
-    ddq = 0 (both by CasADi), so that J_hat is square (m x m) and (30) stays exact."""
+def with_redundancy_rows(model: Model, t, n_ref=None, path=None):
+    """A redundant arm's extra output as the last rows of J_hat: the error e_n = y_n - n_ref(theta*)
+    of y_n = h_n(q) from its reference along the path (n_ref None: a constant). J_n = dh_n/dq,
+    J_hat dq gains e_n-dot = J_n dq - n_ref' theta-dot* and J_hat-dot dq its time derivative along
+    the motion with ddq = 0 (all by CasADi: reference_rows), so that J_hat is square (m x m), (30)
+    stays exact and the reference's time derivatives are the ones theta*'s progress gives.
+    path: (c, theta_s, theta_star) of theta-dot* (14). "dy_n": J_n dq, the output's own rate."""
     J_n = ca.densify(ca.jacobian(model.h_n, model.q))  # dense: every output of J_hat has m x m entries
     dy_n = J_n @ model.dq
-    return {**t, "J_hat": ca.vertcat(t["J_hat"], J_n), "Jhat_dq": ca.vertcat(t["Jhat_dq"], dy_n),
-            "Jhat_dot_dq": ca.vertcat(t["Jhat_dot_dq"], model.time_derivative(dy_n))}
+    row, rate, rate_dot = J_n, dy_n, model.time_derivative(dy_n)
+    if n_ref is not None:
+        G = reference_rows(model, n_ref, *path)
+        row, rate, rate_dot = row - G["J"], rate - G["rate"], rate_dot - G["rate_dot"]
+    return {**t, "J_hat": ca.vertcat(t["J_hat"], row), "Jhat_dq": ca.vertcat(t["Jhat_dq"], rate),
+            "Jhat_dot_dq": ca.vertcat(t["Jhat_dot_dq"], rate_dot), "dy_n": dy_n}
+
+
+def reference_rows(model: Model, n_ref, c, theta_s, theta_star):
+    """A reference n_ref(theta*) of the extra output as the path's progress moves it: its rate
+    G = n_ref'(theta*) theta-dot* (n_ref' by CasADi, theta-dot* of (14)), a function of the tool's
+    position y_t, its twist V = J dq and theta*, linear in V; its row dG/dV J of J_hat and, along
+    the motion with ddq = 0, G-dot = dG/dy_t v + dG/dV J-dot dq + dG/dtheta* theta-dot* (jtimes:
+    n_ref'' theta-dot*^2 + n_ref' theta-ddot*), as tool_rotation_terms does for the orientation."""
+    m_t = model.m_t
+    Y, V = ca.SX.sym("y_t", m_t), ca.SX.sym("J_dq", model.J.shape[0])
+    dtheta = theta_star_dot(Y, V[:m_t], c, theta_s, theta_star)  # (14)
+    G = ca.jacobian(n_ref, theta_star) * dtheta
+    J = ca.jacobian(G, V) @ model.J
+    G_dot = ca.jtimes(G, ca.vertcat(Y, V, theta_star), ca.vertcat(V[:m_t], model.Jdot_dq(), dtheta))
+    syms, vals = ca.vertcat(Y, V), ca.vertcat(model.h[:m_t], model.J @ model.dq)
+    return {k: ca.substitute(x, syms, vals) for k, x in (("J", J), ("rate", G), ("rate_dot", G_dot))}
 
 
 class JhatFactor:

@@ -23,6 +23,8 @@ ARC_SHORT_FRACTION = 1.0 / 16.0  # of its segment's knot span (error at rounding
 ZOH_SIZE = 6  # ZOH entries per impedance channel (35): Phi column-major (2x2), then Gamma (2)
 CASADI_INT = "long long int"  # one place for the integer type of the generated C
 PLANT_SUBSTEPS = 10  # RK4 sub-steps of the plant per control period
+REDUNDANCY_FLAG = "redundancy_profile"  # p_ctrl's switch of a 7-joint arm's extra output to its spline table
+REDUNDANCY_TABLE = "redundancy_table"  # ... and that table, p_ctrl's last entry
 JOINT_LIMIT_MARGIN = math.radians(5.0)  # p_ctrl joint_limit_margin (arms): JOINT_LIMIT within it of a limit
 
 
@@ -182,6 +184,8 @@ def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0
         entries += [
             Entry("a_n", 3, A_ROT, "1/s^3, 1/s^2, 1/s", "a_n,0..2 of the redundancy output's row of (49)"),
             Entry("redundancy_ref", m_n, n_ref, "rad", "constant reference of the redundancy output y_n"),
+            Entry(REDUNDANCY_FLAG, 1, 0.0, "-", "1 takes the reference of y_n from redundancy_table at theta* "
+                                                "instead of the constant redundancy_ref"),
         ]
     n_ch = 3 + m_r  # impedance channels: translational, then rotational
     entries += [  # last, so that the offsets above stay; zeros: the step computes the ZOH itself
@@ -194,7 +198,13 @@ def control_layout(m_r: int = 0, tau_max=400.0, m_n: int = 0, n_ref: float = 0.0
         entries.append(Entry("joint_limit_margin", 1, JOINT_LIMIT_MARGIN, "rad (m)",
                              "JOINT_LIMIT (a warning) while a joint is within this of a URDF limit (arms)"))
     # force mode's last: its profile table ends p_ctrl, outside the input guard's sum (step.checked_ctrl_size)
-    return Layout("p_ctrl", entries + force_layout.control_entries(Entry, NSEG_MAX))
+    entries += force_layout.control_entries(Entry, NSEG_MAX)
+    if m_n:  # behind the force profile's table: outside the guard's sum too, checked where the step reads it
+        entries.append(Entry(REDUNDANCY_TABLE, force_layout.PROFILE_COEF * NSEG_MAX, 0.0, "rad",
+                             "the reference of y_n splined along theta (redundancy_profile = 1): per path segment s "
+                             "the coefficients of (theta - theta_s)^j at [5 s + j] (from the Controller's "
+                             "redundancy_ref given one value per path point)"))
+    return Layout("p_ctrl", entries)
 
 
 MODE_POSITION = 0.0

@@ -28,9 +28,10 @@ from .functions import function, switch
 from . import force, frame, impedance, rotational
 from .controller import inner_loop, position_control
 from .feedback_law import feedback_law
+from .force_layout import PROFILE_COEF
 from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS,
                      INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE, MODE_FORCE, NEWTON_ITERS, NSEG_MAX, PATH_INFO,
-                     TORQUE_WITHOUT_GRAVITY, TORQUE_WITHOUT_GRAVITY_FRICTION, Layouts, status_bit)
+                     REDUNDANCY_FLAG, REDUNDANCY_TABLE, TORQUE_WITHOUT_GRAVITY, TORQUE_WITHOUT_GRAVITY_FRICTION, Layouts, status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
@@ -176,6 +177,7 @@ class LawSymbols:
     aux: ca.SX  # model.aux_value at q: output_function
     path_ok: ca.SX  # 1 where every path table entry the step read before pfc_law was finite (segment_ok)
     f_set: ca.SX  # force mode's set force at theta* (f_d, or the profile's value: force_profile_at)
+    c_n: ca.SX  # a redundant arm's segment of redundancy_table (redundancy_table_at; h_n only)
     with_force: bool = False  # force mode's law (codegen/force.py); else position and compliance mode's
     Ts: ca.SX = field(init=False)
     compliant: ca.SX = field(init=False)  # 1 in compliance mode, 0 in position mode
@@ -218,7 +220,18 @@ class LawSymbols:
                  "d_s", "path_info", "newton_step", "flags_in", "zoh", "valid", "aux", "path_ok", "f_set"]
         if self.rot:
             ins, names = ins + [self.c_r], names + ["c_r"]
+        if m.h_n is not None:
+            ins, names = ins + [self.c_n], names + ["c_n"]
         return ins, names
+
+    def redundancy_reference(self):
+        """The extra output's reference y_n,ref(theta*): redundancy_ref, or where redundancy_profile
+        = 1 the spline of redundancy_table in theta*'s segment (c_n) at theta* - theta_s (Horner)."""
+        c, u = self.c_n, self.theta_star - self.theta_s
+        value = c[PROFILE_COEF - 1]
+        for j in range(PROFILE_COEF - 2, -1, -1):
+            value = value * u + c[j]
+        return ca.if_else(self.P(REDUNDANCY_FLAG) > 0.5, value, self.P("redundancy_ref"))
 
 
 def law_symbols(model: Model, with_force: bool = False) -> LawSymbols:
@@ -231,7 +244,7 @@ def law_symbols(model: Model, with_force: bool = False) -> LawSymbols:
         theta_s=ca.SX.sym("theta_s"), d_s=ca.SX.sym("d_s"), path_info=table_symbols(ca.SX)[3],
         newton_step=ca.SX.sym("newton_step"), flags_in=ca.SX.sym("flags_in"), zoh=ca.SX.sym("zoh", zoh_size(model)),
         valid=ca.SX.sym("valid"), aux=ca.SX.sym("aux", model.aux.numel()), path_ok=ca.SX.sym("path_ok"),
-        f_set=ca.SX.sym("f_set"), with_force=with_force)
+        f_set=ca.SX.sym("f_set"), c_n=ca.SX.sym("c_n", PROFILE_COEF), with_force=with_force)
 
 
 @dataclass
@@ -269,6 +282,7 @@ class SymbolicLaw:
     v: ca.SX
     tau_ext_contact: ca.SX | None
     f_contact: ca.SX  # the contact force in world axes (force mode's f_n)
+    n_ref: ca.SX | None = None  # a redundant arm's reference of its extra output at theta*
 
 
 def symbolic_law(s: LawSymbols) -> SymbolicLaw:
@@ -282,8 +296,9 @@ def symbolic_law(s: LawSymbols) -> SymbolicLaw:
         tau_ext, tau_ext_contact, f_contact = model.J.T @ w_raw, model.J.T @ w_contact, w_contact[:3]
     else:
         tau_ext = model.J[:model.m_t, :].T @ s.f_meas  # tau_ext = J^T tau_y
-    terms = feedback_law(model, s.c, s.theta_s, s.theta_star, e_perp, v, tau_ext, s.c_r if s.rot else None)
-    return SymbolicLaw(terms, e_perp, v, tau_ext_contact, f_contact)
+    n_ref = s.redundancy_reference() if model.h_n is not None else None
+    terms = feedback_law(model, s.c, s.theta_s, s.theta_star, e_perp, v, tau_ext, s.c_r if s.rot else None, n_ref)
+    return SymbolicLaw(terms, e_perp, v, tau_ext_contact, f_contact, n_ref)
 
 
 def eta1_update(s: LawSymbols):
@@ -387,22 +402,24 @@ def control_input(s: LawSymbols, law: SymbolicLaw, ch: Channels) -> Control:
                                         s.P("inner_integral") > 0.5)
         v = ca.vertcat(v, rr["v_r"])
         if model.h_n is not None:
-            rn = redundancy_row(s, t)
+            rn = redundancy_row(s, t, law.n_ref)
             v, rr = ca.vertcat(v, rn["v_n"]), {**rr, **rn}
     elif model.m > model.m_t:  # minimal orientation y_r (m_r = 1, 2): hold it (the generated step serves m_r = 0, 3)
         v = ca.vertcat(v, -t["Jhat_dq"][model.m_t:] * a2[1] - a1[1] * model.h[model.m_t:])
     return Control(v, z_prev, z, inner_i, rr)
 
 
-def redundancy_row(s: LawSymbols, t: dict) -> dict:
-    """A redundant arm's extra output y_n = h_n(q): its row of (49) against the constant reference
-    redundancy_ref, in both modes (stiff: no impedance on it), with its integrator z_n."""
+def redundancy_row(s: LawSymbols, t: dict, ref) -> dict:
+    """A redundant arm's extra output y_n = h_n(q): its row of (49) on the error e_n = y_n - ref,
+    ref = y_n,ref(theta*) (redundancy_ref, or its spline along the path), in both modes (stiff: no
+    impedance on it), with its integrator z_n. e_n-dot is J_hat dq's last row and its second
+    derivative the row of v: the reference's rates through theta* are in J_hat (with_redundancy_rows)."""
     model = s.model
     a0, a1, a2 = (s.P("a_n")[i] for i in range(3))
-    y_n, dy_n, ref = model.h_n, t["Jhat_dq"][model.m - model.m_n:], s.P("redundancy_ref")
+    y_n, de_n = model.h_n, t["Jhat_dq"][model.m - model.m_n:]
     z_n = s.state("z_n") + s.Ts * (y_n - ref)
-    v_n = position_control(y_n - ref, dy_n, ca.DM.zeros(model.m_n), z_n, a0, a1, a2)  # (49)
-    return {"v_n": v_n, "z_n": z_n, "y_n": y_n, "dy_n": dy_n, "y_n_ref": ref}
+    v_n = position_control(y_n - ref, de_n, ca.DM.zeros(model.m_n), z_n, a0, a1, a2)  # (49)
+    return {"v_n": v_n, "z_n": z_n, "y_n": y_n, "dy_n": t["dy_n"], "y_n_ref": ref}
 
 
 def frenet_correction(s: LawSymbols, law: SymbolicLaw, fr: Frame):
@@ -836,6 +853,15 @@ def force_profile_at(p_ctrl, CONTROL, idx, theta, theta_s):
     return f_set, ca.logic_or(ca.logic_not(on), finite)
 
 
+def redundancy_table_at(p_ctrl, CONTROL, idx):
+    """A redundant arm's segment idx of redundancy_table (MX): its PROFILE_COEF coefficients (zeros
+    where they are not finite), and 0 where redundancy_profile = 1 and they are not (NONFINITE_INPUT)."""
+    c = p_ctrl[CONTROL.index(REDUNDANCY_TABLE) + idx * PROFILE_COEF + ca.DM(list(range(PROFILE_COEF)))]
+    finite = ca.sum1(ca.fabs(c)) <= BIG
+    on = p_ctrl[CONTROL.index(REDUNDANCY_FLAG)] > 0.5
+    return ca.if_else(finite, c, ca.MX.zeros(PROFILE_COEF)), ca.logic_or(ca.logic_not(on), finite)
+
+
 def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen, coeffs, p_info, path_quat, flags):
     """Everything after the inputs are known to be finite (MX expressions): y = h(q), Newton
     (37), the arc length (38), the impedance's ZOH and pfc_law. flags: the sanitizer's bits."""
@@ -857,10 +883,16 @@ def step_core(parts: StepParts, q, dq, f, x, ref, p_ctrl, p_robot, knots, arclen
     compliant = p_ctrl[CONTROL.index("mode")] > MODE_COMPLIANCE - 0.5
     zoh = parts.zoh(compliant, p_ctrl)
     f_set, profile_ok = force_profile_at(p_ctrl, CONTROL, idx, theta, ths)
+    tables_ok = ca.logic_and(ca.logic_and(seg_ok, path_ok), profile_ok)
+    if model.h_n is not None:  # the extra output's reference table: same knots, same index as the position's
+        c_n, table_ok = redundancy_table_at(p_ctrl, CONTROL, idx)
+        tables_ok = ca.logic_and(tables_ok, table_ok)
     law_args = [q, dq, f, x, ref, p_ctrl, p_robot, theta, c, ths, d_s, p_info, step, flags, zoh, valid, aux,
-                ca.logic_and(ca.logic_and(seg_ok, path_ok), profile_ok), f_set]
+                tables_ok, f_set]
     if path_quat is not None:  # the orientation's segment: same knots, same index as the position's
         law_args.append(lookup_quat(idx, path_quat))
+    if model.h_n is not None:
+        law_args.append(c_n)
     return parts.law(p_ctrl[CONTROL.index("mode")] > MODE_FORCE - 0.5, *law_args)
 
 

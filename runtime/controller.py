@@ -13,7 +13,7 @@ import numpy as np
 
 import warnings
 
-from . import force
+from . import force, redundancy
 from .library import CFunction, Layout, meta, status_names
 from .errors import ControllerError, ControllerFault, ControllerFaultWarning, PfcgenError, WorkspaceError
 from .external import EXTERNAL_INPUTS, ExternalInput
@@ -166,12 +166,15 @@ class Controller:
         self._step = CFunction(role, lib, packed=MEASURED)
         self._step.alias("x_next", "x")
         profile = params.pop("f_profile", None)  # force mode: one set force per path point
+        n_profile = redundancy.split_profile(params, self.layout)  # a 7-joint arm's reference per path point
         try:
             p = self.layout.vector(params, "controller parameter")
         except PfcgenError as exc:
             raise ControllerError(str(exc)) from None
         if profile is not None:
             force.set_profile(p, self.layout, path, profile, "f_d" in params)
+        if n_profile is not None:
+            redundancy.set_profile(p, self.layout, path, n_profile, lib.meta)
         check_gains(p, self.layout)
         check_redundancy_reference(p, self.layout, lib.meta)
         if p[self.layout.index("mode")] == MODES["force"]:
@@ -475,9 +478,11 @@ class Controller:
                 "distance": distance, "alpha": float(diag["alpha"]), "frame": "continued" if keep_frame else "reinit"}
 
     def _no_path_change_with_profile(self) -> None:
-        if "force_profile" in self.layout.entries and self.p_ctrl[self.layout.index("force_profile")] > 0.5:
-            raise ControllerError("a path change with a force profile (f_profile) is not supported: the profile "
-                                  "is one value per point of the path it was given for")
+        for flag, what in (("force_profile", "a force profile (f_profile)"),
+                           (redundancy.FLAG, "a redundancy reference per path point (redundancy_ref)")):
+            if flag in self.layout.entries and self.p_ctrl[self.layout.index(flag)] > 0.5:
+                raise ControllerError(f"a path change with {what} is not supported: the profile is one value per "
+                                      "point of the path it was given for")
 
     def _no_path_change_with_dc(self) -> None:
         if self.delay_compensation:

@@ -137,6 +137,9 @@ class NumpyArmStep(OracleStep):
         self.add_channel(Channel(("z_r", "w_r", "dw_r"), tuple(self.P("a_r")), ("m_r_d", "d_r_d", "k_r_d"),
                                  ("zeta", "dzeta", "ddzeta"), "v_r", "f_proj_r", ("zeta_p",)))
         self.k = extra_joint(robot)  # a 7-joint arm's extra output y_n = q_k (None: 6 joints)
+        if self.k is not None and "redundancy_profile" in self.L.entries and self.P("redundancy_profile") > 0.5:
+            raise NotImplementedError(f"{robot}: the numpy oracle's extra output follows the constant "
+                                      "redundancy_ref, not a reference per path point")
         self._extra = {}
 
     def terms(self, q, dq):

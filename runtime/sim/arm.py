@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import ConfigError, PfcgenError
 from ..library import CFunction, Layout
 from ..path import Path
+from ..redundancy import reference_at
 from ..robot import ArmRobot
 from . import workpiece
 
@@ -215,7 +216,7 @@ def initial_state(exp):
         r = exp.p_contact[lay.index("r_disc")]
         edge = r * np.linalg.norm(np.cross(n, R0[:, 2]))  # the lowest rim point below the centre
         y0 = y0 + (0.001 + edge - gap) * n
-    q0 = exp.robot.ik(y0, R0, redundancy=_initial_redundancy(exp))
+    q0 = exp.robot.ik(y0, R0, redundancy=_initial_redundancy(exp, theta0))
     v0 = float(c["initial"].get("velocity", 0.0))
     if not v0:
         return q0, np.zeros(exp.robot.m)
@@ -232,15 +233,16 @@ def initial_state(exp):
     return q0, np.linalg.solve(exp.robot.jacobian(q0), twist)
 
 
-def _initial_redundancy(exp):
-    """A redundant arm's extra output at t = 0: its reference plus [initial] redundancy_offset."""
+def _initial_redundancy(exp, theta0):
+    """A redundant arm's extra output at t = 0: its reference (at theta0, where it is one value per
+    path point) plus [initial] redundancy_offset."""
     offset = exp.cfg["initial"].get("redundancy_offset")
     if not exp.robot.m_n:
         if offset is not None:
             raise ConfigError(f"[initial] redundancy_offset: robot {exp.robot.name} has no extra output "
                               "(not a 7-joint arm)")
         return None
-    return exp.ctrl.p_ctrl[exp.ctrl.layout.index("redundancy_ref")] + float(offset or 0.0)
+    return float(reference_at(exp.ctrl.p_ctrl, exp.ctrl.layout, exp.path, theta0)) + float(offset or 0.0)
 
 
 class MujocoPeriod:

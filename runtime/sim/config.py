@@ -42,6 +42,13 @@ def _number(v):
 _number.__doc__ = "a finite number"
 
 
+def _number_or_list(v):
+    return _num(v) or isinstance(v, list) and len(v) >= 2 and all(_num(x) for x in v)
+
+
+_number_or_list.__doc__ = "a finite number, or a list of finite numbers (one per [path] point)"
+
+
 def _positive(v):
     return _num(v) and v > 0
 
@@ -187,8 +194,9 @@ SECTIONS = {  # section -> (what it is, {key: Key})
                    "a_n,0..2 of the extra output's row (7-joint arms)"),
     }),
     "redundancy": ("The extra output y_n of a 7-joint arm (pfcgen generate --redundancy).", {
-        "reference": Key(_number, "rad", "its value at the robot's nominal configuration",
-                         "constant reference of y_n, within the joint's limits (joint:NAME)"),
+        "reference": Key(_number_or_list, "rad", "its value at the robot's nominal configuration",
+                         "reference of y_n: one value, or one per [path] point splined along theta (as the "
+                         "orientation); within the joint's limits (joint:NAME) or (-pi, pi) (arm-angle)"),
     }),
     "guards": ("The step's warnings (status bits that are not faults: the law's output is sent).", {
         "joint_limit_margin": Key(_nonneg, "rad (m)", "0.0873 (5 degrees)",

@@ -122,11 +122,17 @@ def merge_force(defaults: dict, cfg: dict) -> dict:
 
 
 def check_profile_length(c: dict, path: Path) -> None:
-    """[force] profile: one value per [path] point."""
-    profile = c.get("force", {}).get("profile")
-    if profile is not None and len(profile) != len(path.points):
-        raise ConfigError(f"[force] profile has {len(profile)} values, the path has {len(path.points)} points "
-                          "([path] points): one value per path point")
+    """[force] profile and a list [redundancy] reference: one value per [path] point, and one path."""
+    for section, key in (("force", "profile"), ("redundancy", "reference")):
+        profile = c.get(section, {}).get(key)
+        if not isinstance(profile, list):
+            continue
+        if len(profile) != len(path.points):
+            raise ConfigError(f"[{section}] {key} has {len(profile)} values, the path has {len(path.points)} points "
+                              "([path] points): one value per path point")
+        if section == "redundancy" and c["path"].get("changes"):
+            raise ConfigError("[redundancy] reference per path point and [[path.changes]]: the values are for the "
+                              "one path's points; give one reference")
 
 
 def check_reference_on_path(reference: dict, path: Path, changes: list) -> None:

@@ -56,8 +56,9 @@ LOG_CATEGORIES = (("logStatusError", "errors: refused calls with their reason"),
 # changing them would change the meaning of the controller state, or they are numerics)
 TUNABLE = ("a_eta", "a_xi", "m_d", "d_d", "k_d", "tau_max", "alpha_max", "d_safe",
            "a_r", "m_r_d", "d_r_d", "k_r_d")  # the last four: an arm's rotational gains and impedance
-HIDDEN = ("Ts", "zoh", "zoh_for", "force_profile", "f_profile")  # Ts: fixedInternalStepSize; zoh, zoh_for:
-# filled in by the Controller (pfc_zoh); force_profile, f_profile: by the Controller from a profile per path point
+HIDDEN = ("Ts", "zoh", "zoh_for", "force_profile", "f_profile", "redundancy_profile", "redundancy_table")
+# Ts: fixedInternalStepSize; zoh, zoh_for: filled in by the Controller (pfc_zoh); force_profile, f_profile,
+# redundancy_profile, redundancy_table: by the Controller from a profile per path point (start values)
 INTEGER = {"p_ctrl": ("mode",), "p_contact": ("enabled",)}
 
 
