@@ -192,6 +192,7 @@ class ArmOracle:
         self.model, self.data, self.frame = pinocchio_arm(robot)
         self.th, self.qs = robot.path_joints(self.path, 24)
         self.k = redundancy_index(robot)
+        self.n_ref = lambda th: 0.0  # the extra output's reference along the path (a constant: 0)
 
     def state(self, rng):
         i = rng.integers(2, len(self.th) - 2)
@@ -214,12 +215,18 @@ class ArmOracle:
         pin.framesForwardKinematics(self.model, self.data, q)
         M = self.data.oMf[self.frame]
         pos, th = y_hat_of_position(self.path, M.translation.copy(), th0, e0)
-        return np.concatenate([pos, zeta_of(self.path.orientation(th).T @ M.rotation), [q[self.k]]])
+        return np.concatenate([pos, zeta_of(self.path.orientation(th).T @ M.rotation), [q[self.k] - self.n_ref(th)]])
 
 
+@pytest.mark.parametrize("per_point", [False, True], ids=["constant", "per-point"])
 @pytest.mark.parametrize("mode", [0.0, 1.0])
-def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
+def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode, per_point):
+    """y_hat-ddot = v on all 7 rows (finite differences of y_hat through Pinocchio's forward dynamics);
+    per-point: the extra output's reference splined along theta (0.3 rad sine over the path's
+    points), the last row then y_n - y_n,ref(theta*(q)), its rates through theta* in J_hat."""
     from test_linearisation import _project, second_derivative
+
+    from pfcgen.runtime import redundancy
 
     panda = arm7
     oracle, lib = ArmOracle(panda), panda.lib
@@ -228,6 +235,11 @@ def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
     P, X, D = (Layout(n, lib) for n in ("p_ctrl", "x", "diag"))
     p = P.nominal()
     p[P.index("mode")], p[P.slice("tau_max")] = mode, 1e9
+    if per_point:
+        n = len(oracle.path.points)
+        values = panda.nominal_q[oracle.k] + 0.3 * np.sin(np.linspace(0.0, 2 * np.pi, n))
+        redundancy.set_profile(p, P, oracle.path, values, lib.meta)
+        oracle.n_ref = lambda th: float(redundancy.reference_at(p, P, oracle.path, th))
     worst = 0.0
     for _ in range(8):
         q, dq, f, th, y = oracle.state(rng)
@@ -239,7 +251,7 @@ def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
         x[X.index("theta_star")], x[X.slice("e_perp")] = th, e
         for z in ("z", "z_r", "z_n"):
             x[X.slice(z)] = rng.uniform(-1e-4, 1e-4, X.slice(z).stop - X.slice(z).start)
-        p[P.index("redundancy_ref")] = q[oracle.k] + rng.uniform(-0.1, 0.1)
+        p[P.index("redundancy_ref")] = q[oracle.k] + rng.uniform(-0.1, 0.1)  # unused per point
         ins = {"q": q, "dq": dq, "f_meas": f, "x": x, "ref": rng.uniform(-0.01, 0.01, Layout("ref", lib).size),
                "p_ctrl": p, "p_robot": panda.p, **table}
         tau, _, diag = step.evaluate(*[ins[n] for n in step.input_names])
@@ -251,7 +263,8 @@ def test_law_30_linearises_exactly_on_all_seven_rows(arm7, mode):
         err = np.max(np.abs(acc - v)) / max(1.0, np.max(np.abs(v)))
         worst = max(worst, err)
         assert err < LIN_TOL, f"|y_hat-ddot - v| / |v| = {err:.3g} at q = {q}: {acc - v}"
-    print(f"{panda.name} mode {mode:g}: worst |y_hat-ddot - v| / max(1, |v|) = {worst:.2g} over 8 states")
+    print(f"{panda.name} mode {mode:g}{' per point' if per_point else ''}: worst |y_hat-ddot - v| / max(1, |v|) = "
+          f"{worst:.2g} over 8 states")
 
 
 def near(value, measured, factor=2.0):
@@ -492,6 +505,86 @@ def test_a_reference_outside_the_joints_limits_is_refused(panda):
         Simulation({"redundancy": {"reference": -3.0}}, "free-space", progress=False, robot="panda")
 
 
+# -- the extra output's reference per path point (redundancy_ref / [redundancy] reference as a list) --
+
+PROFILE_CONFIG = REPO / "runtime" / "configs" / "panda_redundancy_profile.toml"
+# docs/robots.md's numbers of that run (`pfcgen simulate free-space --robot panda --config
+# runtime/configs/panda_redundancy_profile.toml --json`): after 0.5 s max|xi1|, max|xi3| (m), rotation
+# error (deg), |y_n - y_n,ref(theta*)| (rad)
+PROFILE_RUN = (3.0e-7, 6.6e-7, 1.2e-3, 1.0e-6)
+
+
+def test_a_reference_per_path_point_is_followed_along_theta(panda, free_space_runs):
+    """The free-space experiment with the extra output's reference ramping 0.2 rad over the path's 11
+    points (PROFILE_CONFIG): the logged reference is the spline at the logged theta* and moves by
+    more than 0.15 rad; after 0.5 s |y_n - y_n,ref(theta*)| <= 1e-4 rad, max|xi| <= 1 um, rotation
+    error <= 0.01 deg (each within a factor 2 of the docs' numbers)."""
+    from pfcgen.runtime.controller import Controller
+    from pfcgen.runtime.redundancy import reference_at
+    from pfcgen.runtime.sim import config as cfgmod
+    from pfcgen.runtime.sim.arm import arm_free_space_path
+
+    cfg = cfgmod.load(PROFILE_CONFIG)
+    log, s = free_space_run(panda, free_space_runs, cfg)
+    assert not log["stopped"] and len(log["t"]) == 5500
+    path = arm_free_space_path(panda)
+    ctrl = Controller(panda, path, check_workspace=False, redundancy_ref=cfg["redundancy"]["reference"])
+    assert np.max(np.abs(log["redundancy_ref"] - reference_at(ctrl.p_ctrl, ctrl.layout, path, log["theta"]))) < 1e-12
+    assert np.ptp(log["redundancy_ref"]) > 0.15 and log["redundancy"][-1] - panda.nominal_q[redundancy_index(panda)] > 0.15
+    xi, rot, red = (s["max_abs_xi1_after_settle"], s["max_abs_xi3_after_settle"]), \
+        s["max_rot_error_after_settle_deg"], s["max_redundancy_error_after_settle"]
+    print(f"panda, reference per path point, after 0.5 s: max|xi1|, max|xi3| = {xi[0]:.3g}, {xi[1]:.3g} m, rotation "
+          f"error {rot:.3g} deg, extra output {red:.3g} rad")
+    assert max(xi) <= 1e-6 and rot <= 0.01 and red <= 1e-4
+    assert all(near(v, m) for v, m in zip((*xi, rot, red), PROFILE_RUN)), (xi, rot, red)
+
+
+def test_a_constant_reference_per_path_point_is_the_constant_reference(panda, free_space_runs):
+    """The reference table switched on with one value at every point (its spline: that constant, no
+    rate) runs the free-space experiment as the constant reference does (the switch off): tau to 1e-12."""
+    n0 = float(panda.nominal_q[redundancy_index(panda)])
+    const, _ = free_space_run(panda, free_space_runs)
+    table, _ = free_space_run(panda, free_space_runs, {"redundancy": {"reference": [n0] * 11}})
+    assert len(table["t"]) == len(const["t"]) == 5500
+    assert np.max(np.abs(table["tau"] - const["tau"])) <= 1e-12 * np.max(np.abs(const["tau"]))
+    assert np.all(table["redundancy_ref"] == n0)
+
+
+def test_bad_references_per_path_point_are_one_line(panda):
+    from pfcgen.runtime import redundancy
+    from pfcgen.runtime.controller import Controller
+    from pfcgen.runtime.errors import ConfigError
+    from pfcgen.runtime.sim.arm import arm_free_space_path
+    from pfcgen.runtime.sim.simulation import Simulation
+
+    path = arm_free_space_path(panda)
+    make = lambda values: Controller(panda, path, check_workspace=False, redundancy_ref=values)
+    with pytest.raises(ControllerError, match=r"^redundancy_ref: 3 values for a path of 11 points: one value per "
+                                              r"path point$"):
+        make([0.0, 0.1, 0.2])
+    with pytest.raises(ControllerError, match=r"^redundancy_ref: the values must be finite numbers$"):
+        make([0.0] * 10 + [float("nan")])
+    with pytest.raises(ControllerError, match=r"^redundancy_ref reaches 3 rad at theta = .* outside the limits of "
+                                              r"joint panda_joint3 \[-2\.8973, 2\.8973\] rad$"):
+        make([0.0] * 10 + [3.0])
+    # every point within the limits, the spline between two of them not
+    with pytest.raises(ControllerError, match=r"^redundancy_ref reaches [\d.]+ rad at theta = .*\(its spline between "
+                                              r"the points\), outside the limits of joint panda_joint3"):
+        make([0.0] * 5 + [2.85] * 6)
+    ctrl = make([0.0] * 11)
+    with pytest.raises(ControllerError, match=r"^a path change with a redundancy reference per path point"):
+        ctrl.set_path(path)
+    without = type("Layout", (), {"entries": {k: v for k, v in ctrl.layout.entries.items() if k != redundancy.TABLE}})
+    with pytest.raises(ControllerError, match=r"^redundancy_ref: one value per path point needs the reference table "
+                                              r"this library was generated without: run `pfcgen generate`"):
+        redundancy.set_profile(ctrl.p_ctrl.copy(), without, path, [0.0] * 11, panda.lib.meta)
+    with pytest.raises(ConfigError, match=r"^\[redundancy\] reference has 2 values, the path has 11 points"):
+        Simulation({"redundancy": {"reference": [0.0, 0.1]}}, "free-space", progress=False, robot="panda")
+    with pytest.raises(ConfigError, match=r"\[redundancy\] reference = \[0\.0, 'a'\] must be a finite number, or a "
+                                          r"list of finite numbers"):
+        Simulation({"redundancy": {"reference": [0.0, "a"]}}, "free-space", progress=False, robot="panda")
+
+
 # -- arm-angle: the swivel angle of an S-R-S arm (CasADi level) ----------------------------------
 
 MDH_ALPHA = (0.0, np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2)  # an iiwa-like S-R-S arm
@@ -656,7 +749,7 @@ def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path
 
 
 # docs/benchmarks.md's and the README's SX operation counts of the step (free space, compliance)
-SX_OPS = {"panda": (8218, 8334), "iiwa14": (7971, 8087)}
+SX_OPS = {"panda": (8370, 8486), "iiwa14": (7971, 8087)}
 
 
 def test_the_steps_sx_operation_counts_are_the_docs(arm7):
