@@ -749,7 +749,7 @@ def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path
 
 
 # docs/benchmarks.md's and the README's SX operation counts of the step (free space, compliance)
-SX_OPS = {"panda": (8370, 8486), "iiwa14": (7971, 8087)}
+SX_OPS = {"panda": (8370, 8486), "iiwa14": (8123, 8239)}
 
 
 def test_the_steps_sx_operation_counts_are_the_docs(arm7):
