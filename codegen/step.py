@@ -31,7 +31,8 @@ from .feedback_law import feedback_law
 from .force_layout import PROFILE_COEF
 from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INIT_NEWTON_ITERS,
                      INIT_SAMPLES_PER_SEGMENT, MODE_COMPLIANCE, MODE_FORCE, NEWTON_ITERS, NSEG_MAX, PATH_INFO,
-                     REDUNDANCY_FLAG, REDUNDANCY_TABLE, TORQUE_WITHOUT_GRAVITY, TORQUE_WITHOUT_GRAVITY_FRICTION, Layouts, status_bit)
+                     REDUNDANCY_FLAG, REDUNDANCY_TABLE, TORQUE_WITHOUT_GRAVITY, TORQUE_WITHOUT_GRAVITY_FRICTION,
+                     Layouts, status_bit)
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
