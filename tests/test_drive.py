@@ -17,7 +17,8 @@ from pfcgen.runtime.sim.simulation import Simulation
 
 SHORT = {"simulation": {"duration": 0.4}}
 EVERY = {"sensor": {"encoder_resolution": 2e-5, "velocity": "filtered", "velocity_cutoff": 150.0},
-         "loop": {"delay": 1}, "actuator": {"tau_rate_max": 2e5, "tau_noise": 0.05, "seed": 4}}
+         "loop": {"delay": 1}, "actuator": {"tau_rate_max": 2e5, "tau_noise": 0.05, "seed": 4, "tau_ripple": 0.5,
+                                            "ripple_period": 0.004}}
 OPTIONS = {  # each option alone
     "encoder": {"sensor": {"encoder_resolution": 1e-4}},
     "difference": {"sensor": {"velocity": "difference"}},
@@ -25,6 +26,7 @@ OPTIONS = {  # each option alone
     "delay": {"loop": {"delay": 2}},
     "rate": {"actuator": {"tau_rate_max": 2e4}},
     "noise": {"actuator": {"tau_noise": 0.5}},
+    "ripple": {"actuator": {"tau_ripple": [2.0, 0.0, 1.0], "ripple_period": 0.01}},
 }
 
 
@@ -74,6 +76,10 @@ def test_each_option_changes_the_run_and_does_what_it_says(plain, name):
     elif name == "rate":
         assert np.max(np.abs(np.diff(applied, axis=0))) <= 2e4 * Ts * (1 + 1e-12)
         assert np.max(np.abs(np.diff(plain["tau"], axis=0))) > 2e4 * Ts  # the limit is active
+    elif name == "ripple":  # the plant's q at the sample: cogging
+        expected = np.array([2.0, 0.0, 1.0]) * np.sin(2 * np.pi * log["q"] / 0.01)
+        assert np.allclose(applied - tau, expected, rtol=0, atol=1e-12)
+        assert np.all(applied[:, 1] == tau[:, 1]) and np.max(np.abs(applied[:, 0] - tau[:, 0])) > 1.9
     elif name == "noise":
         n = applied - tau
         assert 0.4 < np.std(n) < 0.6 and abs(np.mean(n)) < 0.05
@@ -115,6 +121,8 @@ def test_mujoco_plant_runs_with_the_drive():
     ({"sensor": {"encoder_resolution": -1e-5}}, r"encoder_resolution = -1e-05 must be a positive number"),
     ({"actuator": {"tau_rate_max": 0.0}}, r"tau_rate_max = 0.0 must be a positive number"),
     ({"actuator": {"tau_noise": float("nan")}}, r"tau_noise = nan must be a non-negative number"),
+    ({"actuator": {"tau_ripple": 1.0}}, r"tau_ripple and ripple_period go together"),
+    ({"actuator": {"tau_ripple": 1.0, "ripple_period": 0.0}}, r"ripple_period = 0.0 must be a positive number"),
 ])
 def test_bad_drive_keys_are_one_line_errors(cfg, message):
     need("delta")

@@ -233,14 +233,16 @@ REAL = "runtime/configs/delta_real_free_space"  # 1 um encoders, filtered veloci
 def test_encoders_drives_and_delay_compensation_run_as_in_simulate(tmp_path, dc):
     """The paper's experiment as measured (encoders, velocity filter, one period of delay,
     stiction, mass error), without and with the delay compensation, and with the step's velocity
-    observer: the folder steps pfc_drive.c and pfc_step (pfc_step_dc, pfc_step_vo) as the Python
-    loop does, the same log to 1e-9."""
+    observer and a torque ripple: the folder steps pfc_drive.c and pfc_step (pfc_step_dc,
+    pfc_step_vo) as the Python loop does, the same log to 1e-9."""
     import tomllib
 
     from pfcgen.runtime import CONFIGS
 
     need("gcc", "make")
     cfg = tomllib.loads((CONFIGS / f"delta_real_free_space{dc}.toml").read_text())
+    if dc == "_vo":  # and a drive's torque ripple (cogging)
+        cfg["actuator"] = {"tau_ripple": [1.0, 0.5, 0.0], "ripple_period": 0.005}
     out = tmp_path / "e"
     inp = embed.embed(out, EXPERIMENT, cfg, verbose=False, robot="delta")
     mk = (out / "robot.mk").read_text()

@@ -42,7 +42,8 @@ class CChange(ctypes.Structure):  # struct pfc_engine_change (pfc_engine.c)
 class CDrive(ctypes.Structure):  # struct pfc_drive (pfc_drive.h)
     _fields_ = [("resolution", DOUBLE_P), ("velocity", c_int), ("alpha", c_double), ("delay", c_int),
                 ("dtau_max", DOUBLE_P), ("tau_noise", DOUBLE_P), ("steps", c_long), ("work", DOUBLE_P),
-                ("q_meas", DOUBLE_P), ("dq_meas", DOUBLE_P), ("tau_applied", DOUBLE_P)]
+                ("q_meas", DOUBLE_P), ("dq_meas", DOUBLE_P), ("tau_applied", DOUBLE_P), ("ripple", DOUBLE_P),
+                ("ripple_period", DOUBLE_P)]
 
 
 ROWS_CALLBACK = ctypes.CFUNCTYPE(c_int, ctypes.c_void_p, c_int, c_double, POINTER(c_int), POINTER(c_int))

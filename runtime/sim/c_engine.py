@@ -252,7 +252,8 @@ def _drive_struct(so, drive, keep: list) -> CDrive:
     d = drive
     return CDrive(ptr(d.resolution), VELOCITY.index(d.velocity), d.alpha, int(d.delay), ptr(d.dtau_max),
                   ptr(d.tau_noise), d.steps if d.tau_noise is not None else 0, ptr(work),
-                  ptr(d.log["q_meas"]), ptr(d.log["dq_meas"]), ptr(d.log["tau_applied"]))
+                  ptr(d.log["q_meas"]), ptr(d.log["dq_meas"]), ptr(d.log["tau_applied"]), ptr(d.ripple),
+                  ptr(d.ripple_period))
 
 
 def _raise_engine_error(so, loop, code: int, k: int, Ts: float, changes, live: dict):

@@ -324,6 +324,10 @@ SECTIONS = {  # section -> (what it is, {key: Key})
         "tau_rate_max": Key(_pos_or_vec, "N m/s or N/s", "none", "the largest rate of change of the applied torque, per joint"),
         "tau_noise": Key(_nonneg_or_vec, "N m or N", "0", "standard deviation of a torque noise added to the applied torque"),
         "seed": Key(_nonneg, "-", "0", "seed of the torque noise"),
+        "tau_ripple": Key(_nonneg_or_vec, "N m or N", "none", "amplitude of a position-dependent torque ripple "
+                          "tau_ripple sin(2 pi q / ripple_period) added to the applied torque (a drive's cogging)"),
+        "ripple_period": Key(_pos_or_vec, "rad or m", 'none (needed by tau_ripple)',
+                             "the ripple's period in the joint's position, per joint"),
     }),
 }
 

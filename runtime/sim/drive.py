@@ -8,9 +8,10 @@ for bit):
   v   = dq                                             velocity = "exact"
         (q_m,k - q_m,k-1) / Ts                         velocity = "difference"
         v_k-1 + alpha ((q_m,k - q_m,k-1) / Ts - v_k-1) velocity = "filtered", alpha = 1 - exp(-2 pi f_c Ts)
-  tau_applied,k = clip(tau_cmd,k-d, tau_applied,k-1 -+ tau_rate_max Ts) + n_k
-with the initial velocity dq0 as the estimate at k = 0, the first command before it (k < d), and
-n_k ~ N(0, tau_noise) per joint, drawn once from [actuator] seed. Without any of these keys the
+  tau_applied,k = clip(tau_cmd,k-d, tau_applied,k-1 -+ tau_rate_max Ts) + r sin(2 pi q_k / P) + n_k
+with the initial velocity dq0 as the estimate at k = 0, the first command before it (k < d), the
+torque ripple r = [actuator] tau_ripple of period P = ripple_period in the plant's q at sample k
+(a drive's cogging), and n_k ~ N(0, tau_noise) per joint, drawn once from [actuator] seed. Without any of these keys the
 drive is inactive and the loop is the exact one (the controller reads the plant's q, dq, the plant
 gets the step's tau).
 """
@@ -24,8 +25,10 @@ from ..errors import ConfigError
 
 VELOCITY = ("exact", "difference", "filtered")  # [sensor] velocity
 DELAY_MAX = 3  # periods (PFC_DRIVE_DELAY_MAX of pfc_drive.h)
+TWO_PI = 2.0 * math.pi  # pfc_drive.c's TWO_PI
 KEYS = {"sensor": ("encoder_resolution", "velocity", "velocity_cutoff"), "loop": ("delay",),
-        "actuator": ("tau_rate_max", "tau_noise", "seed")}  # the keys that make the drive active
+        "actuator": ("tau_rate_max", "tau_noise", "seed", "tau_ripple", "ripple_period")}  # the keys that make the
+# drive active
 
 
 def per_joint(value, m: int, what: str) -> np.ndarray:
@@ -58,6 +61,12 @@ class Drive:
         self.delay = loop.get("delay", 0)
         rate = act.get("tau_rate_max")
         self.dtau_max = None if rate is None else per_joint(rate, m, "[actuator] tau_rate_max") * self.Ts
+        ripple, period = act.get("tau_ripple"), act.get("ripple_period")
+        if (ripple is None) != (period is None):
+            raise ConfigError("[actuator] tau_ripple and ripple_period go together: give both (amplitude and its "
+                              "period in the joint's position) or neither")
+        self.ripple = None if ripple is None else per_joint(ripple, m, "[actuator] tau_ripple")
+        self.ripple_period = None if period is None else per_joint(period, m, "[actuator] ripple_period")
         std = act.get("tau_noise")
         self.tau_noise = None
         if std is not None and np.any(per_joint(std, m, "[actuator] tau_noise") > 0):
@@ -84,7 +93,7 @@ class Drive:
         elif self.velocity != "exact":
             diff = (qm - self.q_prev) / self.Ts
             self.v = self.v + self.alpha * (diff - self.v) if self.velocity == "filtered" else diff
-        self.q_prev = qm
+        self.q_prev, self.q_plant = qm, np.array(q, dtype=float)
         dqm = np.array(dq, dtype=float) if self.velocity == "exact" else self.v.copy()
         self.log["q_meas"][k], self.log["dq_meas"][k] = qm, dqm
         return qm, dqm
@@ -102,6 +111,9 @@ class Drive:
             out = np.where(on & (out < lo), lo, out)
             out = np.where(on & (out > hi), hi, out)
         self.tau_last = out
+        if self.ripple is not None:  # math.sin per joint: the C library's sin, as pfc_drive.c calls it
+            out = np.array([t + r * math.sin(TWO_PI * q / p) if r != 0.0 else t
+                            for t, r, q, p in zip(out, self.ripple, self.q_plant, self.ripple_period)])
         applied = out + self.tau_noise[k] if self.tau_noise is not None else out
         self.log["tau_applied"][k] = applied
         return applied

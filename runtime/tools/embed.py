@@ -140,6 +140,7 @@ def drive_sources(drive) -> tuple[list[str], list[str]]:
         c.append(_array(f"pfc_run_drive_{name}", "PFC_M", values, [f"{name}[{i}]" for i in range(len(values))]))
         return f"pfc_run_drive_{name}"
     res, rate = arr("resolution", drive.resolution), arr("dtau_max", drive.dtau_max)
+    ripple, period = arr("ripple", drive.ripple), arr("ripple_period", drive.ripple_period)
     noise = "0"
     if drive.tau_noise is not None:
         rows = ",\n".join("  {" + ", ".join(c_double(v) for v in row) + "}" for row in drive.tau_noise)
@@ -148,7 +149,7 @@ def drive_sources(drive) -> tuple[list[str], list[str]]:
     c += ["static double pfc_run_drive_work[PFC_DRIVE_WORK_SIZE];",
           f"struct pfc_drive pfc_run_drive = {{{res}, {VELOCITY.index(drive.velocity)}, {c_double(drive.alpha)}, "
           f"{int(drive.delay)}, {rate}, {noise}, {drive.steps if drive.tau_noise is not None else 0}, "
-          "pfc_run_drive_work, 0, 0, 0};"]
+          f"pfc_run_drive_work, 0, 0, 0, {ripple}, {period}}};"]
     return h, c
 
 

@@ -5,6 +5,7 @@
 #include "pfc_drive.h"
 
 #define RING (PFC_DRIVE_DELAY_MAX + 1)
+#define TWO_PI 6.283185307179586 /* the double nearest 2 pi, as Python's 2.0 * math.pi */
 /* the work array: the plant's q, dq; the last measured q; the velocity estimate; the last applied
  * torque; the ring of the last RING commands */
 enum { W_Q, W_DQ = W_Q + PFC_M, W_Q_PREV = W_DQ + PFC_M, W_V = W_Q_PREV + PFC_M, W_TAU = W_V + PFC_M,
@@ -55,6 +56,7 @@ int pfc_drive_actuate(struct pfc_drive *D, struct pfc_loop *L, long k) {
       tau = tau > hi ? hi : tau;
     }
     w[W_TAU + i] = tau;
+    if (D->ripple && D->ripple[i] != 0.0) tau = tau + D->ripple[i] * sin(TWO_PI * w[W_Q + i] / D->ripple_period[i]);
     L->tau[i] = D->tau_noise ? tau + D->tau_noise[k * PFC_M + i] : tau;
   }
   if (D->tau_applied) memcpy(D->tau_applied + k * PFC_M, L->tau, PFC_M * sizeof(double));

@@ -5,7 +5,8 @@
  *     through a first-order low-pass, v_k = v_k-1 + alpha (diff_k - v_k-1); at k = 0 the estimate
  *     is the initial velocity dq0;
  *   actuation: the command of sample k - delay (the first command before), limited in rate to
- *     |tau_k - tau_k-1| <= dtau_max, plus the period's torque noise.
+ *     |tau_k - tau_k-1| <= dtau_max, plus a position-dependent torque ripple
+ *     ripple sin(2 pi q_k / ripple_period) of the plant's q at sample k, plus the period's noise.
  * Everything it keeps is in the caller's `work` (PFC_DRIVE_WORK_SIZE doubles): no allocation. */
 #ifndef PFC_DRIVE_H
 #define PFC_DRIVE_H
@@ -28,6 +29,8 @@ struct pfc_drive {
   long steps;                /* rows of tau_noise */
   double *work;              /* PFC_DRIVE_WORK_SIZE doubles */
   double *q_meas, *dq_meas, *tau_applied;  /* the log: n x PFC_M each, or 0 */
+  const double *ripple;         /* PFC_M: the ripple's amplitude (N m or N), 0 = none */
+  const double *ripple_period;  /* PFC_M: its period in the joint's position (rad or m) */
 };
 
 long pfc_drive_work_size(void);
