@@ -33,14 +33,15 @@ SAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
 
 
-def compile_harness(name: str, sanitize: bool, opt: str = "-O2", robot: str = DEFAULT_ROBOT) -> FsPath:
+def compile_harness(name: str, sanitize: bool, opt: str = "-O2", robot: str = DEFAULT_ROBOT,
+                    defines: tuple = ()) -> FsPath:
     """Compile runtime/<name>.c with the robot's generated sources; cached by the hash of both."""
     gen = robot_dir(robot)
     src = gen / f"{robot}_functions.c"
     if not src.exists():
         raise PfcgenError(f"{src} not found: run `pfcgen generate --robot {robot}` first")
     harness = HARNESS_C / f"{name}.c"
-    flags = [opt, "-g", "-std=c99", "-Wall", *(SANITIZE if sanitize else [])]
+    flags = [opt, "-g", "-std=c99", "-Wall", *(SANITIZE if sanitize else []), *defines]
     key = hashlib.sha256(src.read_bytes() + harness.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
     exe = gen / f"{name}{'_asan' if sanitize else ''}_{key}"
     if not exe.exists():
@@ -92,9 +93,15 @@ def _near_pose(robot, path, theta, rng, q_path):
     return robot.ik(path.evaluate(theta) + rng.uniform(-3e-3, 3e-3, 3), R, q0)
 
 
-def _step_inputs(robot, path, theta, rng, q_path=None):
-    """Every pfc_step input at a valid operating point next to `path`."""
-    ctrl = Controller(robot, path, check_workspace=False)
+# the steps `fuzz` takes (pfc_step's signature) and the Controller keywords that select each
+FUZZ_STEPS = {"pfc_step": {}, "pfc_step_dc": {"delay_compensation": True},
+              "pfc_step_vo": {"velocity_observer": 100.0},
+              "pfc_step_vo_dc": {"velocity_observer": 100.0, "delay_compensation": True}}
+
+
+def _step_inputs(robot, path, theta, rng, q_path=None, step="pfc_step"):
+    """Every input of `step` (FUZZ_STEPS) at a valid operating point next to `path`."""
+    ctrl = Controller(robot, path, check_workspace=False, **FUZZ_STEPS[step])
     m, nf = robot.lib.m, robot.lib.f_size
     if robot.lib.m_r:
         q = _near_pose(robot, path, theta, rng, q_path)
@@ -112,16 +119,19 @@ def _step_inputs(robot, path, theta, rng, q_path=None):
 
 
 def fuzz(calls: int = 1_000_000, seed: int = 1, sanitize: bool = True, verbose: bool = True,
-         robot: str = DEFAULT_ROBOT) -> dict:
-    """`calls` random steps into the robot's pfc_step; the report's key=value pairs as a dict
-    (robot, calls, bad, faults, bit<b> counts, returncode, stderr)."""
-    exe = compile_harness("fuzz_harness", sanitize, opt="-O1" if sanitize else "-O2", robot=robot)
+         robot: str = DEFAULT_ROBOT, step: str = "pfc_step") -> dict:
+    """`calls` random steps into the robot's pfc_step (or another of FUZZ_STEPS); the report's
+    key=value pairs as a dict (robot, calls, bad, faults, bit<b> counts, returncode, stderr)."""
+    if step not in FUZZ_STEPS:
+        raise PfcgenError(f"--step {step!r}: one of {', '.join(FUZZ_STEPS)}")
+    defines = (f"-DPFC_FUZZ_STEP={step}",) if step != "pfc_step" else ()
+    exe = compile_harness("fuzz_harness", sanitize, opt="-O1" if sanitize else "-O2", robot=robot, defines=defines)
     rob, rng = load_robot(robot), np.random.default_rng(seed)
     blocks = []
     for path in fuzz_paths(rob):
         q_path = rob.path_joints(path, 100) if rob.lib.m_r else None
         for th in path.theta_0 + (path.theta_end - path.theta_0) * np.array([0.1, 0.4, 0.6, 0.9]):
-            blocks.append(_step_inputs(rob, path, th, rng, q_path))
+            blocks.append(_step_inputs(rob, path, th, rng, q_path, step))
     with tempfile.TemporaryDirectory() as tmp:
         f = FsPath(tmp) / "fuzz_inputs.bin"
         np.concatenate([[float(len(blocks))]] + [a for b in blocks for a in b]).tofile(f)
@@ -219,6 +229,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pfcgen.runtime.tools.harness", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
     f = sub.add_parser("fuzz", help="random inputs into pfc_step (ASan + UBSan)")
+    f.add_argument("--step", default="pfc_step", choices=list(FUZZ_STEPS),
+                   help="the generated step to fuzz (default: pfc_step)")
     f.add_argument("--calls", type=int, default=1_000_000)
     f.add_argument("--seed", type=int, default=1)
     f.add_argument("--no-sanitize", action="store_true")
@@ -236,7 +248,7 @@ def main(argv=None) -> int:
             ok = True
             for name in robots:
                 load(name)  # a clear error for a robot that is not generated
-                ok &= fuzz_passed(fuzz(args.calls, args.seed, not args.no_sanitize, robot=name))
+                ok &= fuzz_passed(fuzz(args.calls, args.seed, not args.no_sanitize, robot=name, step=args.step))
         else:
             r = soak(args.steps, robot=args.robot)
             ok = r["returncode"] == 0 and r.get("orth_err_end", 1) <= 1e-12

@@ -15,6 +15,7 @@
  * the status word an integer in [0, 2^16), |tau_i| <= tau_max_i where tau_max_i is a finite
  * positive value (one limit for every drive, or one per drive), and a non-finite or huge entry
  * of path_info (read by every step) must raise NONFINITE_INPUT.
+ * -DPFC_FUZZ_STEP=pfc_step_vo (or another step of pfc_step's signature) fuzzes that one instead.
  * Prints one line of key=value results; exit code 0 when every call passed.
  */
 #include <math.h>
@@ -24,6 +25,15 @@
 #include <string.h>
 
 #include "pfcgen.h"
+
+/* the step under test: pfc_step, or -DPFC_FUZZ_STEP=pfc_step_vo (pfc_step_dc, pfc_step_vo_dc): the
+ * same calls by its generic names */
+#ifndef PFC_FUZZ_STEP
+#define PFC_FUZZ_STEP pfc_step
+#endif
+#define FUZZ_CAT_(a, b) a##b
+#define FUZZ_CAT(a, b) FUZZ_CAT_(a, b)
+#define STEP_FN(what) FUZZ_CAT(PFC_FUZZ_STEP, what) /* e.g. pfc_step_vo_n_in */
 
 #ifdef PFC_P_F_PROFILE
 #define P_FUZZED(size) PFC_P_F_PROFILE /* p_ctrl before the force profile's table */
@@ -64,14 +74,14 @@ static double special(double nominal) {
 }
 
 static casadi_int input_index(const char* name) { /* -1 if pfc_step has no such input */
-  for (casadi_int i = 0; i < pfc_step_n_in(); ++i)
-    if (strcmp(pfc_step_name_in(i), name) == 0) return i;
+  for (casadi_int i = 0; i < STEP_FN(_n_in)(); ++i)
+    if (strcmp(STEP_FN(_name_in)(i), name) == 0) return i;
   return -1;
 }
 
 static casadi_int output_index(const char* name) {
-  for (casadi_int i = 0; i < pfc_step_n_out(); ++i)
-    if (strcmp(pfc_step_name_out(i), name) == 0) return i;
+  for (casadi_int i = 0; i < STEP_FN(_n_out)(); ++i)
+    if (strcmp(STEP_FN(_name_out)(i), name) == 0) return i;
   fprintf(stderr, "pfc_step has no output %s\n", name);
   exit(2);
 }
@@ -85,7 +95,7 @@ int main(int argc, char** argv) {
   double nt_d;
   if (fread(&nt_d, sizeof nt_d, 1, fp) != 1) return 2;
   int ntab = (int)nt_d;
-  casadi_int n_in = pfc_step_n_in(), n_out = pfc_step_n_out();
+  casadi_int n_in = STEP_FN(_n_in)(), n_out = STEP_FN(_n_out)();
   casadi_int sz[32], szo[8];
   int fuzzed[32] = {0};
   if (n_in > 32 || n_out > 8) { fprintf(stderr, "pfc_step has more than 32 inputs or 8 outputs\n"); return 2; }
@@ -103,8 +113,8 @@ int main(int argc, char** argv) {
   casadi_int i_x = input_index("x"), i_p = input_index("p_ctrl"), i_quat = input_index("path_quat");
   casadi_int i_info = input_index("path_info");
   casadi_int o_tau = output_index("tau"), o_x = output_index("x_next"), o_diag = output_index("diag");
-  for (casadi_int i = 0; i < n_in; ++i) { const casadi_int* sp = pfc_step_sparsity_in(i); sz[i] = sp[0] * sp[1]; }
-  for (casadi_int i = 0; i < n_out; ++i) { const casadi_int* sp = pfc_step_sparsity_out(i); szo[i] = sp[0] * sp[1]; }
+  for (casadi_int i = 0; i < n_in; ++i) { const casadi_int* sp = STEP_FN(_sparsity_in)(i); sz[i] = sp[0] * sp[1]; }
+  for (casadi_int i = 0; i < n_out; ++i) { const casadi_int* sp = STEP_FN(_sparsity_out)(i); szo[i] = sp[0] * sp[1]; }
   double** base = malloc(sizeof(double*) * (size_t)(ntab * n_in));
   for (int t = 0; t < ntab; ++t)
     for (casadi_int i = 0; i < n_in; ++i) {
@@ -116,7 +126,7 @@ int main(int argc, char** argv) {
   for (casadi_int i = 0; i < n_in; ++i) in[i] = malloc(sizeof(double) * (size_t)sz[i]);
   for (casadi_int i = 0; i < n_out; ++i) out[i] = malloc(sizeof(double) * (size_t)szo[i]);
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  pfc_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  STEP_FN(_work)(&sz_arg, &sz_res, &sz_iw, &sz_w);
   const double** arg = malloc(sizeof(double*) * (size_t)sz_arg);
   double** res = malloc(sizeof(double*) * (size_t)sz_res);
   casadi_int* iw = malloc(sizeof(casadi_int) * (size_t)(sz_iw > 0 ? sz_iw : 1));
@@ -148,7 +158,7 @@ int main(int argc, char** argv) {
     }
     for (casadi_int i = 0; i < n_in; ++i) arg[i] = in[i];
     for (casadi_int i = 0; i < n_out; ++i) res[i] = out[i];
-    if (pfc_step(arg, res, iw, w, 0) != 0) { ++bad; continue; }
+    if (PFC_FUZZ_STEP(arg, res, iw, w, 0) != 0) { ++bad; continue; }
     int ok = 1;
     for (casadi_int i = 0; i < n_out; ++i)
       for (casadi_int j = 0; j < szo[i]; ++j) ok &= isfinite(out[i][j]) != 0;
