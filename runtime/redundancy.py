@@ -15,6 +15,7 @@ from .errors import ControllerError, PathError
 
 FLAG, TABLE = "redundancy_profile", "redundancy_table"  # p_ctrl's switch and spline table
 PROFILE_SAMPLES = 401  # theta samples along the path where the spline is checked against the limits
+COEF = 5  # coefficients per path segment in the table: Path.profile's (theta - theta_s)^0..4
 
 
 def split_profile(params: dict, layout) -> list | None:
@@ -40,7 +41,7 @@ def set_profile(p: np.ndarray, layout, path, values, robot_meta: dict) -> None:
     except (PathError, TypeError, ValueError) as exc:
         raise ControllerError(f"redundancy_ref: {exc}") from None
     table = np.zeros(layout.entries[TABLE]["size"])
-    table[: coeffs.size] = coeffs.reshape(-1)  # [5 s + j]
+    table[: coeffs.size] = coeffs.reshape(-1)  # [COEF s + j]
     p[layout.slice(TABLE)] = table
     p[layout.index(FLAG)] = 1.0
     theta = np.linspace(path.theta_0, path.theta_end, PROFILE_SAMPLES)
@@ -63,5 +64,5 @@ def reference_at(p: np.ndarray, layout, path, theta) -> np.ndarray:
     th = np.asarray(theta, dtype=float)
     if FLAG not in layout.entries or not p[layout.index(FLAG)] > 0.5:
         return np.full(th.shape, float(p[layout.index("redundancy_ref")]))
-    coeffs = p[layout.slice(TABLE)][: 5 * path.n_seg].reshape(path.n_seg, 5)
+    coeffs = p[layout.slice(TABLE)][: COEF * path.n_seg].reshape(path.n_seg, COEF)
     return path.profile_value(coeffs, path.knots, th)
