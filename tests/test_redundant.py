@@ -578,8 +578,20 @@ def test_bad_references_per_path_point_are_one_line(panda):
     with pytest.raises(ControllerError, match=r"^redundancy_ref: one value per path point needs the reference table "
                                               r"this library was generated without: run `pfcgen generate`"):
         redundancy.set_profile(ctrl.p_ctrl.copy(), without, path, [0.0] * 11, panda.lib.meta)
+    from pfcgen.runtime.oracles.arm import NumpyArmStep
+
+    with pytest.raises(NotImplementedError, match=r"^panda: the numpy oracle's extra output follows the constant "
+                                                  r"redundancy_ref, not a reference per path point$"):
+        NumpyArmStep(path, ctrl.p_ctrl, panda.p, "panda")
     with pytest.raises(ConfigError, match=r"^\[redundancy\] reference has 2 values, the path has 11 points"):
         Simulation({"redundancy": {"reference": [0.0, 0.1]}}, "free-space", progress=False, robot="panda")
+    from pfcgen.runtime.sim.arm import free_space_poses
+
+    pts, quats = free_space_poses(panda)
+    swap = {"at": 2.5, "mode": "swap", "points": (np.array(pts) + 0.001).tolist(), "orientations": quats}
+    with pytest.raises(ConfigError, match=r"^\[redundancy\] reference per path point and \[\[path\.changes\]\]"):
+        Simulation({"redundancy": {"reference": [0.0] * 11}, "path": {"changes": [swap]}}, "free-space",
+                   progress=False, robot="panda")
     with pytest.raises(ConfigError, match=r"\[redundancy\] reference = \[0\.0, 'a'\] must be a finite number, or a "
                                           r"list of finite numbers"):
         Simulation({"redundancy": {"reference": [0.0, "a"]}}, "free-space", progress=False, robot="panda")
