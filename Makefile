@@ -127,7 +127,8 @@ check-c: build
 	  clang $(C_STRICT) -O2 -c $$c -o /dev/null || exit 1; done; done
 
 # Robustness (issues 5, 8): >= 1e6 random inputs into pfc_step under ASan + UBSan, for every
-# generated robot (FUZZ_ROBOTS="ur5" for some), and a soak of 1e7 closed-loop steps (2.8 h of
+# generated robot (FUZZ_ROBOTS="ur5" for some; pfc_step and pfc_step_vo_dc, the velocity observer
+# and the predictor around it), and a soak of 1e7 closed-loop steps (2.8 h of
 # robot time) with the generated plant; both print their numbers.
 FUZZ_CALLS ?= 1000000
 FUZZ_ROBOTS ?=
@@ -137,6 +138,7 @@ FMU_FUZZ_CALLS ?= 20000
 FMU_VALGRIND_CALLS ?= 200
 fuzz: $(VENV)/.installed fuzz-fmu-valgrind
 	$(PY) -m pfcgen.runtime.tools.harness fuzz --calls $(FUZZ_CALLS) $(foreach r,$(FUZZ_ROBOTS),--robot $(r))
+	$(PY) -m pfcgen.runtime.tools.harness fuzz --step pfc_step_vo_dc --calls $(FUZZ_CALLS) $(foreach r,$(FUZZ_ROBOTS),--robot $(r))
 	HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q tests/test_hostile_config.py tests/test_hostile_api.py
 	for r in $(ROBOTS); do for v in 2 3; do for k in controller plant; do \
 	  $(PFCGEN) fmu --robot $$r --fmi $$v $$([ $$k = plant ] && echo --plant) $(OUT)/fuzz/$${r}_$${k}_fmi$$v.fmu >/dev/null && \

@@ -182,3 +182,18 @@ def test_closed_loop_soak_short(robot):
     assert r["max_abs_xi_after_settle"] < 2 * want["xi"] and r["max_abs_e_eta_after_settle"] < 2 * want["e_eta"], r
     if robot.lib.m_r:
         assert r["max_rot_error_after_settle"] < 2 * want["rot"], r  # rad
+
+
+@pytest.mark.long  # an ASan/UBSan build of its own: `make test-long`
+@pytest.mark.parametrize("step", ("pfc_step_vo_dc",))
+def test_observer_step_under_sanitizers_short(step):
+    """The velocity observer with the predictor around pfc_step (pfc_step_vo_dc): its state's
+    extra entries fuzzed with the rest; every output finite, no sanitizer report."""
+    from pfcgen.runtime.library import generated_robots
+    from pfcgen.runtime.tools.harness import fuzz, fuzz_passed
+
+    if "delta" not in generated_robots():
+        pytest.skip("delta not generated")
+    r = fuzz(calls=10_000, seed=7, verbose=False, robot="delta", step=step)
+    assert r["returncode"] == 0, r["stderr"][-2000:]
+    assert r["calls"] == 10_000 and r["bad"] == 0 and fuzz_passed(r) and 0 < r["faults"] < 10_000
