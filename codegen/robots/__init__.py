@@ -27,8 +27,13 @@ def _delta(**_):
 
 
 def _bundled_arm(bundled):
-    def make(name=None, redundancy=None, **_):
-        urdf, tool, joints = bundled_urdf(bundled)
+    def make(name=None, redundancy=None, tool=None, **_):
+        urdf, default_tool, joints = bundled_urdf(bundled)
+        if tool not in (None, default_tool):  # another frame of the same URDF (e.g. the iiwa14's wrist centre)
+            if not name or name == bundled:
+                raise RobotError(f"--robot {bundled} --tool {tool}: give the robot its own --name (not {bundled!r})")
+            joints = None  # the chain to that frame
+        tool = tool or default_tool
         redundancy = redundancy or BUNDLED_REDUNDANCY.get(bundled)
         return urdf_arm_spec.export_robot(urdf, tool, joints, name=name or bundled, redundancy=redundancy,
                                           friction_from_urdf=is_own(bundled))
@@ -46,7 +51,8 @@ REGISTRY: dict[str, Callable[..., RobotSpec]] = {
 def get_robot(robot: str = "delta", tool: str | None = None, joints: list[str] | None = None,
               name: str | None = None, redundancy: str | None = None) -> RobotSpec:
     """A bundled robot by name, or any arm from a URDF file (`robot` ends in .urdf); redundancy:
-    a 7-joint arm's extra output (codegen/robots/redundancy.py), e.g. "joint:panda_joint3"."""
+    a 7-joint arm's extra output (codegen/robots/redundancy.py), e.g. "joint:panda_joint3"; tool:
+    a bundled arm's output frame other than its own (then under its own `name`)."""
     if robot.endswith(".urdf") or Path(robot).suffix == ".urdf":
         if not tool:
             raise RobotError(f"{robot}: a URDF robot needs its tool frame (--tool FRAME)")
@@ -55,4 +61,4 @@ def get_robot(robot: str = "delta", tool: str | None = None, joints: list[str] |
         raise RobotError(f"unknown robot {robot!r}; bundled: {', '.join(REGISTRY)}, or a FILE.urdf with --tool")
     if redundancy is not None and robot not in BUNDLED_REDUNDANCY:
         raise RobotError(f"--redundancy {redundancy!r}: robot {robot!r} is not a redundant (7-joint) arm")
-    return REGISTRY[robot](name=name, redundancy=redundancy)
+    return REGISTRY[robot](name=name, redundancy=redundancy, tool=tool)

@@ -200,7 +200,8 @@ def parser() -> argparse.ArgumentParser:
                    "else ~/.cache/pfcgen/generated)")
     g.add_argument("--robot", action="append", metavar="NAME|FILE.urdf",
                    help="bundled robot (delta, ur5, panda, iiwa14) or a URDF file; repeat for several (default: delta)")
-    g.add_argument("--tool", help="URDF: the tool frame (a link name)")
+    g.add_argument("--tool", help="URDF: the tool frame (a link name); a bundled arm: another link of its "
+                   "URDF as the tool frame (with its own --name)")
     g.add_argument("--joints", help="URDF: the 6 (7 with --redundancy) actuated joints, comma separated "
                    "(default: the chain to the tool)")
     g.add_argument("--redundancy", metavar="SPEC", help="a 7-joint arm's extra output: joint:NAME (y_n = q of "

@@ -1,7 +1,9 @@
 """The public peer's own scenario side by side with pfcgen on the bundled iiwa14 (outside CI).
 
-    pfcgen generate --robot iiwa14 && pfcgen build --robot iiwa14
-    python -m pfcgen.runtime.tools.peer_compare PEER_CHECKOUT [--path Linear] [--peer-python PYTHON]
+    pfcgen generate --robot iiwa14 --tool iiwa14_link_7 --name iiwa14_wrist --redundancy joint:iiwa14_joint_3
+    pfcgen build --robot iiwa14_wrist
+    python -m pfcgen.runtime.tools.peer_compare PEER_CHECKOUT [--path Linear] [--point wrist|flange]
+        [--duration S] [--peer-python PYTHON]
 
 PEER_CHECKOUT: a checkout of github.com/JeremyHTH/Path_Following_for_Fully_Actuated_Rigid_Body_Systems
 (its package Path_Following_Package is run from there by peer_worker.py under PYTHON, an environment
@@ -12,23 +14,29 @@ pfcgen). Per path, from one fixed start:
   its demo, driven the way its demo loop drives them (the 7th row y_7 = q_3 with v_7 = 100 (0 - q_3)
   + 50 (0 - dq_3), u = J_H^-1 (v - J_H-dot dq) clipped to +-30, the computed torque on its own
   model, semi-implicit Euler, q wrapped to [-pi, pi)) at its 5 ms;
-- pfcgen: the Controller of the generated iiwa14 (joint:iiwa14_joint_3 held at 0) on the generated
-  plant (plant_step), at 5 ms and 1 ms.
+- pfcgen: the Controller of a generated iiwa14 (joint:iiwa14_joint_3 held at 0) on the generated
+  plant (plant_step), at 5 ms and 1 ms. --point wrist (the default): the robot iiwa14_wrist, the
+  bundled iiwa14 with the tool frame iiwa14_link_7, which sits at the wrist centre (joints 6 and 7
+  have no offsets), the point the peer controls; --point flange: the bundled iiwa14 (its flange,
+  0.126 m further along joint 7's axis).
 
 The paths are the peer's "Linear" and "Random_smooth" (their points and orientations as its demo
 builds them), the reference its open-path profile (rest 10 s, L/10 m/s for 10 s, rest 10 s, back
 in 10 s). The peer's poses are of the wrist centre in a base frame at the shoulder: pfcgen's path
-is the same poses moved to the iiwa14's base (+0.36 m) and to its flange (+0.126 m along the tool
-axis). The start: the configuration with link 7 on the path's first pose and q_3 = 0 (Newton on
-pfcgen's kinematics, joint limits not applied: the peer's paths start outside the iiwa's joint 4
-range), at rest. Each controller's errors are its own: the peer's xi_1, xi_3 (wrist centre) and
-rotation error (against its desired orientation at the time-based reference, as it computes it),
-pfcgen's xi1, xi3 (flange) and rotation error at theta*.
+is the same poses moved to the iiwa14's base (+0.36 m), and for --point flange to its flange
+(+0.126 m along the turning tool axis; Random_smooth's flange path has a cusp, which pfcgen's
+Path refuses: that row says so). The start: the configuration with link 7 on the path's first
+pose and q_3 = 0 (Newton on pfcgen's kinematics, joint limits not applied: the peer's paths start
+outside the iiwa's joint 4 range), at rest. Each controller's errors are its own: the peer's xi_1,
+xi_3 (wrist centre) and rotation error (against its desired orientation at the time-based
+reference, as it computes it), pfcgen's xi1, xi3 (of the point it controls) and rotation error at
+theta*.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -41,7 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from ...codegen.robots import iiwa14
 from ..controller import Controller
-from ..errors import ControllerFault, PfcgenError
+from ..errors import ControllerFault, LibraryMissing, PfcgenError
 from ..library import CFunction
 from ..path import Path
 from ..robot import ArmRobot
@@ -72,19 +80,44 @@ def peer_path(name: str):
     raise PfcgenError(f"--path {name!r}: one of Linear, Random_smooth")
 
 
-def flange_poses(pts, rots):
-    """The peer's wrist-centre poses (base at the shoulder) as the iiwa14's flange poses."""
-    z = rots[:, :, 2]
-    return pts + np.array([0.0, 0.0, iiwa14.BASE_HEIGHT]) + iiwa14.FLANGE * z, rots
+WRIST_TOOL = f"{iiwa14.NAME}_link_7"  # the bundled URDF's frame at the wrist centre
+POINTS = {"wrist": f"{iiwa14.NAME}_wrist", "flange": iiwa14.NAME}  # --point: the generated robot pfcgen runs
+START_GUESS = (0.8, 0.6, 0.0, 2.4, 0.0, 1.8, -0.8)  # rad: Newton's start for both paths' first poses
 
 
-def start_configuration(robot: ArmRobot, p_flange, R, q_guess) -> np.ndarray:
-    """q with the flange at (p_flange, R) and q_3 = 0, by Newton on the generated kinematics
-    (no joint limits)."""
+def pfcgen_poses(pts, rots, point: str):
+    """The peer's wrist-centre poses (base at the shoulder) as poses of pfcgen's iiwa14 controlled
+    at `point`: moved to its base, and for the flange along the turning tool axis."""
+    pts = pts + np.array([0.0, 0.0, iiwa14.BASE_HEIGHT])
+    return (pts + iiwa14.FLANGE * rots[:, :, 2] if point == "flange" else pts), rots
+
+
+def load_robot(point: str) -> ArmRobot:
+    """The generated iiwa14 that pfcgen runs for `point`; a one-line error with the commands that
+    make it when it is missing."""
+    name = POINTS[point]
+    gen = (f"pfcgen generate --robot iiwa14 --tool {WRIST_TOOL} --name {name} --redundancy {iiwa14.REDUNDANCY}"
+           if point == "wrist" else "pfcgen generate --robot iiwa14")
+    make = f"{gen} && pfcgen build --robot {name}"
+    try:
+        robot = ArmRobot(name)
+    except LibraryMissing:
+        raise SystemExit(f"--point {point}: robot {name!r} is not built; make it with: {make}") from None
+    tool = WRIST_TOOL if point == "wrist" else iiwa14.TOOL
+    red = (robot.redundancy_spec or {}).get("spec")
+    if robot.tool != tool or red != iiwa14.REDUNDANCY:
+        raise SystemExit(f"--point {point}: robot {name!r} has tool {robot.tool!r} and extra output {red!r}, not "
+                         f"{tool!r} and {iiwa14.REDUNDANCY!r}; remake it with: {make}")
+    return robot
+
+
+def start_configuration(robot: ArmRobot, p_tool, R, q_guess=START_GUESS) -> np.ndarray:
+    """q with the robot's tool frame at (p_tool, R) and q_3 = 0, by Newton on the generated
+    kinematics (no joint limits)."""
     q = np.array(q_guess, dtype=float)
     for _ in range(100):
         y, Rq = robot.pose(q)
-        e = np.concatenate([p_flange - y, Rotation.from_matrix(R @ Rq.T).as_rotvec(), [-q[2]]])
+        e = np.concatenate([p_tool - y, Rotation.from_matrix(R @ Rq.T).as_rotvec(), [-q[2]]])
         q = q + np.linalg.solve(np.vstack([robot.jacobian(q), robot.redundancy_row(q)]), e)
     if np.linalg.norm(e) > 1e-10:
         raise PfcgenError(f"no start configuration found (pose error {np.linalg.norm(e):.2g})")
@@ -109,15 +142,17 @@ def run_peer(checkout: FilePath, python: str, pts, rots, q0, duration=DURATION, 
         return out["rows"], out["times"], ""
 
 
-def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION):
-    """pfcgen's Controller on the generated plant; per-step errors and step times."""
-    ctrl = Controller(robot, path, Ts=dt, redundancy_ref=0.0, check_workspace=False)
+def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION, hadamard_min=None):
+    """pfcgen's Controller on the generated plant until its first fault; per-step errors (and the
+    Hadamard ratio of J_hat) and step times."""
+    guard = {} if hadamard_min is None else {"hadamard_min": hadamard_min}
+    ctrl = Controller(robot, path, Ts=dt, redundancy_ref=0.0, check_workspace=False, on_fault="raise", **guard)
     ctrl.reset(q0)
     plant = GeneratedPlant(CFunction("plant_step", robot.lib), robot.p, contact_parameters({}, robot, path),
                            path.table(), dt)
     plant.reset(q0, np.zeros(7), ctrl.state, ctrl.state_layout)
     D = ctrl.diag_layout
-    i = {n: D.index(n) for n in ("xi1", "xi3", "rot_error", "redundancy")}
+    i = {n: D.index(n) for n in ("xi1", "xi3", "rot_error", "redundancy", "hadamard")}
     ref = np.zeros(ctrl.ref_layout.size)
     rng = np.radians(iiwa14.RANGE_DEG)
     q, dq, f = q0.copy(), np.zeros(7), np.zeros(6)
@@ -127,13 +162,18 @@ def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION):
         t0 = time.perf_counter()
         try:
             tau = ctrl.step(q, dq, f, ref)
-        except ControllerFault:
-            stopped = f"t = {k * dt:.3f} s: {ctrl.fault_reason}"
+        except ControllerFault:  # the status bits' names (the reasons are in the meta and docs/c-api.md)
+            stopped = f"t = {k * dt:.3f} s: {', '.join(re.findall(r'[A-Z][A-Z_]{3,}', ctrl.fault_reason))}"
+            d = ctrl.diag
+            if not rows:  # faulted at the first step: that step's values
+                rows.append((k * dt, d[i["xi1"]], d[i["xi3"]], d[i["rot_error"]], d[i["redundancy"]],
+                             np.max(np.abs(q) - rng), d[i["hadamard"]]))
+                times.append(time.perf_counter() - t0)
             break
         times.append(time.perf_counter() - t0)
         d = ctrl.diag
         rows.append((k * dt, d[i["xi1"]], d[i["xi3"]], d[i["rot_error"]], d[i["redundancy"]],
-                     np.max(np.abs(q) - rng)))
+                     np.max(np.abs(q) - rng), d[i["hadamard"]]))
         q, dq, f, _ = plant.step(tau)
         q, dq, f = q.copy(), dq.copy(), f.copy()
     return np.array(rows), np.array(times), stopped
@@ -150,33 +190,46 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("peer", help="a checkout of the peer's repository (its Path_Following_Package/)")
     ap.add_argument("--path", action="append", choices=["Linear", "Random_smooth"], help="default: both")
+    ap.add_argument("--point", choices=list(POINTS), default="wrist",
+                    help="the point pfcgen controls: the wrist centre (as the peer; default, robot iiwa14_wrist) "
+                    "or the flange (the bundled iiwa14)")
     ap.add_argument("--duration", type=float, default=DURATION, help="simulated time in s (default: its demo's 40)")
+    ap.add_argument("--hadamard-min", type=float, default=None,
+                    help="pfcgen's singularity guard on J_hat's Hadamard ratio (default: the generated default)")
     ap.add_argument("--peer-python", default=sys.executable,
                     help="the Python of an environment with the peer's requirements (default: this one)")
     args = ap.parse_args(argv)
     checkout = FilePath(args.peer).resolve()
     if not (checkout / "Path_Following_Package" / "__init__.py").is_file():
         raise SystemExit(f"{checkout}: no Path_Following_Package/ (a checkout of the peer's repository?)")
-    robot = ArmRobot("iiwa14")
+    if not args.duration > 0:
+        raise SystemExit(f"--duration {args.duration}: a positive time in s")
+    if args.hadamard_min is not None and not 0 <= args.hadamard_min < 1:
+        raise SystemExit(f"--hadamard-min {args.hadamard_min}: a ratio in [0, 1)")
+    robot = load_robot(args.point)
     print("| path | loop | dt (ms) | max transversal error after 1 s (mm) | max rotation error after 1 s (deg) "
           "| max extra output error after 1 s (rad) | median time per control step (us) | steps with a joint beyond "
           "its range (%) | stopped |")
     print("|---|---|---|---|---|---|---|---|---|")
     for name in args.path or ["Linear", "Random_smooth"]:
         pts, rots = peer_path(name)
-        fp, fr = flange_poses(pts, rots)
-        q0 = start_configuration(robot, fp[0], fr[0], (0.8, 0.6, 0.0, 2.4, 0.0, 1.8, -0.8))
+        tp, tr = pfcgen_poses(pts, rots, args.point)
+        q0 = start_configuration(robot, tp[0], tr[0])
         runs = [("peer", PEER_DT, run_peer(checkout, args.peer_python, pts, rots, q0, args.duration))]
-        try:  # the flange's path: the wrist centre's moved along the turning tool axis
-            path = Path.from_poses(fp, Rotation.from_matrix(fr).as_quat())
+        try:
+            path = Path.from_poses(tp, Rotation.from_matrix(tr).as_quat())
         except PfcgenError as exc:
-            print(f"| {name} | pfcgen | - | - | - | - | - | - | the flange's path refused: {exc} |")
+            print(f"| {name} | pfcgen | - | - | - | - | - | - | the {args.point}'s path refused: {exc} |")
             path = None
-        runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration)) for dt in (0.005, 0.001) if path]
+        runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration, args.hadamard_min))
+                 for dt in (0.005, 0.001) if path]
         for who, dt, out in runs:
             s = summary(*out)
             print(f"| {name} | {who} | {1e3 * dt:g} | {1e3 * s['xi']:.3g} | {s['rot']:.3g} | {s['extra']:.3g} | "
                   f"{s['step_us']:.3g} | {s['beyond']:.3g} | {s['stopped']} |")
+            if who == "pfcgen":
+                print(f"{name}, pfcgen at {1e3 * dt:g} ms: smallest Hadamard ratio of J_hat {np.min(out[0][:, 6]):.3g}",
+                      file=sys.stderr)
         print(f"start q (deg): {np.round(np.degrees(q0), 1).tolist()}", file=sys.stderr)
 
 
