@@ -3,7 +3,7 @@
     pfcgen generate --robot iiwa14 --tool iiwa14_link_7 --name iiwa14_wrist --redundancy joint:iiwa14_joint_3
     pfcgen build --robot iiwa14_wrist
     python -m pfcgen.runtime.tools.peer_compare PEER_CHECKOUT [--path Linear] [--point wrist|flange]
-        [--duration S] [--peer-python PYTHON]
+        [--duration S] [--hadamard-min H] [--peer-python PYTHON]
 
 PEER_CHECKOUT: a checkout of github.com/JeremyHTH/Path_Following_for_Fully_Actuated_Rigid_Body_Systems
 (its package Path_Following_Package is run from there by peer_worker.py under PYTHON, an environment
@@ -18,7 +18,11 @@ pfcgen). Per path, from one fixed start:
   plant (plant_step), at 5 ms and 1 ms. --point wrist (the default): the robot iiwa14_wrist, the
   bundled iiwa14 with the tool frame iiwa14_link_7, which sits at the wrist centre (joints 6 and 7
   have no offsets), the point the peer controls; --point flange: the bundled iiwa14 (its flange,
-  0.126 m further along joint 7's axis).
+  0.126 m further along joint 7's axis). Its run stops at its first fault (the "stopped" column).
+  --hadamard-min: its singularity guard on J_hat (default: the generated 1e-3); Random_smooth
+  turns the tool at about 70 rad/m at its start, which puts J_hat's orientation rows close to its
+  tangential one (a Hadamard ratio of 3.6e-4 there, the kinematic Jacobian's 0.17), so the default
+  guard stops that run at its first step (the smallest ratio of each run goes to stderr).
 
 The paths are the peer's "Linear" and "Random_smooth" (their points and orientations as its demo
 builds them), the reference its open-path profile (rest 10 s, L/10 m/s for 10 s, rest 10 s, back
@@ -137,14 +141,14 @@ def run_peer(checkout: FilePath, python: str, pts, rots, q0, duration=DURATION, 
                             str(FilePath(tmp) / "in.json"), str(FilePath(tmp) / "out.npz")],
                            capture_output=True, text=True, cwd=tmp)
         if r.returncode:
-            return np.zeros((1, 6)), np.zeros(1), "the peer's loop failed: " + (r.stderr.strip().splitlines() or ["?"])[-1]
+            return np.zeros((0, 6)), np.zeros(0), "the peer's loop failed: " + (r.stderr.strip().splitlines() or ["?"])[-1]
         out = np.load(FilePath(tmp) / "out.npz")
         return out["rows"], out["times"], ""
 
 
 def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION, hadamard_min=None):
-    """pfcgen's Controller on the generated plant until its first fault; per-step errors (and the
-    Hadamard ratio of J_hat) and step times."""
+    """pfcgen's Controller on the generated plant until its first fault; per-step errors and step
+    times, why it stopped, and the smallest Hadamard ratio of J_hat (the faulted step's included)."""
     guard = {} if hadamard_min is None else {"hadamard_min": hadamard_min}
     ctrl = Controller(robot, path, Ts=dt, redundancy_ref=0.0, check_workspace=False, on_fault="raise", **guard)
     ctrl.reset(q0)
@@ -156,34 +160,35 @@ def run_pfcgen(robot: ArmRobot, path: Path, q0, dt, duration=DURATION, hadamard_
     ref = np.zeros(ctrl.ref_layout.size)
     rng = np.radians(iiwa14.RANGE_DEG)
     q, dq, f = q0.copy(), np.zeros(7), np.zeros(6)
-    rows, times, stopped = [], [], ""
+    rows, times, stopped, hadamard = [], [], "", np.inf
     for k in range(int(round(duration / dt))):
         ref[:3] = reference(k * dt, path.length)
         t0 = time.perf_counter()
         try:
             tau = ctrl.step(q, dq, f, ref)
-        except ControllerFault:  # the status bits' names (the reasons are in the meta and docs/c-api.md)
+        except ControllerFault:  # the status bits' names (their meaning: the meta, docs/c-api.md)
             stopped = f"t = {k * dt:.3f} s: {', '.join(re.findall(r'[A-Z][A-Z_]{3,}', ctrl.fault_reason))}"
-            d = ctrl.diag
-            if not rows:  # faulted at the first step: that step's values
-                rows.append((k * dt, d[i["xi1"]], d[i["xi3"]], d[i["rot_error"]], d[i["redundancy"]],
-                             np.max(np.abs(q) - rng), d[i["hadamard"]]))
-                times.append(time.perf_counter() - t0)
+            hadamard = min(hadamard, ctrl.diag[i["hadamard"]])
             break
         times.append(time.perf_counter() - t0)
         d = ctrl.diag
+        hadamard = min(hadamard, d[i["hadamard"]])
         rows.append((k * dt, d[i["xi1"]], d[i["xi3"]], d[i["rot_error"]], d[i["redundancy"]],
-                     np.max(np.abs(q) - rng), d[i["hadamard"]]))
+                     np.max(np.abs(q) - rng)))
         q, dq, f, _ = plant.step(tau)
         q, dq, f = q.copy(), dq.copy(), f.copy()
-    return np.array(rows), np.array(times), stopped
+    return np.array(rows).reshape(-1, 6), np.array(times), stopped, hadamard
 
 
 def summary(rows, times, stopped):
+    """The table's numbers as text ("-" for a run that stopped at its first step)."""
+    if not len(rows):
+        return {k: "-" for k in ("xi", "rot", "extra", "step_us", "beyond")} | {"stopped": stopped}
     late = rows[:, 0] >= min(SETTLE, rows[-1, 0])
-    return {"xi": np.max(np.hypot(rows[late, 1], rows[late, 2])), "rot": np.degrees(np.max(rows[late, 3])),
+    vals = {"xi": 1e3 * np.max(np.hypot(rows[late, 1], rows[late, 2])), "rot": np.degrees(np.max(rows[late, 3])),
             "extra": np.max(np.abs(rows[late, 4])), "step_us": 1e6 * np.median(times),
-            "beyond": 100.0 * np.mean(rows[:, 5] > 0), "stopped": stopped or "-"}
+            "beyond": 100.0 * np.mean(rows[:, 5] > 0)}
+    return {k: f"{v:.3g}" for k, v in vals.items()} | {"stopped": stopped or "-"}
 
 
 def main(argv=None) -> None:
@@ -219,17 +224,18 @@ def main(argv=None) -> None:
         try:
             path = Path.from_poses(tp, Rotation.from_matrix(tr).as_quat())
         except PfcgenError as exc:
-            print(f"| {name} | pfcgen | - | - | - | - | - | - | the {args.point}'s path refused: {exc} |")
-            path = None
+            path, refused = None, f"| {name} | pfcgen | - | - | - | - | - | - | the {args.point}'s path refused: {exc} |"
         runs += [("pfcgen", dt, run_pfcgen(robot, path, q0, dt, args.duration, args.hadamard_min))
                  for dt in (0.005, 0.001) if path]
         for who, dt, out in runs:
-            s = summary(*out)
-            print(f"| {name} | {who} | {1e3 * dt:g} | {1e3 * s['xi']:.3g} | {s['rot']:.3g} | {s['extra']:.3g} | "
-                  f"{s['step_us']:.3g} | {s['beyond']:.3g} | {s['stopped']} |")
+            s = summary(*out[:3])
+            print(f"| {name} | {who} | {1e3 * dt:g} | {s['xi']} | {s['rot']} | {s['extra']} | {s['step_us']} | "
+                  f"{s['beyond']} | {s['stopped']} |")
             if who == "pfcgen":
-                print(f"{name}, pfcgen at {1e3 * dt:g} ms: smallest Hadamard ratio of J_hat {np.min(out[0][:, 6]):.3g}",
+                print(f"{name}, pfcgen at {1e3 * dt:g} ms: smallest Hadamard ratio of J_hat {out[3]:.3g}",
                       file=sys.stderr)
+        if path is None:
+            print(refused)
         print(f"start q (deg): {np.round(np.degrees(q0), 1).tolist()}", file=sys.stderr)
 
 
