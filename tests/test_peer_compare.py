@@ -7,12 +7,15 @@ from scipy.spatial.transform import Rotation
 
 from pfcgen.codegen.robots import iiwa14
 from pfcgen.runtime.errors import LibraryMissing, PathError
+from pfcgen.runtime.library import generated_robots
 from pfcgen.runtime.path import Path
 from pfcgen.runtime.robot import ArmRobot
 from pfcgen.runtime.tools.peer_compare import POINTS, peer_path, pfcgen_poses, start_configuration
 
 
 def test_random_smooth_wrist_path_runs_flange_path_has_a_cusp():
+    if not generated_robots():
+        pytest.skip("a Path needs a generated robot's table size: run `pfcgen generate` first")
     pts, rots = peer_path("Random_smooth")
     wp, wr = pfcgen_poses(pts, rots, "wrist")
     fp, fr = pfcgen_poses(pts, rots, "flange")
@@ -23,8 +26,9 @@ def test_random_smooth_wrist_path_runs_flange_path_has_a_cusp():
         Path.from_poses(fp, Rotation.from_matrix(fr).as_quat())
     try:
         robots = {point: ArmRobot(name) for point, name in POINTS.items()}
-    except LibraryMissing as exc:
-        pytest.skip(f"the start configuration needs both generated iiwa14 robots: {exc}")
+    except LibraryMissing:
+        pytest.skip("the start configuration needs both iiwa14 robots built: pfcgen generate --robot iiwa14 and "
+                    "pfcgen generate --robot iiwa14 --tool iiwa14_link_7 --name iiwa14_wrist, then pfcgen build")
     # link 7 on the first pose: the same q from either robot's kinematics, each at its own point
     q_w = start_configuration(robots["wrist"], wp[0], wr[0])
     q_f = start_configuration(robots["flange"], fp[0], fr[0])
