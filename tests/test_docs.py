@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TUTORIALS = ("README.md", "docs/getting-started.md", "docs/robots.md")
 LANGS = {"python": "python", "bash": "bash", "sh": "bash", "console": "console"}
 FENCE = re.compile(r"(?:^[ \t]*<!--\s*([\w\s-]+?)\s*-->\n)?^([ \t]*)```(\w+)\n(.*?)^\2```", re.S | re.M)
-BLOCK_TIMEOUT = 300  # s: a block that generates a robot (slow) takes about a minute here
+BLOCK_TIMEOUT = 900  # s: a block that generates and builds an arm (slow) takes 2-5 minutes on a busy 2-core machine
 
 
 def code_blocks(rel: str) -> list[tuple[str, int, str, set, str]]:
