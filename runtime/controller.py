@@ -160,6 +160,8 @@ class Controller:
         self.delay_compensation = params.pop("delay_compensation", False)
         _flag(self.delay_compensation, "delay_compensation")
         self.velocity_observer = params.pop("velocity_observer", None)
+        if self.velocity_observer is not None:
+            _bandwidth(self.velocity_observer, "velocity_observer")
         model_step = self.delay_compensation or self.velocity_observer is not None
         self.torque_interface = torque_interface_parameter(params, self.layout, model_step)
         self.external = params.pop("external", "wrench")
@@ -216,10 +218,6 @@ class Controller:
         codegen/predictor.py; its state is x followed by that torque); with velocity_observer (Hz)
         pfc_step_vo, or with both pfc_step_vo_dc (dq estimated from q in the step,
         codegen/observer.py; its state is x followed by the estimate, the torques sent and a flag)."""
-        if velocity_observer is not None:
-            if isinstance(velocity_observer, bool) or not isinstance(velocity_observer, (int, float)) or \
-                    not np.isfinite(velocity_observer) or velocity_observer <= 0:
-                raise ControllerError(f"velocity_observer = {velocity_observer!r} must be a positive bandwidth in Hz")
         if not delay_compensation and velocity_observer is None:
             return FRAMES[frame]
         what = "delay_compensation" if velocity_observer is None else "velocity_observer"
@@ -643,6 +641,12 @@ def _choice(value, choices, what: str) -> None:
 def _is_path(path) -> None:
     if not isinstance(path, Path):
         raise ControllerError(f"path must be a pfcgen Path (Path.from_points, Path.from_poses), got {type(path).__name__}")
+
+
+def _bandwidth(value, what: str) -> None:
+    """A finite positive number of Hz (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+        raise ControllerError(f"{what} = {value!r} must be a positive bandwidth in Hz")
 
 
 def _flag(value, what: str) -> None:

@@ -58,6 +58,21 @@ def check_force(p: np.ndarray, layout, path) -> None:
 PROFILE_SAMPLES = 401  # theta samples along the path where the profile's spline is checked
 
 
+def write_profile(p: np.ndarray, layout, path, values, table: str, flag: str, what: str) -> np.ndarray:
+    """One value per path point splined along theta (Path.profile) into p_ctrl's `table` (padded
+    with zeros, [5 s + j]) with its switch `flag` = 1; the spline's coefficients. A bad count or
+    value is a one-line error naming `what`."""
+    try:
+        coeffs = path.profile(values)
+    except (PathError, TypeError, ValueError) as exc:
+        raise ControllerError(f"{what}: {exc}") from None
+    padded = np.zeros(layout.entries[table]["size"])
+    padded[: coeffs.size] = coeffs.reshape(-1)
+    p[layout.slice(table)] = padded
+    p[layout.index(flag)] = 1.0
+    return coeffs
+
+
 def set_profile(p: np.ndarray, layout, path, values, f_d_given: bool) -> None:
     """f_profile (one value per path point, splined along theta: Path.profile) into p_ctrl's
     force_profile and f_profile; f_d becomes the spline's largest value (check_force: below f_max),
@@ -69,14 +84,7 @@ def set_profile(p: np.ndarray, layout, path, values, f_d_given: bool) -> None:
     if f_d_given:
         raise ControllerError("f_d and f_profile are mutually exclusive: give the set force as one value or "
                               "one per path point")
-    try:
-        coeffs = path.profile(values)
-    except (PathError, TypeError, ValueError) as exc:
-        raise ControllerError(f"f_profile: {exc}") from None
-    table = np.zeros(layout.entries["f_profile"]["size"])
-    table[: coeffs.size] = coeffs.reshape(-1)  # [5 s + j]
-    p[layout.slice("f_profile")] = table
-    p[layout.index("force_profile")] = 1.0
+    coeffs = write_profile(p, layout, path, values, "f_profile", "force_profile", "f_profile")
     theta = np.linspace(path.theta_0, path.theta_end, PROFILE_SAMPLES)
     f = path.profile_value(coeffs, path.knots, theta)
     p[layout.index("f_d")] = float(np.max(f))

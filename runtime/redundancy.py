@@ -11,10 +11,10 @@ import numbers
 
 import numpy as np
 
-from .errors import ControllerError, PathError
+from .errors import ControllerError
+from .force import PROFILE_SAMPLES, write_profile  # the force profile's: the same spline table
 
 FLAG, TABLE = "redundancy_profile", "redundancy_table"  # p_ctrl's switch and spline table
-PROFILE_SAMPLES = 401  # theta samples along the path where the spline is checked against the limits
 COEF = 5  # coefficients per path segment in the table: Path.profile's (theta - theta_s)^0..4
 
 
@@ -36,14 +36,7 @@ def set_profile(p: np.ndarray, layout, path, values, robot_meta: dict) -> None:
     if TABLE not in layout.entries:
         raise ControllerError("redundancy_ref: one value per path point needs the reference table this library "
                               "was generated without: run `pfcgen generate` and `pfcgen build` again")
-    try:
-        coeffs = path.profile(values)
-    except (PathError, TypeError, ValueError) as exc:
-        raise ControllerError(f"redundancy_ref: {exc}") from None
-    table = np.zeros(layout.entries[TABLE]["size"])
-    table[: coeffs.size] = coeffs.reshape(-1)  # [COEF s + j]
-    p[layout.slice(TABLE)] = table
-    p[layout.index(FLAG)] = 1.0
+    coeffs = write_profile(p, layout, path, values, TABLE, FLAG, "redundancy_ref")
     theta = np.linspace(path.theta_0, path.theta_end, PROFILE_SAMPLES)
     theta = np.union1d(theta, path.knots)
     y = path.profile_value(coeffs, path.knots, theta)

@@ -11,8 +11,8 @@ for bit):
   tau_applied,k = clip(tau_cmd,k-d, tau_applied,k-1 -+ tau_rate_max Ts) + r sin(2 pi q_k / P) + n_k
 with the initial velocity dq0 as the estimate at k = 0, the first command before it (k < d), the
 torque ripple r = [actuator] tau_ripple of period P = ripple_period in the plant's q at sample k
-(a drive's cogging), and n_k ~ N(0, tau_noise) per joint, drawn once from [actuator] seed. Without any of these keys the
-drive is inactive and the loop is the exact one (the controller reads the plant's q, dq, the plant
+(a drive's cogging), and n_k ~ N(0, tau_noise) per joint, drawn once from [actuator] seed.
+Without any of these keys the drive is inactive and the loop is the exact one (the controller reads the plant's q, dq, the plant
 gets the step's tau).
 """
 from __future__ import annotations
@@ -27,8 +27,8 @@ VELOCITY = ("exact", "difference", "filtered")  # [sensor] velocity
 DELAY_MAX = 3  # periods (PFC_DRIVE_DELAY_MAX of pfc_drive.h)
 TWO_PI = 2.0 * math.pi  # pfc_drive.c's TWO_PI
 KEYS = {"sensor": ("encoder_resolution", "velocity", "velocity_cutoff"), "loop": ("delay",),
-        "actuator": ("tau_rate_max", "tau_noise", "seed", "tau_ripple", "ripple_period")}  # the keys that make the
-# drive active
+        "actuator": ("tau_rate_max", "tau_noise", "seed", "tau_ripple", "ripple_period")}
+# (KEYS: the keys that make the drive active)
 
 
 def per_joint(value, m: int, what: str) -> np.ndarray:

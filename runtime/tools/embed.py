@@ -22,6 +22,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from ..engine import C_DIR
+from ..engine.build import step_defines
 from ..engine.run_table import loop_sizes_source, plant_states_from_x0, run_table
 from ..errors import PfcgenError
 from ..library import Layout, meta, robot_dir
@@ -120,8 +121,6 @@ def check_carried(sim) -> None:
 
 def loop_defines(sim) -> str:
     """The loop core's macros for the run's controller step (pfc_loop.h)."""
-    from ..engine.build import step_defines
-
     return " ".join(step_defines(sim.ctrl.lib.meta, sim.ctrl.step_function.name))
 
 
