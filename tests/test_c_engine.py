@@ -242,3 +242,18 @@ def test_missing_engine_library_is_named(tmp_path, monkeypatch):
     monkeypatch.setattr(loop_core, "_CACHE", {})
     with pytest.raises(library.LibraryMissing, match=r"libpfcloop_delta.so not found: run `pfcgen build --robot delta`"):
         loop_core.engine_library(lib)
+
+
+def test_an_engine_built_before_its_loop_core_changed_is_refused(tmp_path, monkeypatch):
+    """A loop-core source newer than the robot's libpfcloop (its structs may have changed since):
+    a one-line error that says to rebuild, not a run with stale structs."""
+    if "delta" not in generated_robots():
+        pytest.skip("delta not generated")
+    from pfcgen.runtime.errors import LibraryMissing
+    from pfcgen.runtime.library import load
+
+    (tmp_path / "pfc_drive.h").write_text("/* changed after the build */\n")
+    monkeypatch.setattr(loop_core, "C_DIR", tmp_path)
+    monkeypatch.setattr(loop_core, "_CACHE", {})
+    with pytest.raises(LibraryMissing, match=r"is older than pfc_drive\.h: rebuild with `pfcgen build --robot delta`"):
+        loop_core.engine_library(load("delta"))

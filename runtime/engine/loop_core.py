@@ -9,6 +9,7 @@ from ctypes import POINTER, c_char_p, c_double, c_int, c_long
 
 from ..errors import LibraryMissing
 from ..library import RobotLibrary, state_extra
+from . import C_DIR
 from .build import ENGINE_PLANTS, ENGINE_STEPS
 
 DOUBLE_P = POINTER(c_double)
@@ -82,7 +83,7 @@ _CACHE: dict = {}
 def engine_library(lib: RobotLibrary, plant: str = "plant_step", step: str = "pfc_step") -> ctypes.CDLL:
     """The robot's libpfcloop_<robot>.so (libpfcloop_<robot>_fast.so for plant_step_fast; _dc after
     either for pfc_step_dc, _vo, _vo_dc for pfc_step_vo, pfc_step_vo_dc), checked against its meta
-    (sizes) and library (age)."""
+    (sizes), its library and the loop core's C sources (age)."""
     path = engine_library_path(lib, plant, step)
     key = str(path)
     if key in _CACHE:
@@ -92,6 +93,10 @@ def engine_library(lib: RobotLibrary, plant: str = "plant_step", step: str = "pf
                              "it holds the C engine (engine = \"c\")")
     if lib.library_path.exists() and path.stat().st_mtime < lib.library_path.stat().st_mtime:
         raise LibraryMissing(f"{path} is older than {lib.library_path.name}: rebuild with "
+                             f"`pfcgen build --robot {lib.name}`")
+    newer = [c.name for c in C_DIR.glob("pfc_*.[ch]") if c.stat().st_mtime > path.stat().st_mtime]
+    if newer:  # the loop core's sources changed since (e.g. struct pfc_drive): its structs may differ from ours
+        raise LibraryMissing(f"{path} is older than {', '.join(sorted(newer))}: rebuild with "
                              f"`pfcgen build --robot {lib.name}`")
     lib.lib  # the generated library first (casadi_int check), then the engine that links it
     so = ctypes.CDLL(str(path))
