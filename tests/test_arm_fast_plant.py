@@ -86,3 +86,75 @@ def test_one_period_from_random_states_is_close_to_plant_steps():
         assert all(np.isfinite(x).all() for x in b)
         assert np.max(np.abs(a[0] - b[0])) < 1e-6  # q after 1 ms
         assert np.max(np.abs(a[1] - b[1])) < 1e-3  # dq
+
+
+@pytest.fixture(scope="module")
+def on_plate():
+    """The compliance experiment's plant inputs after 1 s (the disc on the plate), the UR5's
+    codegen model and its fast plant's CasADi functions (the generated C's expressions)."""
+    from pfcgen.codegen.robots import arm_plant_fast, get_robot
+
+    sim = Simulation({"simulation": {"duration": 1.0}}, "compliance", progress=False, robot="ur5")
+    sim.run()
+    spec = get_robot("ur5")
+    fns = {"stiffness": arm_plant_fast.fast_rhs_function(spec.model, True, True, "plane"),
+           "rhs": arm_plant_fast.fast_rhs_function(spec.model, False, True, "plane"),
+           "coarse": arm_plant_fast.rk4_fast_function(spec.model, False, True, "plane")}
+    return {n: sim.plant.input(n).copy() for n in sim.plant.input_names}, spec.params, fns
+
+
+def _stiff(base, params, case):
+    """Inputs where the velocity-dependent forces are stiff for one 1 ms RK4 step: the joints'
+    Coulomb friction at rest with a 1 mrad/s smoothing, or the plate's damping 10 kN s/m."""
+    from pfcgen.codegen.plate_plant import PLATE
+
+    ins = {k: v.copy() for k, v in base.items()}
+    if case == "friction":
+        ins["p_robot"][params.index("v_coulomb")] = 1e-3
+        ins["dq"][:] = 0.0
+    else:
+        ins["p_contact"][PLATE.index("d_shell")] = 1e4
+    return ins
+
+
+def _rhs_args(ins):
+    return [np.r_[ins["q"], ins["dq"]], ins["tau"], ins["f_ext"], ins["p_robot"], ins["p_contact"]]
+
+
+@pytest.mark.parametrize("case", ["nominal", "friction", "contact"])
+def test_stiffness_estimate_against_finite_differences(on_plate, case):
+    """lambda = ||D^-1 A||_inf of the generated stiffness test (A by CasADi: the friction's and the
+    plate wrench's Jacobians) against central differences of the right-hand side's ddq in dq (which
+    also carry the Coriolis terms the test leaves out)."""
+    base, params, fns = on_plate
+    ins = base if case == "nominal" else _stiff(base, params, case)
+    args, m = _rhs_args(ins), 6
+    lam = float(fns["stiffness"](*args)[4])
+    A = np.zeros((m, m))
+    for j in range(m):
+        e = np.zeros(2 * m)
+        e[m + j] = 1e-7
+        A[:, j] = (np.asarray(fns["rhs"](args[0] + e, *args[1:])[0]).ravel()[m:] -
+                   np.asarray(fns["rhs"](args[0] - e, *args[1:])[0]).ravel()[m:]) / 2e-7
+    lam_fd = np.max(np.sum(np.abs(A), axis=1))
+    assert abs(lam - lam_fd) <= 1e-3 * lam_fd + 1.0, (case, lam, lam_fd)  # 1/s; measured 0.35 nominal
+    assert (lam * ins["dt"] > 2 * 2.0) == (case != "nominal")
+
+
+@pytest.mark.parametrize("case", ["friction", "contact"])
+def test_stiff_period_takes_the_fine_sub_steps(on_plate, case):
+    """Where h lambda > STIFF_LIMIT the generated fast plant redoes the period in 10 sub-steps of
+    0.1 ms: then it gives plant_step's result (the same sub-steps of the same model) to rounding,
+    where one 1 ms RK4 step is far off."""
+    base, params, fns = on_plate
+    ins = _stiff(base, params, case)
+    out = {}
+    for role in ("plant_step", "plant_step_fast"):
+        f = CFunction(role, "ur5")
+        for n, v in ins.items():
+            f.input(n)[:] = v
+        f()
+        out[role] = f.output("dq_next").copy()
+    coarse = np.asarray(fns["coarse"](*_rhs_args(ins), ins["dt"])).ravel()[6:]
+    assert np.max(np.abs(out["plant_step_fast"] - out["plant_step"])) < 1e-12  # measured 5.6e-17
+    assert np.max(np.abs(coarse - out["plant_step"])) > 1e-7  # measured 1.4e-6 (contact), 1.6e-3

@@ -12,8 +12,12 @@ payload's weight, the force/torque sensor's low-pass) and the same signature as 
   velocity-dependent forces are stiff for them (stiffness(): the joints' smoothed Coulomb friction
   near zero speed on a light wrist, the plate's regularised friction under a large normal force;
   h |lambda| > STIFF_LIMIT at the first or last stage of a coarse sub-step): that period takes
-  FINE_SUBSTEPS sub-steps from its start (a C if);
-- without the plate (p_contact enabled = 0) the stages skip its wrench (zero there; a C if).
+  FINE_SUBSTEPS sub-steps from its start (a C if); lambda from the friction's and the plate
+  wrench's own Jacobians (a joint-diagonal one and a 6 x 6 one in the twist), not from the
+  Jacobian of the whole right-hand side;
+- without the plate (p_contact enabled = 0) the stages skip its wrench (zero there; a C if);
+- the period's end evaluates only what the sensor reads there (the pose, the plate's and the
+  payload's wrenches), not the dynamics.
 Every derivative by CasADi. Bounded work per call: at most FAST_SUBSTEPS + FINE_SUBSTEPS sub-steps.
 """
 from __future__ import annotations
@@ -33,11 +37,15 @@ STIFF_LIMIT = 2.0  # h |lambda| (RK4 is stable to 2.78 on the real axis) above w
 FINE_SUBSTEPS = 10  # RK4 sub-steps of a period where the velocity-dependent forces are stiff
 
 
-def stiffness(force, dq, L, d):
-    """lambda = ||D^-1 d(force)/d dq||_inf, 1/s: the stiffness of the velocity-dependent forces
-    (force = n - J^T w_c: friction, Coriolis, the plate's damping and friction), the Jacobian by
-    CasADi, D^-1 by its factorisation (ltdl)."""
-    A = ca.jacobian(force, dq)
+def stiffness(model: Model, L, d, W=None):
+    """lambda = ||D^-1 A||_inf, 1/s: the stiffness of the velocity-dependent forces, A their
+    Jacobian in dq: the joint friction's (tau_f, diagonal) and, with W the plate wrench's Jacobian
+    in the tool's twist [v; omega] (6 x 6), the plate's -J^T W J, each by CasADi; D^-1 by its
+    factorisation (ltdl). The rigid-body bias's own dq-derivative (Coriolis and centrifugal, of
+    the order |dq| 1/s) is left out: it is orders of magnitude below STIFF_LIMIT / h."""
+    A = ca.jacobian(model.tau_f, model.dq)
+    if W is not None:
+        A = A - model.J.T @ W @ model.J
     cols = [ltdl_solve(L, d, A[:, j]) for j in range(A.shape[1])]
     return ca.mmax(ca.sum2(ca.fabs(ca.horzcat(*cols))))
 
@@ -51,13 +59,20 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     tau, w_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6)
     p_c = ca.SX.sym("p_contact", PLATE.size)
     twist = model.J @ dq  # [v; omega], world axes
-    w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface) if with_contact else ca.SX.zeros(6)
+    w_c, W = ca.SX.zeros(6), None
+    if with_contact:
+        V = ca.SX.sym("twist", 6)  # the wrench and its Jacobian in the twist from one expression graph
+        w_V = plate_wrench(model.h, model.R, V[:3], V[3:], p_c, surface)
+        if with_stiffness:
+            w_c, W = ca.substitute([w_V, ca.jtimes(w_V, V, ca.SX.eye(6), True).T], [V], [twist])
+        else:
+            w_c = ca.substitute(w_V, V, twist)
     w_load = payload_wrench(model.R, p_c, model.g)
     L, d = ltdl(model.D)
     ddq = ltdl_solve(L, d, tau + model.J.T @ (w_ext + w_c + w_load) - model.n)  # (1a)
     out = [ca.vertcat(dq, ddq), w_c, w_load, model.R]
     if with_stiffness:
-        out.append(stiffness(model.n - model.J.T @ w_c, dq, L, d))
+        out.append(stiffness(model, L, d, W))
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
         ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
@@ -109,6 +124,27 @@ def period_function(model: Model, with_contact: bool, prefix: str, substeps: int
     return function(f"{prefix}plate_fast_period{tag}", ins, [branch(stiff, *ins, s)], names, ["end"])
 
 
+def sensed_function(model: Model, prefix: str = ""):
+    """What the sensor reads at the period's end: the plate's wrench (where p_contact has it
+    enabled: a C if; zero without), the payload's and R; the pose by the forward recursion alone,
+    once for both."""
+    m, q, dq, p = model.m, model.q, model.dq, model.params
+    p_c = ca.SX.sym("p_contact", PLATE.size)
+    pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), p, p_c],
+                    [model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)],
+                    ["s", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
+    h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("twist", 6)
+    names = ["h", "R", "twist", "p_contact"]
+    wrench = function(f"{prefix}plate_fast_end_wrench", [h, R, V, p_c],
+                      [plate_wrench(h, R, V[:3], V[3:], p_c, "any")], names, ["w_c"])
+    none = function(f"{prefix}plate_fast_end_free", [h, R, V, p_c], [ca.SX.zeros(6)], names, ["w_c"])
+    sm, pm, pcm = ca.MX.sym("s", 2 * m), ca.MX.sym("p_robot", p.numel()), ca.MX.sym("p_contact", PLATE.size)
+    h_m, R_m, V_m, w_load = pose(sm, pm, pcm)
+    w_c = switch(f"{prefix}plate_fast_end_contact", wrench, none)(pcm[PLATE.index("enabled")] != 0, h_m, R_m, V_m, pcm)
+    return function(f"{prefix}plate_fast_end", [sm, pm, pcm], [w_c, w_load, R_m], ["s", "p_robot", "p_contact"],
+                    ["w_c", "w_load", "R"])
+
+
 def workpiece_period(prefix: str, period: dict):
     """The period with the workpiece: the plate's (its expressions alone) or, where p_contact's
     shape is a cylinder or a sphere, theirs (a C if, as the contact's own branch)."""
@@ -137,6 +173,6 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     args = [ca.vertcat(qm, dqm), taum, wm, pm, pcm, dt]
     end = switch(f"{prefix}plate_fast_contact", workpiece_period(prefix, period), period["free"])(enabled, *args)
     q_n, dq_n = end[:m], end[m:]
-    _, w_c_n, w_load_n, R_n = fast_rhs_function(model)(end, taum, wm, pm, pcm)
+    w_c_n, w_load_n, R_n = sensed_function(model, prefix)(end, pm, pcm)
     return sensed_plant_function(f"{prefix}plant_step_fast", [qm, dqm, taum, wm, pm, pcm, f_sensor, f_noise, dt],
                                  q_n, dq_n, w_c_n, w_load_n, R_n)
