@@ -39,12 +39,13 @@ class Arm:
         m = getattr(self.spec, which)  # "model" (the chain's recursions) or "plant_model" (ADAM's)
         self.model = m
         q, dq, p, tau = m.q, m.dq, m.params, ca.SX.sym("tau", m.m)
-        self.mass = numeric(function("arm_mass_matrix", [q, p], [m.D], ["q", "p_robot"], ["D"]))
-        self.bias = numeric(function("arm_bias", [q, dq, p], [m.n], ["q", "dq", "p_robot"], ["n"]))
-        self.fk = numeric(function("arm_fk", [q], [m.h, m.R], ["q"], ["y", "R"]))
-        self.jac = numeric(function("arm_jacobian", [q], [m.J], ["q"], ["J"]))
-        self.jdot_dq = numeric(function("arm_Jdot_dq", [q, dq], [m.Jdot_dq()], ["q", "dq"], ["Jdot_dq"]))
-        self.ddq = numeric(function("arm_ddq", [q, dq, p, tau], [m.ddq(tau, ca.SX.zeros(m.m))],
+        R = m.resolve  # the chain model's cos q, sin q (its auxiliary symbols) as functions of q
+        self.mass = numeric(function("arm_mass_matrix", [q, p], [R(m.D)], ["q", "p_robot"], ["D"]))
+        self.bias = numeric(function("arm_bias", [q, dq, p], [R(m.n)], ["q", "dq", "p_robot"], ["n"]))
+        self.fk = numeric(function("arm_fk", [q], [R(m.h), R(m.R)], ["q"], ["y", "R"]))
+        self.jac = numeric(function("arm_jacobian", [q], [R(m.J)], ["q"], ["J"]))
+        self.jdot_dq = numeric(function("arm_Jdot_dq", [q, dq], [R(m.Jdot_dq())], ["q", "dq"], ["Jdot_dq"]))
+        self.ddq = numeric(function("arm_ddq", [q, dq, p, tau], [R(m.ddq(tau, ca.SX.zeros(m.m)))],
                                     ["q", "dq", "p_robot", "tau"], ["ddq"]))
         self.pin = pin.buildModelFromUrdf(self.spec.urdf) if pin_model is None else pin_model
         self.data = self.pin.createData()
@@ -147,13 +148,25 @@ def test_spec_fields(arm):
     assert hadamard_ratio(arm.jac(s.nominal_q)) > 0.2  # far from singular (1 = orthogonal rows)
 
 
-def test_empty_aux_is_transparent(arm):
-    m = arm.spec.model
-    assert m.resolve(m.h) is m.h and float(ca.DM(m.valid)) == 1.0
-    grad = numeric(ca.Function("g", [m.q], [m.total_gradient(m.h[0])]))
-    jac0 = numeric(ca.Function("j", [m.q], [m.J[0, :].T]))
+def test_aux_of_each_model(arm):
+    """ADAM's model has no auxiliary symbols (resolve is the identity); the chain's has the
+    revolute joints' cos q and sin q, whose rates carry its derivatives in q: the total gradient
+    of x(q) is the first row of J_t, the time derivative of h(q) is J_t dq."""
+    m = arm.model
+    assert float(ca.DM(m.valid)) == 1.0
+    if arm.spec.plant_model is m:
+        assert m.aux.numel() == 0 and m.resolve(m.h) is m.h
+    else:
+        assert m.aux.numel() == 12 and not ca.depends_on(m.resolve(m.h), m.aux)
+        assert not ca.depends_on(m.h, m.q)  # the UR5's revolute joints: the kinematics in cos q, sin q alone
+    R = m.resolve
+    grad = numeric(ca.Function("g", [m.q], [R(m.total_gradient(m.h[0]))]))
+    jac0 = numeric(ca.Function("j", [m.q], [R(m.J[0, :].T)]))
+    rate = numeric(ca.Function("d", [m.q, m.dq], [R(m.time_derivative(m.h)), R(m.J[:3, :] @ m.dq)]))
     q = arm.spec.nominal_q + 0.1
     assert np.max(np.abs(grad(q) - jac0(q))) < 1e-14  # total gradient = first row of J_t
+    dh, Jdq = rate(q, np.linspace(-1, 1, 6))
+    assert np.max(np.abs(dh - Jdq)) < 1e-14
 
 
 def test_mass_matrix_matches_crba(arm):
@@ -261,7 +274,7 @@ def test_chain_inverse_dynamics_is_rnea(arm):
         pytest.skip("ADAM's model forms D and n")
     ddq_s = ca.SX.sym("ddq", m.m)
     f = numeric(ca.Function("id", [m.q, m.dq, m.params, ddq_s],
-                            [m.inverse_dynamics(ddq_s), m.D @ ddq_s + m.n]))
+                            [m.resolve(m.inverse_dynamics(ddq_s)), m.resolve(m.D @ ddq_s + m.n)]))
     rng = np.random.default_rng(7)
     arm.set_gravity(9.81)
     p = arm.p(friction=True, mass_scale=1.3)
@@ -330,7 +343,7 @@ def test_synthetic_arm_matches_pinocchio(tmp_path, variant):
 def test_nominal_q_of_an_unknown_arm_is_regular_and_inside_the_limits(tmp_path):
     s = arm_model(serial_urdf(tmp_path), "flange")
     assert np.all(np.abs(s.nominal_q) <= 2.5 - 0.1 * 5.0)  # 10 % of the range away from the limits
-    J = numeric(ca.Function("J", [s.model.q], [s.model.J]))
+    J = numeric(ca.Function("J", [s.model.q], [s.model.resolve(s.model.J)]))
     assert hadamard_ratio(J(np.zeros(6))) < 1e-2  # the midpoint is singular (stretched): an alternative
     assert hadamard_ratio(J(s.nominal_q)) >= 1e-2
     assert np.array_equal(s.nominal_q, arm_model(serial_urdf(tmp_path), "flange").nominal_q)  # deterministic
@@ -480,7 +493,8 @@ def test_law_terms_of_the_chain_equal_the_time_derivative_through_q():
         J_hat = law["J_hat"]
         tau_ref = model.n - f + model.D @ ca.solve(J_hat, v - ref)
         outs.append(ca.Function("t", [model.q, model.dq, model.params, c, ths, th, c_r, e, v, f],
-                                [J_hat, law["Jhat_dq"], law["Jhat_dot_dq"], ref, law["tau"], tau_ref]))
+                                ca.substitute([J_hat, law["Jhat_dq"], law["Jhat_dot_dq"], ref, law["tau"], tau_ref],
+                                              [model.aux], [model.aux_value])))
     rng = np.random.default_rng(11)
     p = np.array(spec.params.nominal())
     for _ in range(12):
@@ -509,7 +523,7 @@ def test_ltdl_factorises_the_mass_matrix_along_the_chain():
     m = spec.model
     L, d = ltdl(m.D)
     b = ca.SX.sym("b", 6)
-    f = ca.Function("f", [m.q, m.params, b], [m.D, L, d, ltdl_solve(L, d, b)])
+    f = ca.Function("f", [m.q, m.params, b], ca.substitute([m.D, L, d, ltdl_solve(L, d, b)], [m.aux], [m.aux_value]))
     rng = np.random.default_rng(9)
     p = np.array(spec.params.nominal())
     for _ in range(12):

@@ -73,6 +73,7 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     out = [ca.vertcat(dq, ddq), w_c, w_load, model.R]
     if with_stiffness:
         out.append(stiffness(model, L, d, W))
+    out = ca.substitute(out, [model.aux], [model.aux_value])  # the chain's cos q, sin q (chain_model)
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
         ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
@@ -131,7 +132,8 @@ def sensed_function(model: Model, prefix: str = ""):
     m, q, dq, p = model.m, model.q, model.dq, model.params
     p_c = ca.SX.sym("p_contact", PLATE.size)
     pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), p, p_c],
-                    [model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)],
+                    ca.substitute([model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)],
+                                  [model.aux], [model.aux_value]),
                     ["s", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
     h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("twist", 6)
     names = ["h", "R", "twist", "p_contact"]

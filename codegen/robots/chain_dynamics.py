@@ -66,9 +66,12 @@ class Kinematics:
     accel: ca.SX  # [classical acceleration; angular acceleration] of the tool at the given ddq
 
 
-def kinematics(chain: Chain, q, dq, ddq=None, base_accel=None) -> Kinematics:
+def kinematics(chain: Chain, q, dq, ddq=None, base_accel=None, trig=None) -> Kinematics:
     """The forward recursion (ddq = None: zero, the bias accelerations, so that accel = J-dot dq;
-    base_accel: a linear acceleration of the base, e.g. -gravity for the Newton-Euler terms)."""
+    base_accel: a linear acceleration of the base, e.g. -gravity for the Newton-Euler terms;
+    trig: (cos q, sin q) as expressions to use for the revolute joints, e.g. auxiliary symbols;
+    default cos(q), sin(q))."""
+    cos_q, sin_q = trig if trig is not None else (ca.cos(q), ca.sin(q))
     R, p = ca.SX.eye(3), ca.SX.zeros(3)
     w, v, dw = ca.SX.zeros(3), ca.SX.zeros(3), ca.SX.zeros(3)
     a = ca.SX.zeros(3) if base_accel is None else base_accel
@@ -83,7 +86,7 @@ def kinematics(chain: Chain, q, dq, ddq=None, base_accel=None) -> Kinematics:
         z = R @ _dm(b.axis)
         qd, qdd = dq[k], (0 if ddq is None else ddq[k])
         if b.kind == "revolute":
-            R = R @ axis_rotation(b.axis, ca.cos(q[k]), ca.sin(q[k]))
+            R = R @ axis_rotation(b.axis, cos_q[k], sin_q[k])
             dw = dw + ca.cross(w, z) * qd + z * qdd
             w = w + z * qd
         else:  # prismatic: the origin moves along z
@@ -101,11 +104,11 @@ def kinematics(chain: Chain, q, dq, ddq=None, base_accel=None) -> Kinematics:
     return Kinematics(bodies, h, R @ _dm(chain.tool_R), ca.horzcat(*cols), ca.vertcat(v_t, w), ca.vertcat(a_t, dw))
 
 
-def inverse_dynamics(chain: Chain, q, dq, ddq, gravity):
+def inverse_dynamics(chain: Chain, q, dq, ddq, gravity, trig=None):
     """tau = D ddq + C dq + g(q) (1a) by Newton-Euler: the forward recursion at ddq with the base
     accelerated by -gravity (a 3-vector, world axes), then each body's inertial force and moment
     at its centre of mass, summed from the tool back to the base."""
-    kin = kinematics(chain, q, dq, ddq, base_accel=-gravity)
+    kin = kinematics(chain, q, dq, ddq, base_accel=-gravity, trig=trig)
     f, n, p_next = ca.SX.zeros(3), ca.SX.zeros(3), None
     taus = []
     for b, s in reversed(list(zip(chain.bodies, kin.bodies))):

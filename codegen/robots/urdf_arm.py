@@ -359,11 +359,13 @@ def arm_model(urdf, tool, joints=None, name=None, redundancy=None, friction_from
                    redundancy=red)
 
 
-def _model(name, q, dq, p, layout, **terms) -> Model:
-    """An arm's Model: no auxiliary symbols (the serial FK is explicit; h(q) exists everywhere,
-    valid = 1), gravity and the tool rotation given."""
-    return Model(name=name, q=q, dq=dq, params=p, aux=ca.SX(0, 1), aux_value=ca.SX(0, 1),
-                 aux_rate=ca.SX(0, q.numel()), valid=ca.SX(1), m_t=M_T, g=p[layout.index("g")], **terms)
+def _model(name, q, dq, p, layout, aux=None, **terms) -> Model:
+    """An arm's Model: h(q) exists everywhere (valid = 1), gravity and the tool rotation given;
+    aux: (symbols, their values in q), else none (ADAM's model)."""
+    sym, value = aux if aux is not None else (ca.SX(0, 1), ca.SX(0, 1))
+    rate = ca.jacobian(value, q) if aux is not None else ca.SX(0, q.numel())
+    return Model(name=name, q=q, dq=dq, params=p, aux=sym, aux_value=value, aux_rate=rate, valid=ca.SX(1), m_t=M_T,
+                 g=p[layout.index("g")], **terms)
 
 
 def _friction(dq, p, layout):
@@ -391,17 +393,33 @@ def chain_model(name, chain: Chain, q, dq, p, layout, h_n=None) -> Model:
     """The same model by the recursions along the chain (chain_dynamics): pose, J and J-dot dq by
     the forward recursion, D by the composite rigid bodies, n and the inverse dynamics D ddq + n
     by Newton-Euler (mass_scale scales the rigid-body terms, exactly: they are linear in the
-    inertial parameters; the friction is added)."""
-    kin = chain_kinematics(chain, q, dq)
+    inertial parameters; the friction is added). The revolute joints' cos q and sin q are the
+    model's auxiliary symbols: the step's output function evaluates them once with y_t, and
+    pfc_law, which receives them, evaluates no sine or cosine of its own."""
+    trig, aux = revolute_trig(chain, q)
+    kin = chain_kinematics(chain, q, dq, trig=trig)
     gravity = ca.vertcat(0, 0, -p[layout.index("g")])
     s, tau_f = p[layout.index("mass_scale")], _friction(dq, p, layout)
 
     def inverse_dynamics(ddq):
-        return s * chain_inverse_dynamics(chain, q, dq, ddq, gravity) + tau_f
+        return s * chain_inverse_dynamics(chain, q, dq, ddq, gravity, trig=trig) + tau_f
 
     D = s * chain_mass_matrix(chain, kin)
-    return _model(name, q, dq, p, layout, h=kin.h, J=kin.J, D=D, n=inverse_dynamics(ca.SX.zeros(q.numel())), R=kin.R,
-                  Jdot_dq_value=kin.accel, inverse_dynamics=inverse_dynamics, h_n=h_n, tau_f=tau_f)
+    return _model(name, q, dq, p, layout, aux=aux, h=kin.h, J=kin.J, D=D, n=inverse_dynamics(ca.SX.zeros(q.numel())),
+                  R=kin.R, Jdot_dq_value=kin.accel, inverse_dynamics=inverse_dynamics, h_n=h_n, tau_f=tau_f)
+
+
+def revolute_trig(chain: Chain, q):
+    """((cos q, sin q) for the recursions, (aux symbols, their values)): the revolute joints'
+    cosines and sines as symbols cos_<k>, sin_<k> (a prismatic joint's entries: cos q, sin q, unused)."""
+    rev = [k for k, b in enumerate(chain.bodies) if b.kind == "revolute"]
+    c, s = ca.SX.sym("cos_q", len(rev)), ca.SX.sym("sin_q", len(rev))
+    cos_q, sin_q = ca.cos(q), ca.sin(q)
+    cos_l, sin_l = [cos_q[k] for k in range(q.numel())], [sin_q[k] for k in range(q.numel())]
+    for i, k in enumerate(rev):
+        cos_l[k], sin_l[k] = c[i], s[i]
+    values = ca.vertcat(*[ca.cos(q[k]) for k in rev], *[ca.sin(q[k]) for k in rev])
+    return (ca.vertcat(*cos_l), ca.vertcat(*sin_l)), (ca.vertcat(c, s), values)
 
 
 # -- bundled arms ----------------------------------------------------------------------------
