@@ -164,7 +164,8 @@ def test_controllers_chain_model_matches_pinocchio(arm7):
     panda = arm7
     urdf, tool, joints = bundled_urdf(panda.name)
     m = arm_model(urdf, tool, joints, redundancy=panda.redundancy_spec["spec"]).model
-    f = function("arm_chain", [m.q, m.dq, m.params], [m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()])
+    f = function("arm_chain", [m.q, m.dq, m.params],  # the chain's cos q, sin q (its auxiliary symbols) in q
+                 ca.substitute([m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()], [m.aux], [m.aux_value]))
     model, data, frame = pinocchio_arm(panda)
     p = panda.with_params(d_visc=0.0, f_coulomb=0.0).p
     worst = 0.0
@@ -646,7 +647,7 @@ def test_arm_angle_is_the_swivel_angle_and_its_rows_are_its_derivatives(tmp_path
         h = 1e-4
         assert abs(dpsi - (g(h) - g(-h)) / (2 * h)) < 1e-6
         assert abs(ddpsi - (g(h) - 2 * g(0.0) + g(-h)) / h ** 2) < 1e-4
-    J_hat = ca.Function("J_hat", [m.q], [ca.vertcat(m.J, ca.jacobian(m.h_n, m.q))])
+    J_hat = ca.Function("J_hat", [m.q], [ca.vertcat(m.resolve(m.J), ca.jacobian(m.h_n, m.q))])
     assert np.linalg.matrix_rank(np.array(J_hat(arm.nominal_q))) == 7
 
 
@@ -761,7 +762,7 @@ def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path
 
 
 # docs/benchmarks.md's and the README's SX operation counts of the step (free space, compliance)
-SX_OPS = {"panda": (8370, 8486), "iiwa14": (8123, 8239)}
+SX_OPS = {"panda": (8386, 8502), "iiwa14": (8139, 8255)}
 
 
 def test_the_steps_sx_operation_counts_are_the_docs(arm7):
