@@ -88,9 +88,12 @@ class Model:
         return g
 
     def resolve(self, expr):
-        """Replace the auxiliary symbols by their values: an expression of q, dq, params only."""
+        """Replace the auxiliary symbols by their values: an expression of q, dq, params only (a
+        list of expressions: each, with the values shared)."""
         if self.aux.numel() == 0:
             return expr
+        if isinstance(expr, (list, tuple)):
+            return ca.substitute(list(expr), [self.aux], [self.aux_value])
         return ca.substitute(expr, self.aux, self.aux_value)
 
     def Jdot_dq(self) -> ca.SX:

@@ -157,7 +157,8 @@ def test_aux_of_each_model(arm):
     if arm.spec.plant_model is m:
         assert m.aux.numel() == 0 and m.resolve(m.h) is m.h
     else:
-        assert m.aux.numel() == 12 and not ca.depends_on(m.resolve(m.h), m.aux)
+        revolute = sum(j["type"] == "revolute" for j in arm.spec.joints)
+        assert m.aux.numel() == 2 * revolute and not ca.depends_on(m.resolve(m.h), m.aux)
         assert not ca.depends_on(m.h, m.q)  # the UR5's revolute joints: the kinematics in cos q, sin q alone
     R = m.resolve
     grad = numeric(ca.Function("g", [m.q], [R(m.total_gradient(m.h[0]))]))
@@ -493,8 +494,7 @@ def test_law_terms_of_the_chain_equal_the_time_derivative_through_q():
         J_hat = law["J_hat"]
         tau_ref = model.n - f + model.D @ ca.solve(J_hat, v - ref)
         outs.append(ca.Function("t", [model.q, model.dq, model.params, c, ths, th, c_r, e, v, f],
-                                ca.substitute([J_hat, law["Jhat_dq"], law["Jhat_dot_dq"], ref, law["tau"], tau_ref],
-                                              [model.aux], [model.aux_value])))
+                                model.resolve([J_hat, law["Jhat_dq"], law["Jhat_dot_dq"], ref, law["tau"], tau_ref])))
     rng = np.random.default_rng(11)
     p = np.array(spec.params.nominal())
     for _ in range(12):
@@ -523,7 +523,7 @@ def test_ltdl_factorises_the_mass_matrix_along_the_chain():
     m = spec.model
     L, d = ltdl(m.D)
     b = ca.SX.sym("b", 6)
-    f = ca.Function("f", [m.q, m.params, b], ca.substitute([m.D, L, d, ltdl_solve(L, d, b)], [m.aux], [m.aux_value]))
+    f = ca.Function("f", [m.q, m.params, b], m.resolve([m.D, L, d, ltdl_solve(L, d, b)]))
     rng = np.random.default_rng(9)
     p = np.array(spec.params.nominal())
     for _ in range(12):

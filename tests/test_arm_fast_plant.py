@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pfcgen.codegen.robots import arm_plant_fast, get_robot
 from pfcgen.runtime.library import CFunction, generated_robots, load, robot_dir
 from pfcgen.runtime.sim.simulation import Simulation
 
@@ -92,8 +93,6 @@ def test_one_period_from_random_states_is_close_to_plant_steps():
 def on_plate():
     """The compliance experiment's plant inputs after 1 s (the disc on the plate), the UR5's
     codegen model and its fast plant's CasADi functions (the generated C's expressions)."""
-    from pfcgen.codegen.robots import arm_plant_fast, get_robot
-
     sim = Simulation({"simulation": {"duration": 1.0}}, "compliance", progress=False, robot="ur5")
     sim.run()
     spec = get_robot("ur5")
@@ -138,7 +137,7 @@ def test_stiffness_estimate_against_finite_differences(on_plate, case):
                    np.asarray(fns["rhs"](args[0] - e, *args[1:])[0]).ravel()[m:]) / 2e-7
     lam_fd = np.max(np.sum(np.abs(A), axis=1))
     assert abs(lam - lam_fd) <= 1e-3 * lam_fd + 1.0, (case, lam, lam_fd)  # 1/s; measured 0.35 nominal
-    assert (lam * ins["dt"] > 2 * 2.0) == (case != "nominal")
+    assert (lam * ins["dt"] > 2 * arm_plant_fast.STIFF_LIMIT) == (case != "nominal")
 
 
 @pytest.mark.parametrize("case", ["friction", "contact"])

@@ -165,7 +165,7 @@ def test_controllers_chain_model_matches_pinocchio(arm7):
     urdf, tool, joints = bundled_urdf(panda.name)
     m = arm_model(urdf, tool, joints, redundancy=panda.redundancy_spec["spec"]).model
     f = function("arm_chain", [m.q, m.dq, m.params],  # the chain's cos q, sin q (its auxiliary symbols) in q
-                 ca.substitute([m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()], [m.aux], [m.aux_value]))
+                 m.resolve([m.D, m.n, m.h, m.R, m.J, m.Jdot_dq()]))
     model, data, frame = pinocchio_arm(panda)
     p = panda.with_params(d_visc=0.0, f_coulomb=0.0).p
     worst = 0.0

@@ -256,7 +256,7 @@ def test_a_file_beyond_the_size_limit_is_refused_unread(tmp_path):
 
 def _numbers(spec, q):
     m = spec.model
-    f = ca.Function("f", [m.q, m.dq, m.params], ca.substitute([m.h, m.J, m.D, m.n], [m.aux], [m.aux_value]))
+    f = ca.Function("f", [m.q, m.dq, m.params], m.resolve([m.h, m.J, m.D, m.n]))
     p = np.array(spec.params.nominal())
     return np.concatenate([np.array(o).ravel() for o in f(q, 0.1 * np.ones(6), p)])
 

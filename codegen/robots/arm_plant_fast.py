@@ -60,20 +60,19 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     p_c = ca.SX.sym("p_contact", PLATE.size)
     twist = model.J @ dq  # [v; omega], world axes
     w_c, W = ca.SX.zeros(6), None
-    if with_contact:
-        V = ca.SX.sym("twist", 6)  # the wrench and its Jacobian in the twist from one expression graph
+    if with_contact and with_stiffness:  # the wrench and its Jacobian in the twist from one expression graph
+        V = ca.SX.sym("twist", 6)
         w_V = plate_wrench(model.h, model.R, V[:3], V[3:], p_c, surface)
-        if with_stiffness:
-            w_c, W = ca.substitute([w_V, ca.jtimes(w_V, V, ca.SX.eye(6), True).T], [V], [twist])
-        else:
-            w_c = ca.substitute(w_V, V, twist)
+        w_c, W = ca.substitute([w_V, ca.jtimes(w_V, V, ca.SX.eye(6), True).T], [V], [twist])
+    elif with_contact:
+        w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface)
     w_load = payload_wrench(model.R, p_c, model.g)
     L, d = ltdl(model.D)
     ddq = ltdl_solve(L, d, tau + model.J.T @ (w_ext + w_c + w_load) - model.n)  # (1a)
     out = [ca.vertcat(dq, ddq), w_c, w_load, model.R]
     if with_stiffness:
         out.append(stiffness(model, L, d, W))
-    out = ca.substitute(out, [model.aux], [model.aux_value])  # the chain's cos q, sin q (chain_model)
+    out = model.resolve(out)  # the chain's cos q, sin q (chain_model)
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
         ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
@@ -132,8 +131,7 @@ def sensed_function(model: Model, prefix: str = ""):
     m, q, dq, p = model.m, model.q, model.dq, model.params
     p_c = ca.SX.sym("p_contact", PLATE.size)
     pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), p, p_c],
-                    ca.substitute([model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)],
-                                  [model.aux], [model.aux_value]),
+                    model.resolve([model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)]),
                     ["s", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
     h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("twist", 6)
     names = ["h", "R", "twist", "p_contact"]

@@ -415,11 +415,9 @@ def revolute_trig(chain: Chain, q):
     rev = [k for k, b in enumerate(chain.bodies) if b.kind == "revolute"]
     c, s = ca.SX.sym("cos_q", len(rev)), ca.SX.sym("sin_q", len(rev))
     cos_q, sin_q = ca.cos(q), ca.sin(q)
-    cos_l, sin_l = [cos_q[k] for k in range(q.numel())], [sin_q[k] for k in range(q.numel())]
-    for i, k in enumerate(rev):
-        cos_l[k], sin_l[k] = c[i], s[i]
-    values = ca.vertcat(*[ca.cos(q[k]) for k in rev], *[ca.sin(q[k]) for k in rev])
-    return (ca.vertcat(*cos_l), ca.vertcat(*sin_l)), (ca.vertcat(c, s), values)
+    values = ca.vertcat(cos_q[rev], sin_q[rev])
+    cos_q[rev], sin_q[rev] = c, s
+    return (cos_q, sin_q), (ca.vertcat(c, s), values)
 
 
 # -- bundled arms ----------------------------------------------------------------------------

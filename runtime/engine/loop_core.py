@@ -91,10 +91,11 @@ def engine_library(lib: RobotLibrary, plant: str = "plant_step", step: str = "pf
     if not path.exists():
         raise LibraryMissing(f"{path} not found: run `pfcgen build --robot {lib.name}` (or `make build`) first; "
                              "it holds the C engine (engine = \"c\")")
-    if lib.library_path.exists() and path.stat().st_mtime < lib.library_path.stat().st_mtime:
+    built = path.stat().st_mtime
+    if lib.library_path.exists() and built < lib.library_path.stat().st_mtime:
         raise LibraryMissing(f"{path} is older than {lib.library_path.name}: rebuild with "
                              f"`pfcgen build --robot {lib.name}`")
-    newer = [c.name for c in C_DIR.glob("pfc_*.[ch]") if c.stat().st_mtime > path.stat().st_mtime]
+    newer = [c.name for c in C_DIR.glob("pfc_*.[ch]") if c.stat().st_mtime > built]
     if newer:  # the loop core's sources changed since (e.g. struct pfc_drive): its structs may differ from ours
         raise LibraryMissing(f"{path} is older than {', '.join(sorted(newer))}: rebuild with "
                              f"`pfcgen build --robot {lib.name}`")
