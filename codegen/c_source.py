@@ -1,6 +1,6 @@
 """Post-processing of CasADi's C for one robot: every parameter marked used (-Wall -Wextra
--Werror), fmax/fmin as comparisons, and the small C guard in front of the entry points
-pfc_step and pfc_step_frenet."""
+-Werror), fmax/fmin as comparisons, casadi_copy by memmove, and the small C guard in front of
+the entry points pfc_step and pfc_step_frenet."""
 from __future__ import annotations
 
 import re
@@ -41,6 +41,28 @@ def inline_min_max(src: str) -> str:
         src = src[:m.start()] + (f"{m.group(1) or ''}casadi_real casadi_{name}(casadi_real x, casadi_real y) {{\n"
                                  f"  return (x {op} y || y != y) ? x : y;\n}}\n") + src[m.end():]
     return src
+
+
+_COPY = ("static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {\n"
+         "  (void)x; (void)n; (void)y;\n"
+         "  casadi_int i;\n"
+         "  if (y) {\n"
+         "    if (x) {\n"
+         "      for (i=0; i<n; ++i) *y++ = *x++;\n")
+
+
+def copy_by_memmove(src: str) -> str:
+    """CasADi's casadi_copy moves one double per loop turn (about 6 instructions an entry: some
+    800 instructions of an arm's step go to the copies between its MX levels); the C library's
+    memmove moves the same bytes in vector registers (x and y may be the same array). The
+    numbers are the same bit for bit: a copy is a copy."""
+    if "static void casadi_copy(" not in src:  # a unit that does not use it
+        return src
+    if _COPY not in src:
+        raise RuntimeError("copy_by_memmove: CasADi's casadi_copy is not laid out as expected")
+    src = src.replace(_COPY, _COPY.replace("for (i=0; i<n; ++i) *y++ = *x++;",
+                                           "memmove(y, x, (size_t)n * sizeof(casadi_real));"), 1)
+    return src.replace("#include <math.h>\n", "#include <math.h>\n#include <string.h>\n", 1)
 
 
 _SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){"
@@ -122,7 +144,7 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
             "  casadi_real* r[2];",
             "  casadi_int j;",
             f"  if (!{sym}_inputs_finite(arg)) return {entry.group(1)}(arg, res, iw, w, mem);",
-            f"  if (arg[3]) for (j = 0; j < {n_x}; ++j) x0[j] = arg[3][j];  /* x_next may be x */",
+            f"  if (arg[3]) memcpy(x0, arg[3], sizeof x0);  /* x_next may be x */",
             f"  else for (j = 0; j < {n_x}; ++j) x0[j] = 0.;",
             f"  if ({common}(arg, res, iw, w, mem)) return 1;",
             f"  if ({sym}_outputs_finite(res)) return 0;",
@@ -141,4 +163,6 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
             "}",
             ""])
         src = src[:entry.start()] + guard + src[entry.end():]
+        if "#include <string.h>\n" not in src:  # the guard's memcpy (copy_by_memmove may have added it)
+            src = src.replace("#include <math.h>\n", "#include <math.h>\n#include <string.h>\n", 1)
     return src

@@ -24,7 +24,7 @@ import casadi as ca
 
 from . import observer, predictor, reference, step
 from .c_header import generic_header, header
-from .c_source import guard_steps, inline_min_max, silence_unused_parameters
+from .c_source import copy_by_memmove, guard_steps, inline_min_max, silence_unused_parameters
 from .feedback_law import feedback_law
 from .frame import e_perp_prime
 from .functions import function
@@ -120,7 +120,8 @@ def write_unit(folder: Path, base: str, spec: RobotSpec, functions) -> None:
     finally:
         os.chdir(cwd)
     c_file = folder / f"{base}.c"
-    c_file.write_text(guard_steps(inline_min_max(silence_unused_parameters(c_file.read_text())), spec, functions))
+    c_file.write_text(guard_steps(copy_by_memmove(inline_min_max(silence_unused_parameters(c_file.read_text()))), spec,
+                                  functions))
 
 
 def generate(outdir: Path, spec: RobotSpec | None = None, verbose: bool = True) -> list[str]:

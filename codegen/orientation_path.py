@@ -18,6 +18,7 @@ import casadi as ca
 
 from .functions import function
 from .layout import NSEG_MAX
+from .spline_path import segment_block
 
 N_COEF_R = 20  # 4 quaternion components x 5 powers
 ETA_MIN = 1e-12  # guards eps = vee(R - R^T) / (4 eta) at exactly 180 degrees (eps undefined there)
@@ -75,7 +76,7 @@ def omega_sigma(c_r, theta_s, theta):
 
 def lookup_quat(idx, path_quat):
     """The 20 coefficients of segment idx (MX, idx from spline_path.lookup_segment)."""
-    return path_quat[idx * N_COEF_R + ca.DM(list(range(N_COEF_R)))]
+    return segment_block(path_quat, 0, N_COEF_R, idx)
 
 
 def quat_table_symbol(kind=ca.MX):

@@ -74,6 +74,14 @@ def lookup_segment(theta, knots, coeffs, path_info):
     return idx, c, knots[idx]
 
 
+def segment_block(table, offset: int, n: int, idx):
+    """table[offset + idx n : offset + (idx + 1) n] (MX, idx from lookup_segment: an integer in
+    [0, NSEG_MAX - 1], and the table holds NSEG_MAX blocks of n from offset on): one pointer
+    offset in C, as lookup_segment's column, where an index vector took a conversion and a
+    bounds test per entry."""
+    return table.get_nz(False, ca.Slice(offset, offset + n), idx * n)
+
+
 def table_symbols(kind=ca.MX):
     return (kind.sym("path_knots", NSEG_MAX + 1), kind.sym("path_arclen", NSEG_MAX + 1),
             kind.sym("path_coeffs", N_COEF * NSEG_MAX), kind.sym("path_info", PATH_INFO.size))

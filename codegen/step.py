@@ -36,7 +36,7 @@ from .layout import (ARC_GAUSS_POINTS, ARC_SHORT_FRACTION, ARC_SHORT_POINTS, INI
 from .model import Model
 from .orientation_path import N_COEF_R, lookup_quat, quat_table_symbol
 from .projection import clamp_theta, newton_update
-from .spline_path import (N_COEF, info, lookup_segment, segment_sigma, sigma_derivatives,
+from .spline_path import (N_COEF, info, lookup_segment, segment_block, segment_sigma, sigma_derivatives,
                           table_symbols, wrap_theta)
 from .transversal import projected_forces
 
@@ -843,7 +843,7 @@ def force_profile_at(p_ctrl, CONTROL, idx, theta, theta_s):
     if force.PROFILE_TABLE not in CONTROL.offsets:  # a layout without force mode (never generated)
         return p_ctrl[CONTROL.index("f_d")], 1
     n = force.PROFILE_COEF
-    c = p_ctrl[CONTROL.index(force.PROFILE_TABLE) + idx * n + ca.DM(list(range(n)))]
+    c = segment_block(p_ctrl, CONTROL.index(force.PROFILE_TABLE), n, idx)
     u = theta - theta_s
     value = c[n - 1]
     for j in range(n - 2, -1, -1):  # Horner
@@ -857,7 +857,7 @@ def force_profile_at(p_ctrl, CONTROL, idx, theta, theta_s):
 def redundancy_table_at(p_ctrl, CONTROL, idx):
     """A redundant arm's segment idx of redundancy_table (MX): its PROFILE_COEF coefficients (zeros
     where they are not finite), and 0 where redundancy_profile = 1 and they are not (NONFINITE_INPUT)."""
-    c = p_ctrl[CONTROL.index(REDUNDANCY_TABLE) + idx * PROFILE_COEF + ca.DM(list(range(PROFILE_COEF)))]
+    c = segment_block(p_ctrl, CONTROL.index(REDUNDANCY_TABLE), PROFILE_COEF, idx)
     finite = ca.sum1(ca.fabs(c)) <= BIG
     on = p_ctrl[CONTROL.index(REDUNDANCY_FLAG)] > 0.5
     return ca.if_else(finite, c, ca.MX.zeros(PROFILE_COEF)), ca.logic_or(ca.logic_not(on), finite)

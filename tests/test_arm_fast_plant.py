@@ -140,13 +140,58 @@ def test_stiffness_estimate_against_finite_differences(on_plate, case):
     assert (lam * ins["dt"] > 2 * arm_plant_fast.STIFF_LIMIT) == (case != "nominal")
 
 
-@pytest.mark.parametrize("case", ["friction", "contact"])
-def test_stiff_period_takes_the_fine_sub_steps(on_plate, case):
-    """Where h lambda > STIFF_LIMIT the generated fast plant redoes the period in 10 sub-steps of
-    0.1 ms: then it gives plant_step's result (the same sub-steps of the same model) to rounding,
-    where one 1 ms RK4 step is far off."""
+def test_rotated_trig_against_libm():
+    """rotated(): cos(q + delta), sin(q + delta) by angle addition and the increment's Taylor
+    series, within 2 ulp of libm's at random angles and increments up to DELTA_MAX (and off by
+    more beyond it, where the fast plant refines instead)."""
+    import casadi as ca
+
+    rng = np.random.default_rng(7)
+    q, d = ca.SX.sym("q", 3), ca.SX.sym("d", 3)
+    f = ca.Function("rot", [q, d], [arm_plant_fast.rotated(ca.vertcat(ca.cos(q), ca.sin(q)), d, [0, 1, 2])])
+    worst = 0.0
+    for _ in range(2000):
+        qv, dv = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-1, 1, 3) * arm_plant_fast.DELTA_MAX
+        got = np.asarray(f(qv, dv)).ravel()
+        worst = max(worst, np.max(np.abs(got - np.r_[np.cos(qv + dv), np.sin(qv + dv)])))
+    assert worst <= 4.5e-16, worst  # 2 ulp of 1
+    far = np.asarray(f(np.zeros(3), np.full(3, 20 * arm_plant_fast.DELTA_MAX))).ravel()
+    assert np.max(np.abs(far - np.r_[np.cos(np.full(3, 1.0)), np.sin(np.full(3, 1.0))])) > 1e-9
+
+
+def test_coarse_sub_step_with_rotated_trig_equals_libm_stages(on_plate):
+    """The coarse (checked) sub-step, which evaluates cos q and sin q at its start only, against
+    the same RK4 sub-step with cos q and sin q of every stage from libm: equal to rounding, at the
+    state on the plate and after 1 s of free motion's speeds."""
     base, params, fns = on_plate
-    ins = _stiff(base, params, case)
+    spec = get_robot("ur5")
+    checked = arm_plant_fast.rk4_fast_function(spec.model, True, True, "plane")
+    rng = np.random.default_rng(3)
+    for k in range(5):
+        ins = {n: v.copy() for n, v in base.items()}
+        ins["dq"] = ins["dq"] + (0 if k == 0 else rng.uniform(-3, 3, 6))  # rad/s: the arm's speeds
+        args = [*_rhs_args(ins), ins["dt"]]
+        a = np.asarray(checked(*args)[0]).ravel()
+        b = np.asarray(fns["coarse"](*args)).ravel()
+        scale = np.r_[np.ones(6), np.maximum(1.0, np.abs(b[6:]))]
+        assert np.max(np.abs(a - b) / scale) < 1e-13, (k, np.max(np.abs(a - b) / scale))  # measured 2.2e-16
+
+
+def _stiff_or_fast(base, params, case):
+    if case != "fast_joint":
+        return _stiff(base, params, case)
+    ins = {k: v.copy() for k, v in base.items()}
+    ins["dq"][5] = 1.5 * arm_plant_fast.DELTA_MAX / float(ins["dt"][0])  # the wrist at 75 rad/s: increments past DELTA_MAX
+    return ins
+
+
+@pytest.mark.parametrize("case", ["friction", "contact", "fast_joint"])
+def test_stiff_period_takes_the_fine_sub_steps(on_plate, case):
+    """Where h lambda > STIFF_LIMIT, or a joint's increment in a stage exceeds DELTA_MAX, the
+    generated fast plant redoes the period in 10 sub-steps of 0.1 ms: then it gives plant_step's
+    result (the same sub-steps of the same model) to rounding, where one 1 ms RK4 step is off."""
+    base, params, fns = on_plate
+    ins = _stiff_or_fast(base, params, case)
     out = {}
     for role in ("plant_step", "plant_step_fast"):
         f = CFunction(role, "ur5")
@@ -155,5 +200,6 @@ def test_stiff_period_takes_the_fine_sub_steps(on_plate, case):
         f()
         out[role] = f.output("dq_next").copy()
     coarse = np.asarray(fns["coarse"](*_rhs_args(ins), ins["dt"])).ravel()[6:]
-    assert np.max(np.abs(out["plant_step_fast"] - out["plant_step"])) < 1e-12  # measured 5.6e-17
-    assert np.max(np.abs(coarse - out["plant_step"])) > 1e-7  # measured 1.4e-6 (contact), 1.6e-3
+    assert np.max(np.abs(out["plant_step_fast"] - out["plant_step"])) < 1e-12  # measured 6.1e-17
+    # measured 1.4e-6 (contact), 1.6e-3 (friction), 1.5e-8 (fast joint)
+    assert np.max(np.abs(coarse - out["plant_step"])) > (1e-10 if case == "fast_joint" else 1e-7)

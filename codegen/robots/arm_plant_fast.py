@@ -17,7 +17,11 @@ payload's weight, the force/torque sensor's low-pass) and the same signature as 
   Jacobian of the whole right-hand side;
 - without the plate (p_contact enabled = 0) the stages skip its wrench (zero there; a C if);
 - the period's end evaluates only what the sensor reads there (the pose, the plate's and the
-  payload's wrenches), not the dynamics.
+  payload's wrenches), not the dynamics;
+- the coarse sub-step evaluates the revolute joints' cos q, sin q once, at its start: its later
+  stages and the period's end take them by angle addition over the stage's increment (rotated(),
+  cos and sin of the increment by their Taylor series); where an increment exceeds DELTA_MAX the
+  period takes the fine sub-steps, which evaluate cos q and sin q at every stage.
 Every derivative by CasADi. Bounded work per call: at most FAST_SUBSTEPS + FINE_SUBSTEPS sub-steps.
 """
 from __future__ import annotations
@@ -35,6 +39,26 @@ from .chain_dynamics import ltdl, ltdl_solve
 FAST_SUBSTEPS = 1  # RK4 sub-steps of plant_step_fast per control period (h = dt)
 STIFF_LIMIT = 2.0  # h |lambda| (RK4 is stable to 2.78 on the real axis) above which: FINE_SUBSTEPS
 FINE_SUBSTEPS = 10  # RK4 sub-steps of a period where the velocity-dependent forces are stiff
+DELTA_MAX = 0.05  # rad: the largest joint increment of a coarse stage whose cos, sin are rotated() (50 rad/s)
+
+
+def revolute(model: Model) -> list[int]:
+    """The joints of the chain model's auxiliary cos q, sin q (urdf_arm.revolute_trig), in order."""
+    n = model.aux.numel() // 2
+    return [next(k for k in range(model.m) if ca.depends_on(model.aux_value[i], model.q[k])) for i in range(n)]
+
+
+def rotated(trig, delta, rev: list[int]):
+    """cos(q + delta), sin(q + delta) of the revolute joints from trig = (cos q, sin q): angle
+    addition, cos delta and sin delta by their Taylor series to delta^8 and delta^7 (the first
+    terms left out, delta^10 / 10! and delta^9 / 9!, are below 6e-18 for |delta| <= DELTA_MAX)."""
+    n = len(rev)
+    c, s = trig[:n], trig[n:]
+    d = ca.vertcat(*[delta[k] for k in rev])
+    d2 = d * d
+    sin_d = d * (1 - d2 / 6 * (1 - d2 / 20 * (1 - d2 / 42)))
+    cos_d = 1 - d2 / 2 * (1 - d2 / 12 * (1 - d2 / 30 * (1 - d2 / 56)))
+    return ca.vertcat(c * cos_d - s * sin_d, s * cos_d + c * sin_d)
 
 
 def stiffness(model: Model, L, d, W=None):
@@ -50,10 +74,12 @@ def stiffness(model: Model, L, d, W=None):
     return ca.mmax(ca.sum2(ca.fabs(ca.horzcat(*cols))))
 
 
-def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True, surface: str = "any"):
+def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True, surface: str = "any",
+                      trig_in: bool = False):
     """d/dt (q, dq) with the plate's and the payload's wrenches, the kinematics shared; also the
     plate's wrench, the payload's and R (for the sensor); with_stiffness: lambda of stiffness();
-    surface: plate_plant.plate_wrench's ("plane", "curved" or "any")."""
+    surface: plate_plant.plate_wrench's ("plane", "curved" or "any"); trig_in: the revolute
+    joints' cos q, sin q an input (the second), not evaluated from q."""
     m = model.m
     q, dq, p = model.q, model.dq, model.params
     tau, w_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6)
@@ -72,37 +98,62 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     out = [ca.vertcat(dq, ddq), w_c, w_load, model.R]
     if with_stiffness:
         out.append(stiffness(model, L, d, W))
-    out = model.resolve(out)  # the chain's cos q, sin q (chain_model)
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
         ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
+    if trig_in:
+        return function(name + "_trig", [ca.vertcat(q, dq), model.aux, tau, w_ext, p, p_c], out)
+    out = model.resolve(out)  # the chain's cos q, sin q (chain_model)
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
 
 
 def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: str = "plane"):
-    """One RK4 sub-step of length h (tau, f_ext held); checked: also h max(lambda) over its first
-    and last stage (the sub-step's start and, to first order, its end)."""
-    rhs = fast_rhs_function(model, False, with_contact, surface)
-    rhs_lam = fast_rhs_function(model, True, with_contact, surface) if checked else rhs
+    """One RK4 sub-step of length h (tau, f_ext held); checked (the coarse sub-step): also h
+    max(lambda) over its first and last stage (the sub-step's start and, to first order, its
+    end), the revolute joints' cos q, sin q at its end and the largest |increment| of a stage's
+    joint angle: cos q, sin q evaluated at the start only, the other stages' rotated()."""
+    rhs = fast_rhs_function(model, False, with_contact, surface, trig_in=checked)
+    rhs_lam = fast_rhs_function(model, True, with_contact, surface, trig_in=True) if checked else rhs
     m = model.m
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
     rest = (ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6), ca.SX.sym("p_robot", model.params.numel()),
             ca.SX.sym("p_contact", PLATE.size))
-    o1 = rhs_lam(s, *rest)
-    k2 = rhs(s + h / 2 * o1[0], *rest)[0]
-    k3 = rhs(s + h / 2 * k2, *rest)[0]
-    o4 = rhs_lam(s + h * k3, *rest)
-    out = [s + h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])]
-    if checked:
-        out.append(h * ca.fmax(o1[4], o4[4]))
+    if not checked:
+        o1 = rhs(s, *rest)
+        k2 = rhs(s + h / 2 * o1[0], *rest)[0]
+        k3 = rhs(s + h / 2 * k2, *rest)[0]
+        o4 = rhs(s + h * k3, *rest)
+        out = [s + h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])]
+    else:
+        rev = revolute(model)
+        trig0 = ca.substitute(model.aux_value, model.q, s[:m])
+        o1 = rhs_lam(s, trig0, *rest)
+        d2 = h / 2 * o1[0]
+        k2 = rhs(s + d2, rotated(trig0, d2, rev), *rest)[0]
+        d3 = h / 2 * k2
+        k3 = rhs(s + d3, rotated(trig0, d3, rev), *rest)[0]
+        d4 = h * k3
+        o4 = rhs_lam(s + d4, rotated(trig0, d4, rev), *rest)
+        incr = h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])
+        d_max = ca.mmax(ca.fabs(ca.vertcat(*[d[k] for d in (d2, d3, d4, incr) for k in rev]))) if rev else 0
+        out = [s + incr, h * ca.fmax(o1[4], o4[4]), rotated(trig0, incr, rev), d_max]
     name = f"{model.name}_plate_rk4_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free_space") + \
         SURFACE_TAG[surface]
     return function(name, [s, *rest, h], out)
 
 
+def trig_function(model: Model):
+    """The revolute joints' cos q, sin q of the state s (the chain model's auxiliary values)."""
+    s = ca.SX.sym("s", 2 * model.m)
+    return function(f"{model.name}_plate_fast_trig", [s], [ca.substitute(model.aux_value, model.q, s[:model.m])],
+                    ["s"], ["trig"])
+
+
 def period_function(model: Model, with_contact: bool, prefix: str, substeps: int, stiff_limit: float,
                     fine_substeps: int, surface: str = "plane"):
     """One control period from s: `substeps` checked sub-steps; where h lambda exceeded
-    stiff_limit in any, the period again in `fine_substeps` sub-steps from its start (a C if)."""
+    stiff_limit in any, or a stage's joint increment DELTA_MAX, the period again in
+    `fine_substeps` sub-steps from its start (a C if). Also the revolute joints' cos q, sin q at
+    the period's end (the coarse sub-step's rotated ones, or the fine end's own)."""
     m, tag = model.m, ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     s0, dt = ca.MX.sym("s", 2 * m), ca.MX.sym("dt")
     held = [ca.MX.sym("tau", m), ca.MX.sym("f_ext", 6), ca.MX.sym("p_robot", model.params.numel()),
@@ -112,37 +163,41 @@ def period_function(model: Model, with_contact: bool, prefix: str, substeps: int
     plain = rk4_fast_function(model, False, with_contact, surface)
     s, stiff = s0, 0
     for _ in range(substeps):
-        s, hl = checked(s, *held, dt / substeps)
-        stiff = ca.logic_or(stiff, hl > stiff_limit)
+        s, hl, trig, d_max = checked(s, *held, dt / substeps)
+        stiff = ca.logic_or(stiff, ca.logic_or(hl > stiff_limit, d_max > DELTA_MAX))
     fine = s0
     for _ in range(fine_substeps):
         fine = plain(fine, *held, dt / fine_substeps)
-    ins, coarse = [s0, *held, dt], ca.MX.sym("coarse", 2 * m)
-    keep = function(f"{prefix}plate_fast_keep{tag}", ins + [coarse], [coarse], names + ["coarse"], ["end"])
-    refine = function(f"{prefix}plate_fast_fine{tag}", ins + [coarse], [fine], names + ["coarse"], ["end"])
+    n_trig = model.aux.numel()
+    ins, coarse, trig_c = [s0, *held, dt], ca.MX.sym("coarse", 2 * m), ca.MX.sym("trig", n_trig)
+    names_b = names + ["coarse", "coarse_trig"]
+    keep = function(f"{prefix}plate_fast_keep{tag}", ins + [coarse, trig_c], [coarse, trig_c], names_b, ["end", "trig"])
+    refine = function(f"{prefix}plate_fast_fine{tag}", ins + [coarse, trig_c], [fine, trig_function(model)(fine)],
+                      names_b, ["end", "trig"])
     branch = switch(f"{prefix}plate_fast_branch{tag}", refine, keep)
-    return function(f"{prefix}plate_fast_period{tag}", ins, [branch(stiff, *ins, s)], names, ["end"])
+    return function(f"{prefix}plate_fast_period{tag}", ins, branch(stiff, *ins, s, trig), names, ["end", "trig"])
 
 
 def sensed_function(model: Model, prefix: str = ""):
     """What the sensor reads at the period's end: the plate's wrench (where p_contact has it
     enabled: a C if; zero without), the payload's and R; the pose by the forward recursion alone,
-    once for both."""
+    once for both, from the revolute joints' cos q, sin q the period gave (period_function)."""
     m, q, dq, p = model.m, model.q, model.dq, model.params
     p_c = ca.SX.sym("p_contact", PLATE.size)
-    pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), p, p_c],
-                    model.resolve([model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)]),
-                    ["s", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
+    pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), model.aux, p, p_c],
+                    [model.h, model.R, model.J @ dq, payload_wrench(model.R, p_c, model.g)],
+                    ["s", "trig", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
     h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("twist", 6)
     names = ["h", "R", "twist", "p_contact"]
     wrench = function(f"{prefix}plate_fast_end_wrench", [h, R, V, p_c],
                       [plate_wrench(h, R, V[:3], V[3:], p_c, "any")], names, ["w_c"])
     none = function(f"{prefix}plate_fast_end_free", [h, R, V, p_c], [ca.SX.zeros(6)], names, ["w_c"])
     sm, pm, pcm = ca.MX.sym("s", 2 * m), ca.MX.sym("p_robot", p.numel()), ca.MX.sym("p_contact", PLATE.size)
-    h_m, R_m, V_m, w_load = pose(sm, pm, pcm)
+    tm = ca.MX.sym("trig", model.aux.numel())
+    h_m, R_m, V_m, w_load = pose(sm, tm, pm, pcm)
     w_c = switch(f"{prefix}plate_fast_end_contact", wrench, none)(pcm[PLATE.index("enabled")] != 0, h_m, R_m, V_m, pcm)
-    return function(f"{prefix}plate_fast_end", [sm, pm, pcm], [w_c, w_load, R_m], ["s", "p_robot", "p_contact"],
-                    ["w_c", "w_load", "R"])
+    return function(f"{prefix}plate_fast_end", [sm, tm, pm, pcm], [w_c, w_load, R_m],
+                    ["s", "trig", "p_robot", "p_contact"], ["w_c", "w_load", "R"])
 
 
 def workpiece_period(prefix: str, period: dict):
@@ -151,7 +206,8 @@ def workpiece_period(prefix: str, period: dict):
     ins = period["plane"].mx_in()
     curved = ins[4][PLATE.index("shape")] > SHAPES["plane"] + 0.5  # ins[4]: p_contact
     surface = switch(f"{prefix}plate_fast_shape", period["curved"], period["plane"], kind="shape")
-    return function(f"{prefix}plate_fast_workpiece", ins, [surface(curved, *ins)], period["plane"].name_in(), ["end"])
+    return function(f"{prefix}plate_fast_workpiece", ins, surface(curved, *ins), period["plane"].name_in(),
+                    ["end", "trig"])
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
@@ -171,8 +227,8 @@ def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAS
     f_sensor, f_noise, dt = ca.MX.sym("f_sensor", 6), ca.MX.sym("f_noise", 6), ca.MX.sym("dt")
     enabled = pcm[PLATE.index("enabled")] != 0
     args = [ca.vertcat(qm, dqm), taum, wm, pm, pcm, dt]
-    end = switch(f"{prefix}plate_fast_contact", workpiece_period(prefix, period), period["free"])(enabled, *args)
+    end, trig = switch(f"{prefix}plate_fast_contact", workpiece_period(prefix, period), period["free"])(enabled, *args)
     q_n, dq_n = end[:m], end[m:]
-    w_c_n, w_load_n, R_n = sensed_function(model, prefix)(end, pm, pcm)
+    w_c_n, w_load_n, R_n = sensed_function(model, prefix)(end, trig, pm, pcm)
     return sensed_plant_function(f"{prefix}plant_step_fast", [qm, dqm, taum, wm, pm, pcm, f_sensor, f_noise, dt],
                                  q_n, dq_n, w_c_n, w_load_n, R_n)

@@ -103,9 +103,17 @@ def robot_layout(joints, friction=None) -> Layout:
     ])
 
 
-def friction(dq, d_visc, f_coulomb, v_coulomb):
-    """tau_f: viscous plus smooth Coulomb friction, per joint."""
-    return d_visc * dq + f_coulomb * ca.tanh(dq / v_coulomb)
+def friction(dq, d_visc, f_coulomb, v_coulomb, smooth=ca.tanh):
+    """tau_f: viscous plus smooth Coulomb friction, per joint; smooth: tanh or an expression of
+    the same function (tanh_by_exp)."""
+    return d_visc * dq + f_coulomb * smooth(dq / v_coulomb)
+
+
+def tanh_by_exp(x):
+    """tanh x = 1 - 2 / (exp(2 x) + 1): one exp instead of libm's tanh (about a fifth of its
+    instructions); its error, below 2.3e-16 absolute, is the Coulomb term's rounding. exp(2 x)
+    = Inf gives 1 and 0 gives -1, so it stays finite for every finite x."""
+    return 1 - 2 / (ca.exp(2 * x) + 1)
 
 
 # -- URDF reading and checks ---------------------------------------------------------------------
@@ -368,8 +376,8 @@ def _model(name, q, dq, p, layout, aux=None, **terms) -> Model:
                  g=p[layout.index("g")], **terms)
 
 
-def _friction(dq, p, layout):
-    return friction(dq, p[layout.slice("d_visc")], p[layout.slice("f_coulomb")], p[layout.index("v_coulomb")])
+def _friction(dq, p, layout, smooth=ca.tanh):
+    return friction(dq, p[layout.slice("d_visc")], p[layout.slice("f_coulomb")], p[layout.index("v_coulomb")], smooth)
 
 
 def adam_model(name, root, tool, names, q, dq, p, layout) -> Model:
@@ -399,7 +407,7 @@ def chain_model(name, chain: Chain, q, dq, p, layout, h_n=None) -> Model:
     trig, aux = revolute_trig(chain, q)
     kin = chain_kinematics(chain, q, dq, trig=trig)
     gravity = ca.vertcat(0, 0, -p[layout.index("g")])
-    s, tau_f = p[layout.index("mass_scale")], _friction(dq, p, layout)
+    s, tau_f = p[layout.index("mass_scale")], _friction(dq, p, layout, tanh_by_exp)
 
     def inverse_dynamics(ddq):
         return s * chain_inverse_dynamics(chain, q, dq, ddq, gravity, trig=trig) + tau_f
