@@ -50,28 +50,45 @@ def _p(p, name):
     return p[PLATE.slice(name)] if PLATE.entry(name).size > 1 else p[PLATE.index(name)]
 
 
-def plate_wrench(pos, R, v, omega, p, surface="any"):
-    """Contact wrench [f; mu] of the workpiece on the disc, at the tool origin, world axes.
-    surface: "plane" (the plate's expressions alone), "curved" (the cylinder's or sphere's alone)
-    or "any" (the one p_contact's shape selects)."""
-    n = _p(p, "plate_normal") / ca.norm_2(_p(p, "plate_normal"))
+def _point_force(pos, r, v_i, n, p, surface):
+    """The force on the disc at its sample point pos + r moving at v_i (world axes): the shell's
+    spring-damper along the surface normal and the regularised Coulomb friction."""
     N = len(DISC_POINTS)
     k_i, d_i = _p(p, "k_shell") / N, _p(p, "d_shell") / N
-    f, mu = ca.SX.zeros(3), ca.SX.zeros(3)
+    delta = ca.dot(n, _p(p, "plate_point") - pos - r)  # penetration below the top surface
+    n_i = n
+    if surface != "plane":
+        curved = curved_surface(pos + r, _p(p, "shape"), _p(p, "plate_point"), n, _p(p, "radius"), _p(p, "axis"))
+        delta, n_i = curved if surface == "curved" else select_surface(_p(p, "shape"), (delta, n), curved)
+    inside = in_extent(pos + r, _p(p, "plate_point"), _p(p, "extent_dir"), _p(p, "extent"))
+    f_n = ca.if_else(ca.logic_and(delta > 0, inside), ca.fmax(0.0, k_i * delta - d_i * ca.dot(n_i, v_i)), 0.0)
+    v_t = v_i - ca.dot(n_i, v_i) * n_i
+    return f_n * n_i - _p(p, "mu") * f_n * v_t / ca.sqrt(ca.sumsqr(v_t) + _p(p, "v_eps") ** 2)
+
+
+def plate_wrench(pos, R, v, omega, p, surface="any", with_jacobian=False):
+    """Contact wrench [f; mu] of the workpiece on the disc, at the tool origin, world axes.
+    surface: "plane" (the plate's expressions alone), "curved" (the cylinder's or sphere's alone)
+    or "any" (the one p_contact's shape selects). with_jacobian: also W = d[f; mu]/d[v; omega]
+    (6 x 6), point by point: each point's force f_i depends on the twist only through its
+    velocity v_i = H_i^T [v; omega], H_i = [I; [r_i]x], and adds H_i f_i to the wrench, so W =
+    sum_i H_i F_i H_i^T with F_i = df_i/dv_i (3 x 3) by CasADi."""
+    n = _p(p, "plate_normal") / ca.norm_2(_p(p, "plate_normal"))
+    f, mu, W = ca.SX.zeros(3), ca.SX.zeros(3), ca.SX.zeros(6, 6)
     for a, b in DISC_POINTS:
         r = R @ ca.vertcat(a * _p(p, "r_disc"), b * _p(p, "r_disc"), 0)  # tool origin -> sample point
         v_i = v + ca.cross(omega, r)
-        delta = ca.dot(n, _p(p, "plate_point") - pos - r)  # penetration below the top surface
-        n_i = n
-        if surface != "plane":
-            curved = curved_surface(pos + r, _p(p, "shape"), _p(p, "plate_point"), n, _p(p, "radius"), _p(p, "axis"))
-            delta, n_i = curved if surface == "curved" else select_surface(_p(p, "shape"), (delta, n), curved)
-        inside = in_extent(pos + r, _p(p, "plate_point"), _p(p, "extent_dir"), _p(p, "extent"))
-        f_n = ca.if_else(ca.logic_and(delta > 0, inside), ca.fmax(0.0, k_i * delta - d_i * ca.dot(n_i, v_i)), 0.0)
-        v_t = v_i - ca.dot(n_i, v_i) * n_i
-        f_i = f_n * n_i - _p(p, "mu") * f_n * v_t / ca.sqrt(ca.sumsqr(v_t) + _p(p, "v_eps") ** 2)
+        if with_jacobian:
+            u = ca.SX.sym("v_i", 3)
+            f_u = _point_force(pos, r, u, n, p, surface)
+            f_i, F_i = ca.substitute([f_u, ca.jacobian(f_u, u)], [u], [v_i])
+            H = ca.vertcat(ca.SX.eye(3), ca.skew(r))
+            W = W + H @ F_i @ H.T
+        else:
+            f_i = _point_force(pos, r, v_i, n, p, surface)
         f, mu = f + f_i, mu + ca.cross(r, f_i)
-    return _p(p, "enabled") * ca.vertcat(f, mu)
+    w = _p(p, "enabled") * ca.vertcat(f, mu)
+    return (w, _p(p, "enabled") * W) if with_jacobian else w
 
 
 def payload_wrench(R, p, g):

@@ -140,6 +140,35 @@ def test_stiffness_estimate_against_finite_differences(on_plate, case):
     assert (lam * ins["dt"] > 2 * arm_plant_fast.STIFF_LIMIT) == (case != "nominal")
 
 
+def test_plate_wrench_jacobian_point_by_point(on_plate):
+    """The plate wrench's Jacobian in the tool's twist as the fast plant's stiffness test takes it
+    (sum_i H_i F_i H_i^T, F_i each point's own 3 x 3 by CasADi) against CasADi's Jacobian of the
+    whole wrench, on the plate (the compliance run's pose and contact parameters) at random
+    twists; the wrench itself is plate_wrench's without the Jacobian, bit for bit."""
+    import casadi as ca
+    from pfcgen.codegen.plate_plant import plate_wrench
+
+    base, params, fns = on_plate
+    model = get_robot("ur5").model
+    pose = ca.Function("pose", [model.q, model.dq, model.params],
+                       model.resolve([model.h, model.R, model.J @ model.dq]))
+    h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("V", 6)
+    p_c = ca.SX.sym("p_c", base["p_contact"].size)
+    w = plate_wrench(h, R, V[:3], V[3:], p_c, "any")
+    w_j, W = plate_wrench(h, R, V[:3], V[3:], p_c, "any", with_jacobian=True)
+    f = ca.Function("f", [h, R, V, p_c], [w, ca.jacobian(w, V), w_j, W])
+    h0, R0, V0 = (np.asarray(x) for x in pose(base["q"], base["dq"], base["p_robot"]))
+    rng = np.random.default_rng(5)
+    active = 0
+    for k in range(20):
+        Vk = V0.ravel() + (0 if k == 0 else rng.normal(0, [0.05] * 3 + [0.3] * 3))
+        w0, W_ref, w1, W_pt = (np.asarray(x) for x in f(h0, R0, Vk, base["p_contact"]))
+        assert np.array_equal(w0, w1)
+        assert np.max(np.abs(W_pt - W_ref)) <= 1e-9 * max(1.0, np.max(np.abs(W_ref))), k
+        active += np.max(np.abs(W_ref)) > 0
+    assert active == 20  # the disc is on the plate at every twist: W is not zero
+
+
 def test_rotated_trig_against_libm():
     """rotated(): cos(q + delta), sin(q + delta) by angle addition and the increment's Taylor
     series, within 2 ulp of libm's at random angles and increments up to DELTA_MAX (and off by

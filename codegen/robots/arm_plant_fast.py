@@ -86,10 +86,8 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     p_c = ca.SX.sym("p_contact", PLATE.size)
     twist = model.J @ dq  # [v; omega], world axes
     w_c, W = ca.SX.zeros(6), None
-    if with_contact and with_stiffness:  # the wrench and its Jacobian in the twist from one expression graph
-        V = ca.SX.sym("twist", 6)
-        w_V = plate_wrench(model.h, model.R, V[:3], V[3:], p_c, surface)
-        w_c, W = ca.substitute([w_V, ca.jtimes(w_V, V, ca.SX.eye(6), True).T], [V], [twist])
+    if with_contact and with_stiffness:  # the wrench and its Jacobian in the twist, point by point
+        w_c, W = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface, with_jacobian=True)
     elif with_contact:
         w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface)
     w_load = payload_wrench(model.R, p_c, model.g)
