@@ -762,7 +762,7 @@ def test_fmus_in_closed_loop_reproduce_simulate(panda, free_space_runs, tmp_path
 
 
 # docs/benchmarks.md's and the README's SX operation counts of the step (free space, compliance)
-SX_OPS = {"panda": (8386, 8502), "iiwa14": (8139, 8255)}
+SX_OPS = {"panda": (8405, 8521), "iiwa14": (8158, 8274)}
 
 
 def test_the_steps_sx_operation_counts_are_the_docs(arm7):
