@@ -83,11 +83,15 @@ def test_generated_c_calls_only_libm(gcc_objects):
             f"{obj.name}: unexpected external calls: {sorted(undefined - ALLOWED_EXTERNALS)}"
 
 
-def test_generated_c_includes_only_math_h(robot_name):
+def test_generated_c_includes_only_math_h_and_string_h(robot_name):
+    """<math.h>, and <string.h> for memmove/memcpy alone (the copies between the MX levels,
+    codegen/c_source.copy_by_memmove); no allocation, no I/O."""
     for src in sources(robot_name):
         text = src.read_text()
         includes = set(re.findall(r"^\s*#\s*include\s*[<\"]([^>\"]+)[>\"]", text, re.M))
-        assert includes == {"math.h"}, (src.name, includes)
+        assert includes == {"math.h", "string.h"}, (src.name, includes)
+        string_calls = set(re.findall(r"\b(mem\w+|str\w+)\(", text))
+        assert string_calls <= {"memmove", "memcpy"}, (src.name, string_calls)
         for word in ("malloc", "calloc", "realloc", "free(", "fopen", "printf", "FILE"):
             assert word not in text, f"{word} in {src.name}"
 

@@ -720,7 +720,7 @@ def test_embedded_folder_on_aarch64_and_the_cortex_m7(panda, panda_folder):
     assert "warning" not in (r.stdout + r.stderr).lower(), r.stderr
     make(folder, "run-m7", timeout=600)
     m7 = embed.read_log(folder / "log_m7.txt")
-    # newlib's libm on the M7 against glibc's on the host: measured 2.2e-12 (relative, tau's first
+    # newlib's libm on the M7 against glibc's on the host: measured 2.5e-12 (relative, tau's first
     # 100 steps; aarch64 with glibc: 0.0)
     assert len(m7["t"]) == 100 and close(m7, host, 1e-11)
     make(folder, "count-m7", timeout=900)
