@@ -60,8 +60,14 @@ def copy_by_memmove(src: str) -> str:
         return src
     if _COPY not in src:
         raise RuntimeError("copy_by_memmove: CasADi's casadi_copy is not laid out as expected")
-    src = src.replace(_COPY, _COPY.replace("for (i=0; i<n; ++i) *y++ = *x++;",
-                                           "memmove(y, x, (size_t)n * sizeof(casadi_real));"), 1)
+    return _with_string_h(src.replace(_COPY, _COPY.replace("for (i=0; i<n; ++i) *y++ = *x++;",
+                                                           "memmove(y, x, (size_t)n * sizeof(casadi_real));"), 1))
+
+
+def _with_string_h(src: str) -> str:
+    """<string.h> included (once) after CasADi's <math.h>: for memmove and memcpy."""
+    if "#include <string.h>\n" in src:
+        return src
     return src.replace("#include <math.h>\n", "#include <math.h>\n#include <string.h>\n", 1)
 
 
@@ -162,7 +168,5 @@ def guard_steps(src: str, spec: RobotSpec, functions) -> str:
             f"  return {sym}((const casadi_real**)p[0], (casadi_real**)p[1], (casadi_int*)p[2], (casadi_real*)p[3], 0);",
             "}",
             ""])
-        src = src[:entry.start()] + guard + src[entry.end():]
-        if "#include <string.h>\n" not in src:  # the guard's memcpy (copy_by_memmove may have added it)
-            src = src.replace("#include <math.h>\n", "#include <math.h>\n#include <string.h>\n", 1)
+        src = _with_string_h(src[:entry.start()] + guard + src[entry.end():])  # the guard's memcpy
     return src

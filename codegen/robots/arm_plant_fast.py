@@ -104,6 +104,13 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     return function(name, [ca.vertcat(q, dq), tau, w_ext, p, p_c], out)
 
 
+def trig_function(model: Model):
+    """The revolute joints' cos q, sin q of the state s (the chain model's auxiliary values)."""
+    s = ca.SX.sym("s", 2 * model.m)
+    return function(f"{model.name}_plate_fast_trig", [s], [ca.substitute(model.aux_value, model.q, s[:model.m])],
+                    ["s"], ["trig"])
+
+
 def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: str = "plane"):
     """One RK4 sub-step of length h (tau, f_ext held); checked (the coarse sub-step): also h
     max(lambda) over its first and last stage (the sub-step's start and, to first order, its
@@ -115,35 +122,24 @@ def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: 
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
     rest = (ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6), ca.SX.sym("p_robot", model.params.numel()),
             ca.SX.sym("p_contact", PLATE.size))
-    if not checked:
-        o1 = rhs(s, *rest)
-        k2 = rhs(s + h / 2 * o1[0], *rest)[0]
-        k3 = rhs(s + h / 2 * k2, *rest)[0]
-        o4 = rhs(s + h * k3, *rest)
-        out = [s + h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])]
-    else:
-        rev = revolute(model)
-        trig0 = ca.substitute(model.aux_value, model.q, s[:m])
-        o1 = rhs_lam(s, trig0, *rest)
-        d2 = h / 2 * o1[0]
-        k2 = rhs(s + d2, rotated(trig0, d2, rev), *rest)[0]
-        d3 = h / 2 * k2
-        k3 = rhs(s + d3, rotated(trig0, d3, rev), *rest)[0]
-        d4 = h * k3
-        o4 = rhs_lam(s + d4, rotated(trig0, d4, rev), *rest)
-        incr = h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])
+    rev = revolute(model)
+    trig0 = trig_function(model)(s) if checked else None
+    trig = (lambda d: [rotated(trig0, d, rev)]) if checked else (lambda d: [])  # the stage's cos q, sin q
+    o1 = rhs_lam(s, *([trig0] if checked else []), *rest)
+    d2 = h / 2 * o1[0]
+    k2 = rhs(s + d2, *trig(d2), *rest)[0]
+    d3 = h / 2 * k2
+    k3 = rhs(s + d3, *trig(d3), *rest)[0]
+    d4 = h * k3
+    o4 = rhs_lam(s + d4, *trig(d4), *rest)
+    incr = h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])
+    out = [s + incr]
+    if checked:
         d_max = ca.mmax(ca.fabs(ca.vertcat(*[d[k] for d in (d2, d3, d4, incr) for k in rev]))) if rev else 0
-        out = [s + incr, h * ca.fmax(o1[4], o4[4]), rotated(trig0, incr, rev), d_max]
+        out += [h * ca.fmax(o1[4], o4[4]), *trig(incr), d_max]
     name = f"{model.name}_plate_rk4_fast" + ("_checked" if checked else "") + ("" if with_contact else "_free_space") + \
         SURFACE_TAG[surface]
     return function(name, [s, *rest, h], out)
-
-
-def trig_function(model: Model):
-    """The revolute joints' cos q, sin q of the state s (the chain model's auxiliary values)."""
-    s = ca.SX.sym("s", 2 * model.m)
-    return function(f"{model.name}_plate_fast_trig", [s], [ca.substitute(model.aux_value, model.q, s[:model.m])],
-                    ["s"], ["trig"])
 
 
 def period_function(model: Model, with_contact: bool, prefix: str, substeps: int, stiff_limit: float,
