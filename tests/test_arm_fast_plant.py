@@ -191,7 +191,7 @@ def test_rotated_trig_against_libm():
 def test_coarse_sub_step_with_rotated_trig_equals_libm_stages(on_plate):
     """The coarse (checked) sub-step, which evaluates cos q and sin q at its start only, against
     the same RK4 sub-step with cos q and sin q of every stage from libm: equal to rounding, at the
-    state on the plate and after 1 s of free motion's speeds."""
+    state on the plate after 1 s and at four random joint speeds up to 3 rad/s added to it."""
     base, params, fns = on_plate
     spec = get_robot("ur5")
     checked = arm_plant_fast.rk4_fast_function(spec.model, True, True, "plane")
@@ -203,7 +203,7 @@ def test_coarse_sub_step_with_rotated_trig_equals_libm_stages(on_plate):
         a = np.asarray(checked(*args)[0]).ravel()
         b = np.asarray(fns["coarse"](*args)).ravel()
         scale = np.r_[np.ones(6), np.maximum(1.0, np.abs(b[6:]))]
-        assert np.max(np.abs(a - b) / scale) < 1e-13, (k, np.max(np.abs(a - b) / scale))  # measured 2.2e-16
+        assert np.max(np.abs(a - b) / scale) < 1e-13, (k, np.max(np.abs(a - b) / scale))  # measured 6.4e-16
 
 
 def _stiff_or_fast(base, params, case):
