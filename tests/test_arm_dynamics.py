@@ -514,6 +514,20 @@ def test_law_terms_of_the_chain_equal_the_time_derivative_through_q():
         assert np.max(np.abs(tc - tra)) < bound and np.max(np.abs(ta - tra)) < bound
 
 
+def test_tanh_by_exp_is_tanh_to_rounding_and_finite_everywhere():
+    """The chain model's Coulomb term (urdf_arm.tanh_by_exp) against numpy's tanh: within 4e-16 on
+    [-40, 40] and at tiny arguments, exactly +-1 for huge ones (exp overflows to Inf), 0 at 0."""
+    from pfcgen.codegen.robots.urdf_arm import tanh_by_exp
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [tanh_by_exp(x)])
+    xs = np.concatenate([np.linspace(-40, 40, 20001), np.geomspace(1e-300, 1, 500), -np.geomspace(1e-300, 1, 500)])
+    y = np.asarray(f(xs.reshape(1, -1))).ravel()
+    assert np.max(np.abs(y - np.tanh(xs))) < 4e-16  # measured 3.3e-16
+    big = np.asarray(f(np.array([[1e300, -1e300, 710.0, -710.0, 0.0]]))).ravel()
+    assert np.array_equal(big, [1.0, -1.0, 1.0, -1.0, 0.0])
+
+
 def test_ltdl_factorises_the_mass_matrix_along_the_chain():
     """D = L^T diag(d) L (chain_dynamics.ltdl, the fast plant's solve) with L unit lower
     triangular, and ltdl_solve(b) = D^-1 b, at random states of the UR5."""

@@ -110,9 +110,10 @@ def friction(dq, d_visc, f_coulomb, v_coulomb, smooth=ca.tanh):
 
 
 def tanh_by_exp(x):
-    """tanh x = 1 - 2 / (exp(2 x) + 1): one exp instead of libm's tanh (about a fifth of its
-    instructions); its error, below 2.3e-16 absolute, is the Coulomb term's rounding. exp(2 x)
-    = Inf gives 1 and 0 gives -1, so it stays finite for every finite x."""
+    """tanh x = 1 - 2 / (exp(2 x) + 1): one exp instead of libm's tanh (glibc's calls expm1; about
+    50 instructions against 140); its error, below 4e-16 absolute (3.3e-16 measured on [-40, 40]),
+    is the Coulomb term's rounding. exp(2 x) = Inf gives 1 and 0 gives -1, so it stays finite for
+    every finite x."""
     return 1 - 2 / (ca.exp(2 * x) + 1)
 
 
