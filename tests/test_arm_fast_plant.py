@@ -232,3 +232,34 @@ def test_stiff_period_takes_the_fine_sub_steps(on_plate, case):
     assert np.max(np.abs(out["plant_step_fast"] - out["plant_step"])) < 1e-12  # measured 6.1e-17
     # measured 1.4e-6 (contact), 1.6e-3 (friction), 1.5e-8 (fast joint)
     assert np.max(np.abs(coarse - out["plant_step"])) > (1e-10 if case == "fast_joint" else 1e-7)
+
+
+@pytest.mark.parametrize("shape", ["plane", "cylinder"])
+def test_period_end_reads_the_workpieces_own_wrench(on_plate, shape):
+    """The sensor's wrench at the period's end (sensed_function: the plate's or the curved
+    workpiece's expressions alone, a C if on the shape) against plate_wrench with the shape
+    chosen per sample point ("any"), at the compliance run's state on the plate and on a pipe
+    touching the plate's point there (radius 0.5 m, axis along y): equal to rounding, not zero."""
+    import casadi as ca
+    from pfcgen.codegen.plate_plant import PLATE, plate_wrench
+    from pfcgen.codegen.workpiece import SHAPES
+
+    base, params, fns = on_plate
+    model = get_robot("ur5").model
+    p_c = base["p_contact"].copy()
+    if shape == "cylinder":
+        p_c[PLATE.index("shape")] = SHAPES["cylinder"]
+        p_c[PLATE.index("radius")] = 0.5
+        p_c[PLATE.slice("axis")] = (0.0, 1.0, 0.0)
+    s = np.r_[base["q"], base["dq"]]
+    trig = arm_plant_fast.trig_function(model)(s)
+    w_c, w_load, R = arm_plant_fast.sensed_function(model)(s, trig, base["p_robot"], p_c)
+    pose = ca.Function("pose", [model.q, model.dq, model.params],
+                       model.resolve([model.h, model.R, model.J @ model.dq]))
+    h0, R0, V0 = pose(base["q"], base["dq"], base["p_robot"])
+    h, Rs, V, pc = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("V", 6), ca.SX.sym("p_c", PLATE.size)
+    any_shape = ca.Function("w", [h, Rs, V, pc], [plate_wrench(h, Rs, V[:3], V[3:], pc, "any")])
+    ref = np.asarray(any_shape(h0, R0, V0, p_c)).ravel()
+    got = np.asarray(w_c).ravel()
+    assert np.max(np.abs(ref)) > 1.0  # N: the disc presses on the workpiece
+    assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref)), (shape, got, ref)

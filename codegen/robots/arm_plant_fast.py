@@ -11,13 +11,13 @@ payload's weight, the force/torque sensor's low-pass) and the same signature as 
 - FAST_SUBSTEPS RK4 sub-steps per control period instead of PLANT_SUBSTEPS, except where the
   velocity-dependent forces are stiff for them (stiffness(): the joints' smoothed Coulomb friction
   near zero speed on a light wrist, the plate's regularised friction under a large normal force;
-  h |lambda| > STIFF_LIMIT at the first or last stage of a coarse sub-step): that period takes
-  FINE_SUBSTEPS sub-steps from its start (a C if); lambda from the friction's and the plate
-  wrench's own Jacobians (a joint-diagonal one and a 6 x 6 one in the twist), not from the
-  Jacobian of the whole right-hand side;
+  h |lambda| > STIFF_LIMIT at the first or last stage of a coarse sub-step, the plate's part at the
+  last alone): that period takes FINE_SUBSTEPS sub-steps from its start (a C if); lambda from the
+  friction's and the plate wrench's own Jacobians (a joint-diagonal one and a 6 x 6 one in the
+  twist), not from the Jacobian of the whole right-hand side;
 - without the plate (p_contact enabled = 0) the stages skip its wrench (zero there; a C if);
 - the period's end evaluates only what the sensor reads there (the pose, the plate's and the
-  payload's wrenches), not the dynamics;
+  payload's wrenches, the workpiece's surface alone), not the dynamics;
 - the coarse sub-step evaluates the revolute joints' cos q, sin q once, at its start: its later
   stages and the period's end take them by angle addition over the stage's increment (rotated(),
   cos and sin of the increment by their Taylor series); where an increment exceeds DELTA_MAX the
@@ -75,18 +75,19 @@ def stiffness(model: Model, L, d, W=None):
 
 
 def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: bool = True, surface: str = "any",
-                      trig_in: bool = False):
+                      trig_in: bool = False, plate_stiffness: bool = True):
     """d/dt (q, dq) with the plate's and the payload's wrenches, the kinematics shared; also the
-    plate's wrench, the payload's and R (for the sensor); with_stiffness: lambda of stiffness();
-    surface: plate_plant.plate_wrench's ("plane", "curved" or "any"); trig_in: the revolute
-    joints' cos q, sin q an input (the second), not evaluated from q."""
+    plate's wrench, the payload's and R (for the sensor); with_stiffness: lambda of stiffness(),
+    plate_stiffness: with the plate wrench's part (False: the joint friction's alone); surface:
+    plate_plant.plate_wrench's ("plane", "curved" or "any"); trig_in: the revolute joints' cos q,
+    sin q an input (the second), not evaluated from q."""
     m = model.m
     q, dq, p = model.q, model.dq, model.params
     tau, w_ext = ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6)
     p_c = ca.SX.sym("p_contact", PLATE.size)
     twist = model.J @ dq  # [v; omega], world axes
     w_c, W = ca.SX.zeros(6), None
-    if with_contact and with_stiffness:  # the wrench and its Jacobian in the twist, point by point
+    if with_contact and with_stiffness and plate_stiffness:  # the wrench and its Jacobian in the twist, point by point
         w_c, W = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface, with_jacobian=True)
     elif with_contact:
         w_c = plate_wrench(model.h, model.R, twist[:3], twist[3:], p_c, surface)
@@ -97,6 +98,7 @@ def fast_rhs_function(model: Model, with_stiffness: bool = False, with_contact: 
     if with_stiffness:
         out.append(stiffness(model, L, d, W))
     name = f"{model.name}_plate_fast_rhs" + ("_stiffness" if with_stiffness else "") + \
+        ("_joints" if with_stiffness and with_contact and not plate_stiffness else "") + \
         ("" if with_contact else "_free_space") + SURFACE_TAG[surface]
     if trig_in:
         return function(name + "_trig", [ca.vertcat(q, dq), model.aux, tau, w_ext, p, p_c], out)
@@ -114,10 +116,19 @@ def trig_function(model: Model):
 def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: str = "plane"):
     """One RK4 sub-step of length h (tau, f_ext held); checked (the coarse sub-step): also h
     max(lambda) over its first and last stage (the sub-step's start and, to first order, its
-    end), the revolute joints' cos q, sin q at its end and the largest |increment| of a stage's
-    joint angle: cos q, sin q evaluated at the start only, the other stages' rotated()."""
+    end; the plate wrench's part at the last stage alone), the revolute joints' cos q, sin q at
+    its end and the largest |increment| of a stage's joint angle: cos q, sin q evaluated at the
+    start only, the other stages' rotated().
+
+    The plate's part of lambda grows with the normal force (its regularised friction: mu f_n /
+    v_eps per point), which the shell's spring-damper makes continuous in time; the last stage,
+    to first order the sub-step's end and so the next period's start, sees it rising into
+    contact. The joint friction's part switches within a period (a joint's speed through zero):
+    it is tested at both stages."""
     rhs = fast_rhs_function(model, False, with_contact, surface, trig_in=checked)
     rhs_lam = fast_rhs_function(model, True, with_contact, surface, trig_in=True) if checked else rhs
+    rhs_lam1 = fast_rhs_function(model, True, with_contact, surface, trig_in=True, plate_stiffness=False) \
+        if checked else rhs
     m = model.m
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
     rest = (ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6), ca.SX.sym("p_robot", model.params.numel()),
@@ -125,7 +136,7 @@ def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: 
     rev = revolute(model)
     trig0 = trig_function(model)(s) if checked else None
     trig = (lambda d: [rotated(trig0, d, rev)]) if checked else (lambda d: [])  # the stage's cos q, sin q
-    o1 = rhs_lam(s, *([trig0] if checked else []), *rest)
+    o1 = rhs_lam1(s, *([trig0] if checked else []), *rest)
     d2 = h / 2 * o1[0]
     k2 = rhs(s + d2, *trig(d2), *rest)[0]
     d3 = h / 2 * k2
@@ -174,7 +185,8 @@ def period_function(model: Model, with_contact: bool, prefix: str, substeps: int
 
 def sensed_function(model: Model, prefix: str = ""):
     """What the sensor reads at the period's end: the plate's wrench (where p_contact has it
-    enabled: a C if; zero without), the payload's and R; the pose by the forward recursion alone,
+    enabled: a C if; zero without; the plate's or the curved workpiece's expressions alone, a C if
+    on its shape as in workpiece_period), the payload's and R; the pose by the forward recursion alone,
     once for both, from the revolute joints' cos q, sin q the period gave (period_function)."""
     m, q, dq, p = model.m, model.q, model.dq, model.params
     p_c = ca.SX.sym("p_contact", PLATE.size)
@@ -183,13 +195,19 @@ def sensed_function(model: Model, prefix: str = ""):
                     ["s", "trig", "p_robot", "p_contact"], ["h", "R", "twist", "w_load"])
     h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("twist", 6)
     names = ["h", "R", "twist", "p_contact"]
-    wrench = function(f"{prefix}plate_fast_end_wrench", [h, R, V, p_c],
-                      [plate_wrench(h, R, V[:3], V[3:], p_c, "any")], names, ["w_c"])
+    wrench = {sf: function(f"{prefix}plate_fast_end_wrench{SURFACE_TAG[sf]}", [h, R, V, p_c],
+                           [plate_wrench(h, R, V[:3], V[3:], p_c, sf)], names, ["w_c"]) for sf in ("plane", "curved")}
     none = function(f"{prefix}plate_fast_end_free", [h, R, V, p_c], [ca.SX.zeros(6)], names, ["w_c"])
     sm, pm, pcm = ca.MX.sym("s", 2 * m), ca.MX.sym("p_robot", p.numel()), ca.MX.sym("p_contact", PLATE.size)
     tm = ca.MX.sym("trig", model.aux.numel())
     h_m, R_m, V_m, w_load = pose(sm, tm, pm, pcm)
-    w_c = switch(f"{prefix}plate_fast_end_contact", wrench, none)(pcm[PLATE.index("enabled")] != 0, h_m, R_m, V_m, pcm)
+    hm, Rm, Vm, pcs = ca.MX.sym("h", 3), ca.MX.sym("R", 3, 3), ca.MX.sym("twist", 6), ca.MX.sym("p_contact", PLATE.size)
+    curved = pcs[PLATE.index("shape")] > SHAPES["plane"] + 0.5  # as workpiece_period's: one surface's expressions
+    by_shape = switch(f"{prefix}plate_fast_end_shape", wrench["curved"], wrench["plane"], kind="shape")
+    workpiece = function(f"{prefix}plate_fast_end_workpiece", [hm, Rm, Vm, pcs], [by_shape(curved, hm, Rm, Vm, pcs)],
+                         names, ["w_c"])
+    w_c = switch(f"{prefix}plate_fast_end_contact", workpiece, none)(pcm[PLATE.index("enabled")] != 0, h_m, R_m, V_m,
+                                                                     pcm)
     return function(f"{prefix}plate_fast_end", [sm, tm, pm, pcm], [w_c, w_load, R_m],
                     ["s", "trig", "p_robot", "p_contact"], ["w_c", "w_load", "R"])
 
