@@ -218,7 +218,7 @@ MODE_FORCE = force_layout.MODE_FORCE
 TORQUE_FULL, TORQUE_WITHOUT_GRAVITY, TORQUE_WITHOUT_GRAVITY_FRICTION = 0.0, 1.0, 2.0
 
 PATH_INFO = Layout("path_info", [
-    Entry("n_seg", 1, 0.0, "-", "number of used segments l <= NSEG_MAX"),
+    Entry("n_seg", 1, 0.0, "-", "number of used segments l <= NSEG_MAX (a fractional one: its integer part)"),
     Entry("closed", 1, 0.0, "-", "1 for a closed (periodic) path"),
     Entry("theta_0", 1, 0.0, "path parameter", "first knot"),
     Entry("theta_end", 1, 0.0, "path parameter", "last knot theta_l"),

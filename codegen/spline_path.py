@@ -64,21 +64,18 @@ def lookup_segment(theta, knots, coeffs, path_info):
     """Segment of theta (MX): index, its 15 coefficients and its first knot.
 
     Binary search over the knot table (bounded work), index clamped to the used
-    segments so that theta_end itself belongs to the last one.
+    segments so that theta_end itself belongs to the last one; n_seg's integer part counts
+    (a fractional n_seg selects the same segment for every block of a table).
     """
     idx = ca.low(knots, theta, {"lookup_mode": "binary"})  # in [0, NSEG_MAX - 1], never NaN
-    idx = ca.fmax(0, ca.fmin(idx, info(path_info, "n_seg") - 1))  # fmin/fmax ignore a NaN n_seg
-    # column idx of the 15 x NSEG_MAX table: one offset in C (a pointer into the table), where
-    # an index per coefficient took a conversion and a bounds test each
-    c = ca.reshape(coeffs, N_COEF, NSEG_MAX)[:, idx]
-    return idx, c, knots[idx]
+    idx = ca.fmax(0, ca.fmin(idx, ca.floor(info(path_info, "n_seg")) - 1))  # fmin/fmax ignore a NaN n_seg
+    return idx, segment_block(coeffs, 0, N_COEF, idx), knots[idx]
 
 
 def segment_block(table, offset: int, n: int, idx):
     """table[offset + idx n : offset + (idx + 1) n] (MX, idx from lookup_segment: an integer in
     [0, NSEG_MAX - 1], and the table holds NSEG_MAX blocks of n from offset on): one pointer
-    offset in C, as lookup_segment's column, where an index vector took a conversion and a
-    bounds test per entry."""
+    offset in C, where an index vector took a conversion and a bounds test per entry."""
     return table.get_nz(False, ca.Slice(offset, offset + n), idx * n)
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfcgen.runtime.library import CFunction, meta
+from pfcgen.codegen.layout import PATH_INFO
+from pfcgen.runtime.library import CFunction, generated_robots, meta
 from pfcgen.runtime.path import Path
 from pfcgen.runtime.errors import PathError
 from pfcgen.runtime.sim.delta import COMPLEX_PATH
@@ -64,6 +65,32 @@ def test_generated_path_eval_matches_numpy(complex_path, rng):
         outs = f.evaluate(th, t["path_knots"], t["path_coeffs"], t["path_info"])
         for k in range(4):
             assert np.allclose(outs[k], complex_path.evaluate(th, k), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.skipif("ur5" not in generated_robots(), reason="needs the generated ur5 (`make build`)")
+def test_fractional_segment_count_counts_its_integer_part():
+    """path_info's n_seg is a runtime input of the generated C: a fractional one (2.5 on a path of
+    four segments) gives the generated path_eval of the UR5 (position and orientation, each read
+    from its own table) the same outputs as its integer part, also at theta on the segments past
+    it (clamped to the last counted one), where the orientation's block once came from half a
+    segment further on."""
+    from scipy.spatial.transform import Rotation
+
+    s = np.linspace(0.0, 1.0, 5)
+    pts = np.stack([0.4 + 0.1 * s, 0.05 * np.sin(3 * s), 0.3 + 0.05 * s ** 2], axis=1)
+    path = Path.from_poses(pts, Rotation.from_euler("ZY", np.stack([40 * s, 20 * s], axis=1), degrees=True).as_quat())
+    assert path.n_seg == 4
+    f = CFunction("path_eval", "ur5")
+    t = path.table()
+    n_seg = PATH_INFO.index("n_seg")
+    whole, half = t["path_info"].copy(), t["path_info"].copy()
+    whole[n_seg], half[n_seg] = 2.0, 2.5
+    for th in np.linspace(path.theta_0, path.theta_end, 9):
+        a = f.evaluate(th, t["path_knots"], t["path_coeffs"], whole, t["path_quat"])
+        b = f.evaluate(th, t["path_knots"], t["path_coeffs"], half, t["path_quat"])
+        assert all(np.array_equal(x, y) for x, y in zip(a, b)), th  # the same C, the same segment
+    full = f.evaluate(path.theta_end, t["path_knots"], t["path_coeffs"], t["path_info"], t["path_quat"])
+    assert not np.allclose(full[0], a[0])  # theta_end lies past the second segment: clamped there
 
 
 def test_arc_length_table_against_dense_quadrature(complex_path):
