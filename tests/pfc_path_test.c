@@ -141,6 +141,17 @@ int main(void) {
   CHECK(pfc_path_n_seg(&live) == keep + 2, "the window holds keep + 2 segments");
   CHECK(info[PFC_PATH_INFO_THETA_END] == knots[pfc_path_n_seg(&live)] && knots[0] < knots[1], "a valid table at the end");
   counting = 0;
+  {  /* a bad n_seg in path_info: an index into the table, never past it (no out-of-range cast) */
+    double kept = info[PFC_PATH_INFO_N_SEG], nan = 0.0;
+    nan = nan / nan;
+    info[PFC_PATH_INFO_N_SEG] = 1e300;
+    CHECK(pfc_path_n_seg(&live) == T_NSEG_MAX, "n_seg 1e300: the table's nseg_max");
+    info[PFC_PATH_INFO_N_SEG] = nan;
+    CHECK(pfc_path_n_seg(&live) == 0, "n_seg NaN: none");
+    info[PFC_PATH_INFO_N_SEG] = 2.5;
+    CHECK(pfc_path_n_seg(&live) == 2, "n_seg 2.5: its integer part, as the generated lookup");
+    info[PFC_PATH_INFO_N_SEG] = kept;
+  }
   printf("ok %d allocations %ld theta_end %.6f eta1_end %.6f\n", checks - failures, allocations,
          info[PFC_PATH_INFO_THETA_END], arclen[pfc_path_n_seg(&live)]);
   return failures != 0 || allocations != 0;

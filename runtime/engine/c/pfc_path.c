@@ -18,8 +18,10 @@ static int table_ok(const struct pfc_path_table *t) {
 }
 
 int pfc_path_n_seg(const struct pfc_path_table *t) {
+  double n;
   if (!table_ok(t) || !(t->info[PFC_PATH_INFO_N_SEG] >= 1.0)) return 0;
-  return (int)t->info[PFC_PATH_INFO_N_SEG];
+  n = t->info[PFC_PATH_INFO_N_SEG];
+  return n >= (double)t->nseg_max ? t->nseg_max : (int)n; /* the integer part, within the table */
 }
 
 /* The padding and the info of a table whose first n segments (and knot n) are written. */

@@ -75,7 +75,7 @@ struct pfc_path_table {
   int nseg_max;
 };
 
-/* Number of used segments (path_info[0]) */
+/* Number of used segments: path_info[0]'s integer part, 0 below 1 (or NaN), at most nseg_max */
 int pfc_path_n_seg(const struct pfc_path_table *t);
 
 /* Swap, the table part: dst = src (both with the same nseg_max; quat both or neither), after
