@@ -12,7 +12,7 @@ payload's weight, the force/torque sensor's low-pass) and the same signature as 
   velocity-dependent forces are stiff for them (stiffness(): the joints' smoothed Coulomb friction
   near zero speed on a light wrist, the plate's regularised friction under a large normal force;
   h |lambda| > STIFF_LIMIT at the first or last stage of a coarse sub-step, the plate's part at the
-  last alone): that period takes FINE_SUBSTEPS sub-steps from its start (a C if); lambda from the
+  first alone): that period takes FINE_SUBSTEPS sub-steps from its start (a C if); lambda from the
   friction's and the plate wrench's own Jacobians (a joint-diagonal one and a 6 x 6 one in the
   twist), not from the Jacobian of the whole right-hand side;
 - without the plate (p_contact enabled = 0) the stages skip its wrench (zero there; a C if);
@@ -116,18 +116,19 @@ def trig_function(model: Model):
 def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: str = "plane"):
     """One RK4 sub-step of length h (tau, f_ext held); checked (the coarse sub-step): also h
     max(lambda) over its first and last stage (the sub-step's start and, to first order, its
-    end; the plate wrench's part at the last stage alone), the revolute joints' cos q, sin q at
+    end; the plate wrench's part at the first stage alone), the revolute joints' cos q, sin q at
     its end and the largest |increment| of a stage's joint angle: cos q, sin q evaluated at the
     start only, the other stages' rotated().
 
     The plate's part of lambda grows with the normal force (its regularised friction: mu f_n /
-    v_eps per point), which the shell's spring-damper makes continuous in time; the last stage,
-    to first order the sub-step's end and so the next period's start, sees it rising into
-    contact. The joint friction's part switches within a period (a joint's speed through zero):
-    it is tested at both stages."""
+    v_eps per point), which the shell's spring-damper makes continuous in time: the first stage,
+    the period's exact start, sees it, and a rise within the period the next period's start. The
+    last stage's state is only as good as the coarse step, poor where the contact is stiff. The
+    joint friction's part switches within a period (a joint's speed through zero): it is tested at
+    both stages."""
     rhs = fast_rhs_function(model, False, with_contact, surface, trig_in=checked)
     rhs_lam = fast_rhs_function(model, True, with_contact, surface, trig_in=True) if checked else rhs
-    rhs_lam1 = fast_rhs_function(model, True, with_contact, surface, trig_in=True, plate_stiffness=False) \
+    rhs_joints = fast_rhs_function(model, True, with_contact, surface, trig_in=True, plate_stiffness=False) \
         if checked else rhs
     m = model.m
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
@@ -136,13 +137,13 @@ def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: 
     rev = revolute(model)
     trig0 = trig_function(model)(s) if checked else None
     trig = (lambda d: [rotated(trig0, d, rev)]) if checked else (lambda d: [])  # the stage's cos q, sin q
-    o1 = rhs_lam1(s, *([trig0] if checked else []), *rest)
+    o1 = rhs_lam(s, *([trig0] if checked else []), *rest)
     d2 = h / 2 * o1[0]
     k2 = rhs(s + d2, *trig(d2), *rest)[0]
     d3 = h / 2 * k2
     k3 = rhs(s + d3, *trig(d3), *rest)[0]
     d4 = h * k3
-    o4 = rhs_lam(s + d4, *trig(d4), *rest)
+    o4 = rhs_joints(s + d4, *trig(d4), *rest)
     incr = h / 6 * (o1[0] + 2 * k2 + 2 * k3 + o4[0])
     out = [s + incr]
     if checked:
