@@ -147,8 +147,8 @@ def test_bench_arm_modes_are_position_and_compliance_with_contact(ur5):
 # calls: about 12 instructions less per call for the DELTA, 28 for the UR5). The step includes the
 # path tables' finiteness guard (segment_ok, path_info in the input sum); the UR5's computes J-dot dq,
 # J and the inverse dynamics by the recursions along the chain (codegen/robots/chain_dynamics.py).
-README_INSTRUCTIONS = {"delta": {"free_space": 6320, "compliance": 6610},
-                       "ur5": {"free_space": 14572, "compliance": 14958}}
+README_INSTRUCTIONS = {"delta": {"free_space": 6322, "compliance": 6612},
+                       "ur5": {"free_space": 14576, "compliance": 14962}}
 README_SX_OPS = {"delta": {"free_space": 2798, "compliance": 2860}, "ur5": {"free_space": 6867, "compliance": 6983}}
 DELTA_INSTRUCTION_TARGET = 8000  # issue 11, README: callgrind instructions per step <= 8,000
 
