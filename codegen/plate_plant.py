@@ -50,6 +50,11 @@ def _p(p, name):
     return p[PLATE.slice(name)] if PLATE.entry(name).size > 1 else p[PLATE.index(name)]
 
 
+def curved_shape(p):
+    """1 where p_contact's workpiece is a cylinder or a sphere (curved_surface's), 0 for the plate."""
+    return p[PLATE.index("shape")] > SHAPES["plane"] + 0.5
+
+
 def _point_force(pos, r, v_i, n, p, surface):
     """The force on the disc at its sample point pos + r moving at v_i (world axes): the shell's
     spring-damper along the surface normal and the regularised Coulomb friction."""
@@ -130,7 +135,7 @@ def plant_step_function(model: Model, prefix: str = ""):
     pm, pcm = ca.MX.sym("p_robot", model.params.numel()), ca.MX.sym("p_contact", PLATE.size)
     f_sensor, f_noise, dt = ca.MX.sym("f_sensor", 6), ca.MX.sym("f_noise", 6), ca.MX.sym("dt")
     st = ca.vertcat(qm, dqm)
-    curved = pcm[PLATE.index("shape")] > SHAPES["plane"] + 0.5  # a cylinder or a sphere
+    curved = curved_shape(pcm)
     for _ in range(PLANT_SUBSTEPS):
         st = rk4(curved, st, taum, wm, pm, pcm, dt / PLANT_SUBSTEPS)
     q_n, dq_n = st[:m], st[m:]

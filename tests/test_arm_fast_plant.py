@@ -116,6 +116,13 @@ def _stiff(base, params, case):
     return ins
 
 
+def _tool_pose(model):
+    """(q, dq, p_robot) -> the tool's h, R and twist [v; omega] by the UR5's codegen model."""
+    import casadi as ca
+
+    return ca.Function("pose", [model.q, model.dq, model.params], model.resolve([model.h, model.R, model.J @ model.dq]))
+
+
 def _rhs_args(ins):
     return [np.r_[ins["q"], ins["dq"]], ins["tau"], ins["f_ext"], ins["p_robot"], ins["p_contact"]]
 
@@ -150,8 +157,7 @@ def test_plate_wrench_jacobian_point_by_point(on_plate):
 
     base, params, fns = on_plate
     model = get_robot("ur5").model
-    pose = ca.Function("pose", [model.q, model.dq, model.params],
-                       model.resolve([model.h, model.R, model.J @ model.dq]))
+    pose = _tool_pose(model)
     h, R, V = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("V", 6)
     p_c = ca.SX.sym("p_c", base["p_contact"].size)
     w = plate_wrench(h, R, V[:3], V[3:], p_c, "any")
@@ -254,8 +260,7 @@ def test_period_end_reads_the_workpieces_own_wrench(on_plate, shape):
     s = np.r_[base["q"], base["dq"]]
     trig = arm_plant_fast.trig_function(model)(s)
     w_c, w_load, R = arm_plant_fast.sensed_function(model)(s, trig, base["p_robot"], p_c)
-    pose = ca.Function("pose", [model.q, model.dq, model.params],
-                       model.resolve([model.h, model.R, model.J @ model.dq]))
+    pose = _tool_pose(model)
     h0, R0, V0 = pose(base["q"], base["dq"], base["p_robot"])
     h, Rs, V, pc = ca.SX.sym("h", 3), ca.SX.sym("R", 3, 3), ca.SX.sym("V", 6), ca.SX.sym("p_c", PLATE.size)
     any_shape = ca.Function("w", [h, Rs, V, pc], [plate_wrench(h, Rs, V[:3], V[3:], pc, "any")])

@@ -30,8 +30,7 @@ import casadi as ca
 
 from ..functions import function, switch
 from ..model import Model
-from ..plate_plant import PLATE, payload_wrench, plate_wrench, sensed_plant_function
-from ..workpiece import SHAPES
+from ..plate_plant import PLATE, curved_shape, payload_wrench, plate_wrench, sensed_plant_function
 
 SURFACE_TAG = {"plane": "", "curved": "_curved", "any": "_any"}  # function names: the plate's as before
 from .chain_dynamics import ltdl, ltdl_solve
@@ -129,7 +128,7 @@ def rk4_fast_function(model: Model, checked: bool, with_contact: bool, surface: 
     rhs = fast_rhs_function(model, False, with_contact, surface, trig_in=checked)
     rhs_lam = fast_rhs_function(model, True, with_contact, surface, trig_in=True) if checked else rhs
     rhs_joints = fast_rhs_function(model, True, with_contact, surface, trig_in=True, plate_stiffness=False) \
-        if checked else rhs
+        if checked and with_contact else rhs_lam  # without the plate: the same function
     m = model.m
     s, h = ca.SX.sym("s", 2 * m), ca.SX.sym("h")
     rest = (ca.SX.sym("tau", m), ca.SX.sym("f_ext", 6), ca.SX.sym("p_robot", model.params.numel()),
@@ -186,9 +185,9 @@ def period_function(model: Model, with_contact: bool, prefix: str, substeps: int
 
 def sensed_function(model: Model, prefix: str = ""):
     """What the sensor reads at the period's end: the plate's wrench (where p_contact has it
-    enabled: a C if; zero without; the plate's or the curved workpiece's expressions alone, a C if
-    on its shape as in workpiece_period), the payload's and R; the pose by the forward recursion alone,
-    once for both, from the revolute joints' cos q, sin q the period gave (period_function)."""
+    enabled: a C if; zero without; the plate's or the curved workpiece's expressions alone,
+    by_shape), the payload's and R; the pose by the forward recursion alone, once for both, from
+    the revolute joints' cos q, sin q the period gave (period_function)."""
     m, q, dq, p = model.m, model.q, model.dq, model.params
     p_c = ca.SX.sym("p_contact", PLATE.size)
     pose = function(f"{prefix}plate_fast_end_pose", [ca.vertcat(q, dq), model.aux, p, p_c],
@@ -202,25 +201,27 @@ def sensed_function(model: Model, prefix: str = ""):
     sm, pm, pcm = ca.MX.sym("s", 2 * m), ca.MX.sym("p_robot", p.numel()), ca.MX.sym("p_contact", PLATE.size)
     tm = ca.MX.sym("trig", model.aux.numel())
     h_m, R_m, V_m, w_load = pose(sm, tm, pm, pcm)
-    hm, Rm, Vm, pcs = ca.MX.sym("h", 3), ca.MX.sym("R", 3, 3), ca.MX.sym("twist", 6), ca.MX.sym("p_contact", PLATE.size)
-    curved = pcs[PLATE.index("shape")] > SHAPES["plane"] + 0.5  # as workpiece_period's: one surface's expressions
-    by_shape = switch(f"{prefix}plate_fast_end_shape", wrench["curved"], wrench["plane"], kind="shape")
-    workpiece = function(f"{prefix}plate_fast_end_workpiece", [hm, Rm, Vm, pcs], [by_shape(curved, hm, Rm, Vm, pcs)],
-                         names, ["w_c"])
+    workpiece = by_shape(f"{prefix}plate_fast_end", wrench["plane"], wrench["curved"], names.index("p_contact"))
     w_c = switch(f"{prefix}plate_fast_end_contact", workpiece, none)(pcm[PLATE.index("enabled")] != 0, h_m, R_m, V_m,
                                                                      pcm)
     return function(f"{prefix}plate_fast_end", [sm, tm, pm, pcm], [w_c, w_load, R_m],
                     ["s", "trig", "p_robot", "p_contact"], ["w_c", "w_load", "R"])
 
 
+def by_shape(base: str, plane, curved, i_contact: int):
+    """base_workpiece: plane's signature, plane's expressions alone or, where the p_contact input
+    (number i_contact) has a cylinder or a sphere, curved's (a C if, base_shape)."""
+    ins = plane.mx_in()
+    surface = switch(f"{base}_shape", curved, plane, kind="shape")
+    return function(f"{base}_workpiece", ins, surface.call([curved_shape(ins[i_contact]), *ins]), plane.name_in(),
+                    plane.name_out())
+
+
 def workpiece_period(prefix: str, period: dict):
     """The period with the workpiece: the plate's (its expressions alone) or, where p_contact's
     shape is a cylinder or a sphere, theirs (a C if, as the contact's own branch)."""
-    ins = period["plane"].mx_in()
-    curved = ins[4][PLATE.index("shape")] > SHAPES["plane"] + 0.5  # ins[4]: p_contact
-    surface = switch(f"{prefix}plate_fast_shape", period["curved"], period["plane"], kind="shape")
-    return function(f"{prefix}plate_fast_workpiece", ins, surface(curved, *ins), period["plane"].name_in(),
-                    ["end", "trig"])
+    plane = period["plane"]
+    return by_shape(f"{prefix}plate_fast", plane, period["curved"], plane.name_in().index("p_contact"))
 
 
 def plant_step_fast_function(model: Model, prefix: str = "", substeps: int = FAST_SUBSTEPS,
